@@ -1,0 +1,7 @@
+"""taichi_shear: where slowly sheared granular layers localise their strain.
+
+The fluctuating-band model (Unger, Toeroek et al.; Shaebani, Toeroek et al., "Gravity governs
+shear localization in confined dense granular flows") on an (r, h) lattice, many replicas at once
+in Taichi, plus the fluctuation-free continuum band as an exact reference.
+"""
+__version__ = "0.1.0"
