@@ -530,7 +530,12 @@ def fit_position(cases, *, floor: float = STDERR_FLOOR,
     if not res.success or not np.all(np.isfinite(res.x)):
         raise FitError(f"{what}: the optimiser did not converge ({res.message})")
     names = ["a", "b", "c"]
-    cov = _raw_covariance(res.jac, names, what)
+    try:
+        cov = _raw_covariance(res.jac, names, what)
+    except FitError as exc:
+        # The usual cause: every data lam sits on one plateau of the logistic.
+        raise FitError(f"{exc}; f(lam) is nearly flat over the data's lam = {_lam_list(pts)} "
+                       f"(c = {res.x[2]:.3g}), so a, b, c cannot be separated") from None
     f = _positive_f(pts, res.x, what)
     out = _finish("position", names, res.x, cov, res.fun, f * x - y, confidence=confidence)
 
@@ -816,7 +821,8 @@ def fit_laws(cases, *, strict: bool = False, floor: float = STDERR_FLOOR,
     Returns:
         {"scenario", "n_cases", "confidence", "stderr_floor", "position", "width", "axial"}.
     Raises:
-        FitError: malformed input (always), or any fit failure when strict.
+        FitError: cases not a list of dicts / summary dict (always), or any fit failure
+            (including non-finite values) when strict.
     """
     case_list = _case_list(cases)
     out = {"scenario": cases.get("scenario") if isinstance(cases, dict) else None,

@@ -97,8 +97,8 @@ def test_position_lambda_zero_enters_exactly():
 def test_position_interval_coverage_over_seeds():
     # 95 % intervals over 20 independent seeds. If the intervals are right, the number of
     # misses is Binomial(20, 0.05): P(more than 3 misses) = 1.6 %. Requiring >= 17 of 20 is
-    # therefore a real check (a 68 % interval would pass it with probability < 2 %), and the
-    # fixed seeds make it deterministic.
+    # therefore a real check (a 68 % interval would pass it with probability ~8 %, at most
+    # 1 in 12), and the fixed seeds make it deterministic.
     hits = {"a": 0, "b": 0, "c": 0}
     for seed in range(20):
         res = fit_position(make_cases(np.random.default_rng(seed)))
@@ -211,15 +211,20 @@ def test_axial_exact_recovers_parameters():
 
 
 def test_axial_noisy_within_intervals():
+    # The axial model is non-linear with a kink at H_c, so its linearised 95 % intervals
+    # cover a little less than nominal: 0.92 for alpha and sigma over 60 other seeds. With
+    # p = 0.92, P(<= 14 hits of 20) = 0.4 %, so >= 15 of 20 per parameter is a check that the
+    # intervals are close to 95 % without being flaky (fixed seeds: deterministic anyway).
     hs = np.linspace(0.05, 0.8, 16)
-    hits = 0
-    for seed in range(10):
+    hits = {"alpha": 0, "sigma": 0}
+    for seed in range(20):
         cases = make_cases(np.random.default_rng(200 + seed), hs=hs)
         res = fit_axial(cases, fit_position(cases))
-        hits += covered(res, "alpha", ALPHA) and covered(res, "sigma", SIGMA)
+        for name, truth in (("alpha", ALPHA), ("sigma", SIGMA)):
+            hits[name] += covered(res, name, truth)
         assert 0.2 < res.reduced_chi2 < 3.0
-    # two parameters jointly at 95 %: expected >= 9 of 10; allow one extra miss
-    assert hits >= 8, hits
+        assert res.collapse_rms < 3 * SE_OM
+    assert all(h >= 15 for h in hits.values()), hits
 
 
 def test_axial_no_decay_is_a_lower_bound():
