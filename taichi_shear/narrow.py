@@ -1,0 +1,478 @@
+"""The fluctuation-free ("narrow") shear band of the split-bottom cell.
+
+Lengths are in units of the disk radius R (R = 1). The band is a curve in the (r, h) half-plane
+from the split point (1, 0) to the top surface h = H ("open"), to the axis r = 0 at a height
+0 < h < H ("closed": a buried dome), or along the bottom to the axis ("bottom": the disk slips
+under the whole pile). It minimises the dissipation
+
+    E = integral of w ds,   w(r, h) = r^2 p(h),
+
+with p from `taichi_shear.physics.pressure` (exact at lam = 0 and lam = inf).
+
+Method. E is the length of the curve in the conformal metric w |dx|, so extremals are its
+geodesics: with tangent (cos t, sin t), dt/ds = d(ln w)/dn = -2 sin t / r + (p'/p) cos t
+(n is the left normal). The ODE holds for either direction of travel, which lets every family be
+shot *from its singular / free end*, where the wanted solution is the stable one:
+
+* open: start on the top at r = R_H heading straight down (natural boundary condition: the band
+  meets a loaded top surface at a right angle; for a free surface, p(H) = 0, the regular
+  solution is also vertical, with tilt ~ depth / R_H, every other solution turns horizontal
+  before reaching the surface). Shoot on R_H until the curve passes through (1, 0).
+* closed: start on the axis at height h_a heading outward horizontally (a smooth surface of
+  revolution; the other solutions blow up like 1/r^2 as they approach the axis). Shoot on h_a.
+* bottom: the straight segment h = 0, E = p(0)/3; no shooting.
+
+Integrating forward from the split instead would need to hit both singular ends exactly, which
+is a far worse conditioned problem. Each family is scanned on a grid of the shooting parameter,
+every sign change is refined with brentq, and the candidate with the smallest E wins.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import PchipInterpolator
+from scipy.optimize import brentq, minimize_scalar
+from scipy.special import gamma, hyp2f1
+
+from .physics import LID_OVERBURDEN, format_lam, pressure
+
+__all__ = [
+    "NarrowBand",
+    "narrow_band",
+    "open_threshold",
+    "band_radius_at",
+    "uniform_height",
+    "uniform_open_height",
+    "KINDS",
+]
+
+#: The three kinds of band, in the order open -> closed -> bottom.
+KINDS = ("open", "closed", "bottom")
+
+# Integrate(0 .. inf) dt / sqrt(t^4 - 1) = Gamma(1/4)^2 / (4 sqrt(2 pi)) ~ 1.31103.
+_J_INF = gamma(0.25) ** 2 / (4.0 * math.sqrt(2.0 * math.pi))
+
+# ODE tolerances: the shooting residual must be resolved far below the 1e-8 level at which
+# results are compared, so integrate tightly (the problems are small and smooth).
+_RTOL = 1e-10
+_ATOL = 1e-13
+# Number of points in a reported profile.
+_N_PROFILE = 241
+
+
+# --------------------------------------------------------------------------------------------
+# Uniform pressure: the paper's closed form
+# --------------------------------------------------------------------------------------------
+def uniform_height(r_over_R, A: float):
+    """Height of the uniform-pressure band at radius r: h(r) = int_r^1 dr' / sqrt(r'^4/A^2 - 1).
+
+    The paper writes the antiderivative as r sqrt(z - 1) 2F1(3/4, 1; 5/4; z), z = r^4/A^2 > 1,
+    i.e. on the branch cut of 2F1. Continued with the principal branch it equals
+    (A/r) 2F1(1/2, 1/4; 5/4; A^2/r^4) minus the complex constant (1 + i) sqrt(A) J_inf, where
+    J_inf = int_1^inf dt/sqrt(t^4 - 1); the constant cancels in h(r) = Phi(1) - Phi(r). We
+    evaluate the real form, whose argument A^2/r^4 lies in [0, 1] and which is finite at the
+    turning point r = sqrt(A) (there c - a - b = 1/2 > 0, so Gauss's sum applies).
+
+    Args:
+        r_over_R: radius (scalar or array), sqrt(A) <= r <= 1.
+        A: the Euler-Lagrange constant, 0 < A <= 1 (A = R_H^2: the band is vertical where
+            r = sqrt(A)).
+    Returns:
+        h(r)/R, float or array like `r_over_R`.
+    Raises:
+        ValueError: A outside (0, 1] or r outside [sqrt(A), 1].
+    """
+    if not (0.0 < A <= 1.0):
+        raise ValueError(f"A must be in (0, 1] (got {A})")
+    r = np.asarray(r_over_R, dtype=np.float64)
+    rmin = math.sqrt(A)
+    if np.any(r < rmin * (1 - 1e-14)) or np.any(r > 1.0 + 1e-14) or np.any(np.isnan(r)):
+        raise ValueError(f"r must be in [sqrt(A), 1] = [{rmin}, 1] (got {r_over_R})")
+    r = np.clip(r, rmin, 1.0)
+
+    def phi(x):  # int_x^inf dr'/sqrt(r'^4/A^2 - 1)
+        return (A / x) * hyp2f1(0.5, 0.25, 1.25, np.minimum(A * A / x ** 4, 1.0))
+
+    out = phi(r) - phi(1.0)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def uniform_open_height(R_H_over_R: float) -> float:
+    """Layer height H/R whose uniform-pressure open band reaches the top at R_H/R.
+
+    H = h(R_H) with A = R_H^2 = R_H (J_inf - R_H 2F1(1/2, 1/4; 5/4; R_H^4)). It rises from 0,
+    has a maximum (beyond it no open band exists at lam = 0) and falls back to 0 at R_H = 1.
+
+    Args:
+        R_H_over_R: in (0, 1].
+    Returns:
+        H/R.
+    Raises:
+        ValueError: outside (0, 1].
+    """
+    a = float(R_H_over_R)
+    if not (0.0 < a <= 1.0):
+        raise ValueError(f"R_H_over_R must be in (0, 1] (got {R_H_over_R})")
+    return a * _J_INF - a * a * float(hyp2f1(0.5, 0.25, 1.25, a ** 4))
+
+
+# --------------------------------------------------------------------------------------------
+# Pressure and the geodesic ODE
+# --------------------------------------------------------------------------------------------
+def _p_dlogp(h: float, H: float, lam: float):
+    """p(h) (same normalisation as physics.pressure) and p'(h)/p(h), scalar and fast."""
+    depth = H - h
+    if depth < 0.0:
+        depth = 0.0
+    if lam <= 1.0:
+        slope = 10.0 * lam
+        p = slope * depth + 1.0
+    else:
+        slope = 1.0
+        p = depth + (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    # Above the free surface (trial steps only) keep the log-derivative finite: the step is then
+    # rejected by the error control or cut by the h = H event, never used.
+    return p, -slope / max(p, 1e-12)
+
+
+def _rhs(H: float, lam: float):
+    def f(_s, y):
+        r, h, t, _e = y
+        p, g = _p_dlogp(h, H, lam)
+        c, s = math.cos(t), math.sin(t)
+        return [c, s, -2.0 * s / r + g * c, r * r * p]
+    return f
+
+
+def _event(fun, direction):
+    fun.terminal = True
+    fun.direction = direction
+    return fun
+
+
+def _integrate(y0, H, lam, events, s_max, dense=False):
+    return solve_ivp(_rhs(H, lam), (0.0, s_max), y0, method="DOP853", rtol=_RTOL, atol=_ATOL,
+                     events=events, dense_output=dense)
+
+
+@dataclass(frozen=True)
+class _Shot:
+    """One integrated trial curve: residual g (0 when it passes through the split point)."""
+    g: float
+    E: float
+    sol: object = field(repr=False, default=None)
+    start: tuple = ()      # (r, h) of the exact free end (top point or apex)
+
+
+def _shoot_open(R_H: float, H: float, lam: float, dense=False) -> _Shot:
+    """Shoot down from (R_H, H); g = r(h=0) - 1 if the bottom comes first, else h at r = 1."""
+    p_top, _ = _p_dlogp(H, H, lam)
+    E0 = 0.0
+    if p_top > 0.0:
+        y0 = [R_H, H, -0.5 * math.pi, 0.0]
+    else:
+        # Free surface: start a little below the top on the regular solution, tilt = depth/R_H
+        # (the other solutions carry a C/depth term that decays going down, so the error from
+        # the truncated series dies out; the cost of the skipped piece is ~ R_H^2 d^2/2).
+        d = min(1e-7 * H, 1e-5 * R_H)
+        y0 = [R_H + d * d / (2 * R_H), H - d, -0.5 * math.pi + d / R_H, 0.0]
+        E0 = 0.5 * R_H ** 2 * d * d
+    bottom = _event(lambda s, y: y[1], -1)
+    split = _event(lambda s, y: y[0] - 1.0, +1)
+    axis = _event(lambda s, y: y[0] - 1e-9, -1)
+    up = _event(lambda s, y: y[1] - H - 1e-12, +1)
+    sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
+    if sol.t_events[0].size:
+        g = sol.y_events[0][0][0] - 1.0
+        E = sol.y_events[0][0][3]
+    elif sol.t_events[1].size:
+        g = sol.y_events[1][0][1]
+        E = sol.y_events[1][0][3]
+    else:
+        return _Shot(math.nan, math.nan)
+    return _Shot(g, E + E0, sol if dense else None, (R_H, H))
+
+
+def _shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
+    """Shoot outward from the axis at height h_a; same residual convention as _shoot_open."""
+    p_a, g_a = _p_dlogp(h_a, H, lam)
+    if not (p_a > 0.0) or g_a == 0.0:
+        return _Shot(math.nan, math.nan)
+    # Regular solution near the axis: t ~ k r, k = (p'/p)/3, h ~ h_a + k r^2 / 2.
+    k = g_a / 3.0
+    d = 1e-6
+    y0 = [d, h_a + 0.5 * k * d * d, k * d, p_a * d ** 3 / 3.0]
+    bottom = _event(lambda s, y: y[1], -1)
+    split = _event(lambda s, y: y[0] - 1.0, +1)
+    axis = _event(lambda s, y: y[0] - 0.5 * d, -1)
+    up = _event(lambda s, y: y[1] - H, +1)
+    sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
+    if sol.t_events[0].size:
+        g = sol.y_events[0][0][0] - 1.0
+        E = sol.y_events[0][0][3]
+    elif sol.t_events[1].size:
+        g = sol.y_events[1][0][1]
+        E = sol.y_events[1][0][3]
+    else:
+        return _Shot(math.nan, math.nan)
+    return _Shot(g, E, sol if dense else None, (0.0, h_a))
+
+
+def _roots(shoot, grid):
+    """All parameters on `grid` (increasing) where the residual changes sign, refined."""
+    shots = [shoot(x) for x in grid]
+    gs = np.array([s.g for s in shots])
+    roots = []
+    for i in range(len(grid) - 1):
+        a, b = gs[i], gs[i + 1]
+        if np.isnan(a) or np.isnan(b):
+            continue
+        if a == 0.0:
+            roots.append(grid[i])
+        elif a * b < 0.0:
+            roots.append(brentq(lambda x: shoot(x).g, grid[i], grid[i + 1],
+                                xtol=1e-15, rtol=1e-14, maxiter=200))
+    return roots, gs
+
+
+def _open_grid():
+    # R_H close to 1 (shallow layers: 1 - R_H ~ H^2 or H^2.5) and close to 0 both matter.
+    u = np.concatenate([np.logspace(-12, -1.2, 16), np.linspace(0.1, 0.9, 9),
+                        1.0 - np.logspace(-1.2, -6, 8)])
+    return np.sort(1.0 - u)
+
+
+def _closed_grid(H):
+    # Small lam gives domes of height ~ (p'/p)/6, down to ~1e-7 H; lam = inf packs them below H.
+    u = np.concatenate([np.logspace(-11, -1.2, 14), np.linspace(0.1, 0.9, 9),
+                        1.0 - np.logspace(-1.2, -9, 9)])
+    return np.sort(H * u)
+
+
+def _open_candidates(H, lam):
+    shoot = lambda a: _shoot_open(a, H, lam)
+    grid = _open_grid()
+    roots, gs = _roots(shoot, grid)
+    if not roots:
+        # Near the fold of the open family the negative window of g can slip between grid
+        # points: look for it at the grid minimum before declaring that no open band exists.
+        finite = np.where(np.isfinite(gs))[0]
+        if finite.size:
+            i = finite[np.argmin(gs[finite])]
+            lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+            res = minimize_scalar(lambda a: _nan_big(shoot(a).g), bounds=(lo, hi),
+                                  method="bounded", options={"xatol": 1e-13})
+            if res.fun < 0.0:
+                roots = [brentq(lambda x: shoot(x).g, lo, res.x, xtol=1e-15, rtol=1e-14),
+                         brentq(lambda x: shoot(x).g, res.x, hi, xtol=1e-15, rtol=1e-14)]
+    return roots
+
+
+def _nan_big(x):
+    return 1e3 if math.isnan(x) else x
+
+
+def _closed_candidates(H, lam):
+    if lam == 0.0:
+        return []  # uniform p: r^2 sin t is conserved, so no curve reaches the axis above h = 0
+    roots, _ = _roots(lambda ha: _shoot_closed(ha, H, lam), _closed_grid(H))
+    return [x for x in roots if 0.0 < x < H]
+
+
+# --------------------------------------------------------------------------------------------
+# Public result
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NarrowBand:
+    """The minimal-dissipation band for one (H/R, lam).
+
+    Attributes:
+        kind: "open", "closed" or "bottom".
+        H_over_R: layer height H/R.
+        lam: g~/P~ (math.inf for a free surface).
+        R_H_over_R: radius where an open band meets the top, else None.
+        h_axis_over_R: height where a closed band meets the axis, else None.
+        dissipation: E = int r^2 p ds with p = physics.pressure and R = 1 (bottom: p(0)/3).
+        profile: array (n, 2) of [r/R, h/R] from the split point (1, 0) to the end.
+    """
+    kind: str
+    H_over_R: float
+    lam: float
+    R_H_over_R: float | None
+    h_axis_over_R: float | None
+    dissipation: float
+    profile: np.ndarray = field(repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        """JSON-ready dict: kind, H_over_R, lam ("inf" for a free surface), R_H_over_R,
+        h_axis_over_R, dissipation, profile (list of [r, h] pairs)."""
+        return {
+            "kind": self.kind,
+            "H_over_R": float(self.H_over_R),
+            "lam": format_lam(self.lam),
+            "R_H_over_R": None if self.R_H_over_R is None else float(self.R_H_over_R),
+            "h_axis_over_R": None if self.h_axis_over_R is None else float(self.h_axis_over_R),
+            "dissipation": float(self.dissipation),
+            "profile": [[float(r), float(h)] for r, h in self.profile],
+        }
+
+    def describe(self) -> str:
+        """A few lines for people: kind, where the band ends, its dissipation."""
+        lines = [f"narrow band, H/R = {self.H_over_R:g}, lam = {format_lam(self.lam)}",
+                 f"  kind: {self.kind}"]
+        if self.kind == "open":
+            lines.append(f"  meets the top at R_H/R = {self.R_H_over_R:.6f}"
+                         f"  (1 - R_H/R = {1 - self.R_H_over_R:.4g})")
+        elif self.kind == "closed":
+            lines.append(f"  meets the axis at h/R = {self.h_axis_over_R:.6f}")
+        else:
+            lines.append("  runs along the bottom: the disk slips under the whole pile")
+        lines.append(f"  dissipation (int r^2 p ds, R = 1): {self.dissipation:.8g}")
+        return "\n".join(lines)
+
+
+def _check_args(H_over_R, lam):
+    try:
+        H = float(H_over_R)
+    except (TypeError, ValueError):
+        raise ValueError(f"H_over_R must be a finite number > 0 (got {H_over_R!r})") from None
+    if not (H > 0.0) or math.isinf(H):
+        raise ValueError(f"H_over_R must be a finite number > 0 (got {H_over_R!r})")
+    try:
+        lm = float(lam)
+    except (TypeError, ValueError):
+        raise ValueError(f"lam must be a number in [0, inf] (got {lam!r})") from None
+    if not (lm >= 0.0):
+        raise ValueError(f"lam must be a number in [0, inf] (got {lam!r})")
+    return H, lm
+
+
+def _profile_from(shot: _Shot, end_point) -> np.ndarray:
+    sol = shot.sol
+    s_end = sol.t[-1]
+    s = np.linspace(s_end, 0.0, _N_PROFILE)       # reversed: from the split to the free end
+    pts = sol.sol(s)[:2].T.copy()
+    pts[0] = (1.0, 0.0)                          # the residual is ~1e-14: pin it exactly
+    end = np.asarray(end_point, dtype=np.float64)
+    if np.hypot(*(pts[-1] - end)) < 1e-13:      # shot started exactly there: no duplicate
+        pts = pts[:-1]
+    return np.vstack([pts, end])
+
+
+def _bottom(H, lam):
+    p0 = float(pressure(0.0, H, lam))
+    prof = np.column_stack([np.linspace(1.0, 0.0, _N_PROFILE), np.zeros(_N_PROFILE)])
+    return NarrowBand("bottom", H, lam, None, None, p0 / 3.0, prof)
+
+
+def _solve(H, lam, want_profile=True):
+    """Best band; returns (NarrowBand or None if want_profile is False, E_open, E_other)."""
+    cands = []   # (E, kind, parameter)
+    for a in _open_candidates(H, lam):
+        cands.append((_shoot_open(a, H, lam).E, "open", a))
+    for ha in _closed_candidates(H, lam):
+        cands.append((_shoot_closed(ha, H, lam).E, "closed", ha))
+    E_bottom = float(pressure(0.0, H, lam)) / 3.0
+    cands.append((E_bottom, "bottom", None))
+    cands = [c for c in cands if math.isfinite(c[0])]
+    cands.sort(key=lambda c: c[0])
+    E_open = min((c[0] for c in cands if c[1] == "open"), default=math.inf)
+    E_other = min(c[0] for c in cands if c[1] != "open")
+    if not want_profile:
+        return None, E_open, E_other
+    E, kind, x = cands[0]
+    if kind == "open":
+        shot = _shoot_open(x, H, lam, dense=True)
+        band = NarrowBand("open", H, lam, float(x), None, float(shot.E),
+                          _profile_from(shot, (x, H)))
+    elif kind == "closed":
+        shot = _shoot_closed(x, H, lam, dense=True)
+        band = NarrowBand("closed", H, lam, None, float(x), float(shot.E),
+                          _profile_from(shot, (0.0, x)))
+    else:
+        band = _bottom(H, lam)
+    return band, E_open, E_other
+
+
+def narrow_band(H_over_R: float, lam: float) -> NarrowBand:
+    """The fluctuation-free band of least dissipation.
+
+    Args:
+        H_over_R: layer height H/R, finite and > 0.
+        lam: g~/P~ in [0, inf]; 0 is uniform pressure, math.inf a free surface.
+    Returns:
+        NarrowBand (kind, end point, dissipation, profile from (1, 0)).
+    Raises:
+        ValueError: H_over_R not a finite number > 0, or lam negative / NaN / not a number.
+    """
+    H, lm = _check_args(H_over_R, lam)
+    return _solve(H, lm)[0]
+
+
+def open_threshold(lam: float) -> float:
+    """H*(lam)/R: the smallest H/R at which the least-dissipation band is no longer open.
+
+    Args:
+        lam: g~/P~ in [0, inf].
+    Returns:
+        H*/R.
+    Raises:
+        ValueError: lam negative, NaN or not a number.
+    """
+    _, lm = _check_args(1.0, lam)
+
+    def d(H):
+        _, E_open, E_other = _solve(H, lm, want_profile=False)
+        return E_open - E_other   # +inf where no open band exists
+
+    lo, hi = 0.05, 0.1
+    while d(hi) < 0.0:
+        lo, hi = hi, 1.5 * hi
+        if hi > 50.0:
+            raise RuntimeError("open band kept winning up to H/R = 50")
+    # d is finite and continuous while the open family exists; if the open family folds away
+    # before d changes sign, d jumps to +inf and the threshold is the fold: bisection on the
+    # sign covers both cases, brentq speeds up the finite one.
+    dh = d(hi)
+    if math.isfinite(dh):
+        return brentq(d, lo, hi, xtol=1e-10, rtol=1e-10)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        dm = d(mid)
+        if dm < 0.0:
+            lo = mid
+        elif math.isfinite(dm):
+            return brentq(d, lo, mid, xtol=1e-10, rtol=1e-10)
+        else:
+            hi = mid
+        if hi - lo < 1e-10 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
+def band_radius_at(band: NarrowBand, h_over_R):
+    """Radius r/R of the band at height(s) h/R (monotone interpolation along the profile).
+
+    Args:
+        band: an "open" or "closed" NarrowBand (their h rises monotonically from the split).
+        h_over_R: scalar or array of heights within [0, h_end], h_end = H (open) or the apex
+            height (closed).
+    Returns:
+        r/R, float or array like `h_over_R`; never NaN.
+    Raises:
+        ValueError: a "bottom" band (not a function of h), or a height outside [0, h_end].
+    """
+    if band.kind == "bottom":
+        raise ValueError("a bottom band has no radius as a function of h (it lies on h = 0)")
+    r, h = band.profile[:, 0], band.profile[:, 1]
+    h_arr = np.asarray(h_over_R, dtype=np.float64)
+    h_end = h[-1]
+    if np.any(np.isnan(h_arr)) or np.any(h_arr < 0.0) or np.any(h_arr > h_end * (1 + 1e-12)):
+        raise ValueError(f"h_over_R must lie in [0, {h_end}] for this band (got {h_over_R})")
+    keep = np.concatenate([[True], np.diff(h) > 0])
+    out = PchipInterpolator(h[keep], r[keep])(np.clip(h_arr, 0.0, h_end))
+    return float(out) if np.ndim(out) == 0 else out
