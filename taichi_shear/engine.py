@@ -1,0 +1,479 @@
+"""Taichi engine: many independent fluctuating-band replicas relaxed side by side.
+
+Each replica keeps its own strength field mu, node weights c, and the cost-to-go field T
+(minimal cost from a node to any target: top row or axis column) with successor pointers.
+One step of one replica:
+  1. relax T by queue-based Bellman-Ford (SPFA), warm-started from the previous step;
+  2. trace the band from the split node along the successors to a target;
+  3. record it (accumulators, per-band records) once the burn-in is over;
+  4. redraw mu within the refresh radius xi of the band, and seed the next relaxation.
+
+Why a warm start works: after a refresh only the nodes whose successor chain runs through a
+node whose weight *increased* hold a value that is too low; they are reset to infinity. Every
+other value is the cost of a real path under the new weights, hence an upper bound, and SPFA
+from upper bounds converges to the exact field. Only the reset region and whatever a
+*decreased* weight improves are ever touched, instead of the whole lattice every step.
+
+Random numbers are counter-based (a hash of seed, replica, step, node), so a replica's
+sequence of bands does not depend on which thread runs it, on the thread count, or on the
+other replicas; saving (seed, step) saves the whole RNG state.
+
+The outermost loop of each kernel runs over replicas, one replica per thread; this needs
+`ti.init(make_cpu_multithreading_loop=False)` plus `ti.loop_config(block_dim=1)` (see
+runtime.py), otherwise Taichi packs up to 512 iterations per thread and runs on one core.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN, Lattice
+
+__all__ = ["BandEngine"]
+
+_KERNELS = {}
+
+
+def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
+    """Compile-time specialised kernels (stencil unrolled, precision, accumulators on/off)."""
+    key = (tuple(moves), fp, tuple(xi_offsets), want_occurrence, want_omega)
+    if key in _KERNELS:
+        return _KERNELS[key]
+
+    moves_ab = [(a, b) for a, b, _ in moves]
+    n_moves = len(moves)
+    offsets = list(xi_offsets)
+    INF = float("inf")
+    nd = ti.types.ndarray
+
+    @ti.func
+    def mix32(x):
+        # lowbias32 integer hash: full avalanche, so neighbouring counters give unrelated draws.
+        x ^= x >> ti.u32(16)
+        x *= ti.u32(0x7FEB352D)
+        x ^= x >> ti.u32(15)
+        x *= ti.u32(0x846CA68B)
+        x ^= x >> ti.u32(16)
+        return x
+
+    @ti.func
+    def draw_mu(qtab: ti.template(), seed: ti.u32, b: ti.i32, step: ti.i32, node: ti.i32):
+        h = mix32(seed ^ mix32(ti.u32(b) ^ mix32(ti.u32(step) * ti.u32(0x9E3779B9)
+                                                  ^ mix32(ti.u32(node) + ti.u32(0x632BE5AB)))))
+        u = (ti.cast(h >> ti.u32(8), fp) + 0.5) * (1.0 / 16777216.0)   # in (0, 1)
+        x = u * ti.cast(qtab.shape[0] - 1, fp)
+        k = ti.min(ti.cast(ti.floor(x), ti.i32), qtab.shape[0] - 2)
+        f = x - ti.cast(k, fp)
+        return qtab[k] * (1.0 - f) + qtab[k + 1] * f
+
+    @ti.func
+    def is_target(i, j, j_top):
+        return i == 0 or j == j_top
+
+    @ti.func
+    def best_out(b, i, j, c: ti.template(), T: ti.template(), mlen: ti.template(), n_r, n_h):
+        """min over stencil moves of edge cost + T(neighbour), and the argmin move."""
+        best = ti.cast(INF, fp)
+        arg = -1
+        for m in ti.static(range(n_moves)):
+            vi = i + moves_ab[m][0]
+            vj = j + moves_ab[m][1]
+            if 0 <= vi < n_r and 0 <= vj < n_h:
+                cand = T[b, vi, vj] + 0.5 * mlen[m] * (c[b, i, j] + c[b, vi, vj])
+                if cand < best:
+                    best = cand
+                    arg = m
+        return best, arg
+
+    # --- an indexed binary min-heap per replica (key == T of the node while it is queued) ---
+    @ti.func
+    def heap_swap(b, k1, k2, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+        key1, node1 = hkey[b, k1], hnode[b, k1]
+        hkey[b, k1] = hkey[b, k2]
+        hnode[b, k1] = hnode[b, k2]
+        hpos[b, hnode[b, k1]] = k1
+        hkey[b, k2] = key1
+        hnode[b, k2] = node1
+        hpos[b, node1] = k2
+
+    @ti.func
+    def sift_up(b, k0, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+        k = k0
+        while k > 0:
+            parent = (k - 1) // 2
+            if hkey[b, k] < hkey[b, parent]:
+                heap_swap(b, k, parent, hkey, hnode, hpos)
+                k = parent
+            else:
+                break
+
+    @ti.func
+    def sift_down(b, k0, size, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+        k = k0
+        while 2 * k + 1 < size:
+            child = 2 * k + 1
+            if child + 1 < size and hkey[b, child + 1] < hkey[b, child]:
+                child += 1
+            if hkey[b, child] < hkey[b, k]:
+                heap_swap(b, k, child, hkey, hnode, hpos)
+                k = child
+            else:
+                break
+
+    @ti.func
+    def heap_set(b, node, key, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
+                 hsize: ti.template()):
+        """Insert node with `key`, or move it to `key` if already queued."""
+        k = hpos[b, node]
+        if k < 0:
+            if key < ti.cast(INF, fp):      # an unknown node waits outside the heap
+                k = hsize[b]
+                hsize[b] += 1
+                hkey[b, k] = key
+                hnode[b, k] = node
+                hpos[b, node] = k
+                sift_up(b, k, hkey, hnode, hpos)
+        else:
+            old = hkey[b, k]
+            hkey[b, k] = key
+            if key < old:
+                sift_up(b, k, hkey, hnode, hpos)
+            else:
+                sift_down(b, k, hsize[b], hkey, hnode, hpos)
+
+    @ti.func
+    def heap_pop(b, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
+                 hsize: ti.template()):
+        node = hnode[b, 0]
+        hpos[b, node] = -1
+        last = hsize[b] - 1
+        hsize[b] = last
+        if last > 0:
+            hkey[b, 0] = hkey[b, last]
+            hnode[b, 0] = hnode[b, last]
+            hpos[b, hnode[b, 0]] = 0
+            sift_down(b, 0, last, hkey, hnode, hpos)
+        return node
+
+    @ti.func
+    def solve(b, c: ti.template(), T: ti.template(), succ: ti.template(), mlen: ti.template(),
+              hkey: ti.template(), hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
+              n_r, n_h, i_split, j_top):
+        """Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
+        split node's value is final: nodes dearer than the band cannot lie on it, so they
+        stay queued for a later step instead of being settled now (the pruning)."""
+        while hsize[b] > 0 and hkey[b, 0] < T[b, i_split, 0]:
+            x = heap_pop(b, hkey, hnode, hpos, hsize)
+            xi = x // n_h
+            xj = x % n_h
+            Tx = T[b, xi, xj]
+            for m in ti.static(range(n_moves)):
+                yi = xi - moves_ab[m][0]
+                yj = xj - moves_ab[m][1]
+                if 0 <= yi < n_r and 0 <= yj < n_h:
+                    if not is_target(yi, yj, j_top):
+                        cand = Tx + 0.5 * mlen[m] * (c[b, yi, yj] + c[b, xi, xj])
+                        if cand < T[b, yi, yj]:
+                            T[b, yi, yj] = cand
+                            succ[b, yi, yj] = m
+                            heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
+
+    @ti.kernel
+    def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+                      hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
+                      w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), seed: ti.u32,
+                      i_split: ti.i32, j_top: ti.i32):
+        """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
+        B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
+        ti.loop_config(block_dim=1)
+        for b in range(B):
+            hsize[b] = 0
+            for i, j in ti.ndrange(n_r, n_h):
+                mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
+                c[b, i, j] = w_r[i] * p_row[j] * mu[b, i, j]
+                flag[b, i, j] = ti.i8(0)
+                hpos[b, i * n_h + j] = -1
+                succ[b, i, j] = -1
+                T[b, i, j] = ti.cast(INF, fp)
+            for i, j in ti.ndrange(n_r, n_h):
+                if is_target(i, j, j_top):
+                    T[b, i, j] = 0.0
+                    heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
+            solve(b, c, T, succ, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+
+    @ti.kernel
+    def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(),
+                w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), mstep: nd(),
+                path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
+                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(),
+                seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32):
+        """n_steps bands for every replica; bands past the burn-in are recorded."""
+        B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
+        n_nodes = n_r * n_h
+        ti.loop_config(block_dim=1)
+        for b in range(B):
+            for _s in range(n_steps):
+                step = steps_done[b]
+                # 1. relax from the nodes the previous refresh queued
+                solve(b, c, T, succ, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+                # 2. trace the band from the split node
+                i, j = i_split, 0
+                n_path = 0
+                while not is_target(i, j, j_top) and n_path < n_nodes:
+                    path[b, n_path, 0] = i
+                    path[b, n_path, 1] = j
+                    n_path += 1
+                    m = succ[b, i, j]
+                    if m < 0:
+                        err[b] = 1          # no path to a target: cannot happen on a valid lattice
+                        break
+                    i += mstep[m, 0]
+                    j += mstep[m, 1]
+                path[b, n_path, 0] = i
+                path[b, n_path, 1] = j
+                n_path += 1
+                path_len[b] = n_path
+                # 3. record
+                k = step - burn_in
+                if k >= 0:
+                    kind = KIND_CLOSED
+                    if j == j_top:
+                        kind = KIND_OPEN
+                    elif j == 0:
+                        kind = KIND_BOTTOM
+                    rec_kind[b, k] = ti.i8(kind)
+                    rec_end[b, k, 0] = i
+                    rec_end[b, k, 1] = j
+                    rec_cost[b, k] = T[b, i_split, 0]
+                    if ti.static(want_occurrence):
+                        for q in range(n_path):
+                            occurrence[b, path[b, q, 0], path[b, q, 1]] += 1
+                    if ti.static(want_omega):
+                        # Rotating side = inside the curve band + axis + disk: parity of band
+                        # crossings of the ray from a node towards +r (half-open in h); the
+                        # band's own nodes count one half (omega is kept in halves).
+                        for q in range(n_path - 1):
+                            i1, j1 = path[b, q, 0], path[b, q, 1]
+                            i2, j2 = path[b, q + 1, 0], path[b, q + 1, 1]
+                            if j1 != j2:
+                                lo = ti.min(j1, j2)
+                                hi = ti.max(j1, j2)
+                                for jr in range(lo, hi):
+                                    r = ti.cast(i1, ti.f64) + ti.cast(i2 - i1, ti.f64) * \
+                                        ti.cast(jr - j1, ti.f64) / ti.cast(j2 - j1, ti.f64)
+                                    kk = ti.cast(ti.ceil(r), ti.i32) - 1
+                                    if kk >= 0:
+                                        scratch[b, kk, jr] ^= ti.i8(1)
+                        if j == j_top and i >= 1:   # an open band closes along the top
+                            scratch[b, i - 1, j_top] ^= ti.i8(1)
+                        for q in range(n_path):
+                            scratch[b, path[b, q, 0], path[b, q, 1]] |= ti.i8(2)
+                        for jr in range(n_h):
+                            par = 0
+                            for ii in range(n_r):
+                                ir = n_r - 1 - ii
+                                t = ti.cast(scratch[b, ir, jr], ti.i32)
+                                par ^= t & 1
+                                if t & 2:
+                                    omega[b, ir, jr] += 1
+                                else:
+                                    omega[b, ir, jr] += 2 * par
+                                scratch[b, ir, jr] = ti.i8(0)
+                # 4. refresh mu within xi of the band; classify each weight change
+                new_step = step + 1
+                for q in range(n_path):
+                    for o in ti.static(range(len(offsets))):
+                        ni = path[b, q, 0] + offsets[o][0]
+                        nj = path[b, q, 1] + offsets[o][1]
+                        if 0 <= ni < n_r and 0 <= nj < n_h:
+                            new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
+                            new_c = w_r[ni] * p_row[nj] * new_mu
+                            if new_c > c[b, ni, nj]:
+                                flag[b, ni, nj] = ti.i8(1)   # increased: values through it too low
+                            elif new_c < c[b, ni, nj]:
+                                flag[b, ni, nj] = ti.i8(2)   # decreased: upper bounds stay valid
+                            mu[b, ni, nj] = new_mu
+                            c[b, ni, nj] = new_c
+                # 5. find every node whose successor chain runs into an increase: walk each
+                #    chain once, memoised (bit 4: resolved, bit 8: invalid), so O(nodes) in all.
+                for x0 in range(n_nodes):
+                    if (flag[b, x0 // n_h, x0 % n_h] & 4) == 0:
+                        y = x0
+                        top = 0
+                        res = 0
+                        while True:
+                            yi = y // n_h
+                            yj = y % n_h
+                            fy = ti.cast(flag[b, yi, yj], ti.i32)
+                            if fy & 4:
+                                res = fy & 8
+                                break
+                            if is_target(yi, yj, j_top):
+                                res = 8 if (fy & 1) else 0   # a dearer target: chains into it
+                                break
+                            if fy & 1:
+                                res = 8
+                                stack[b, top] = y
+                                top += 1
+                                break
+                            m = succ[b, yi, yj]
+                            if m < 0:
+                                res = 0     # unknown (infinite) already: nothing to undo
+                                break
+                            stack[b, top] = y
+                            top += 1
+                            y = (yi + mstep[m, 0]) * n_h + yj + mstep[m, 1]
+                        for q in range(top):
+                            s_node = stack[b, q]
+                            flag[b, s_node // n_h, s_node % n_h] |= ti.i8(4 | res)
+                for ir, jr in ti.ndrange(n_r, n_h):
+                    if not is_target(ir, jr, j_top) and (flag[b, ir, jr] & 8):
+                        T[b, ir, jr] = ti.cast(INF, fp)
+                        succ[b, ir, jr] = -1
+                # ... then re-evaluate reset and cheaper nodes from their neighbours and queue them
+                for ir, jr in ti.ndrange(n_r, n_h):
+                    f = ti.cast(flag[b, ir, jr], ti.i32)
+                    if is_target(ir, jr, j_top):
+                        if f & 2:          # a cheaper target may improve its predecessors
+                            heap_set(b, ir * n_h + jr, T[b, ir, jr], hkey, hnode, hpos, hsize)
+                    elif (f & 8) or (f & 2):
+                        best, arg = best_out(b, ir, jr, c, T, mlen, n_r, n_h)
+                        T[b, ir, jr] = best
+                        succ[b, ir, jr] = arg
+                        heap_set(b, ir * n_h + jr, best, hkey, hnode, hpos, hsize)
+                    flag[b, ir, jr] = ti.i8(0)
+                steps_done[b] = new_step
+
+    kernels = {"init": init_replicas, "advance": advance}
+    _KERNELS[key] = kernels
+    return kernels
+
+
+def refresh_offsets(xi: float):
+    """Lattice offsets within Euclidean distance xi (in grains) of a band node."""
+    m = int(math.floor(xi))
+    return [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1) if a * a + b * b <= xi * xi]
+
+
+class BandEngine:
+    """All replicas of one case, resident in Taichi ndarrays.
+
+    Args:
+        lattice: the case's Lattice.
+        strengths: a Strengths (its quantile table is uploaded once).
+        n_replicas: independent replicas, run one per thread.
+        n_bands: bands to record per replica (after the burn-in).
+        burn_in: bands discarded first, per replica.
+        xi: refresh radius in grains (0: the band's own nodes).
+        seed: 32-bit seed; with the replica index and step it keys every draw.
+        precision: "f32" or "f64".
+        want_occurrence, want_omega: allocate and fill these accumulators only if asked.
+    """
+
+    def __init__(self, lattice: Lattice, strengths, n_replicas: int, n_bands: int, burn_in: int,
+                 xi: float, seed: int, precision: str = "f64",
+                 want_occurrence: bool = True, want_omega: bool = True):
+        self.lattice = lattice
+        self.n_replicas, self.n_bands, self.burn_in = n_replicas, n_bands, burn_in
+        self.seed = int(seed) & 0xFFFFFFFF
+        self.fp = {"f32": ti.f32, "f64": ti.f64}[precision]
+        self.np_fp = {"f32": np.float32, "f64": np.float64}[precision]
+        B, n_r, n_h = n_replicas, lattice.n_r, lattice.n_h
+        self._k = _kernels(lattice.moves, self.fp, refresh_offsets(xi), want_occurrence, want_omega)
+        fp, i32, i8 = self.fp, ti.i32, ti.i8
+        shape = (B, n_r, n_h)
+        self.mu, self.c, self.T = (ti.ndarray(fp, shape) for _ in range(3))
+        self.succ = ti.ndarray(i32, shape)
+        self.flag = ti.ndarray(i8, shape)
+        self.hkey = ti.ndarray(fp, (B, n_r * n_h))
+        self.hnode, self.hpos, self.stack = (ti.ndarray(i32, (B, n_r * n_h)) for _ in range(3))
+        self.hsize = ti.ndarray(i32, B)
+        self.path = ti.ndarray(i32, (B, n_r * n_h + 1, 2))
+        self.path_len = ti.ndarray(i32, B)
+        self.steps_done = ti.ndarray(i32, B)
+        self.err = ti.ndarray(i32, B)
+        # Accumulators the case did not ask for get a 1-element stand-in, never filled.
+        self.occurrence = ti.ndarray(i32, shape if want_occurrence else (1, 1, 1))
+        self.omega = ti.ndarray(i32, shape if want_omega else (1, 1, 1))
+        self.scratch = ti.ndarray(i8, shape if want_omega else (1, 1, 1))
+        n_rec = max(n_bands, 1)
+        self.rec_kind = ti.ndarray(i8, (B, n_rec))
+        self.rec_end = ti.ndarray(i32, (B, n_rec, 2))
+        self.rec_cost = ti.ndarray(fp, (B, n_rec))
+        self.want_occurrence, self.want_omega = want_occurrence, want_omega
+        self.w_r = self._upload(lattice.radial_weight)
+        self.p_row = self._upload(lattice.row_pressure)
+        self.qtab = self._upload(strengths.quantile_table())
+        # Move lengths as data, not literals: a Python float literal would be rounded to
+        # Taichi's default_fp before any cast.
+        self.mlen = self._upload([L for _, _, L in lattice.moves])
+        for arr in (self.occurrence, self.omega, self.scratch, self.steps_done, self.err):
+            arr.fill(0)
+        self.mstep = ti.ndarray(i32, (len(lattice.moves), 2))
+        self.mstep.from_numpy(np.array([(a, b) for a, b, _ in lattice.moves], dtype=np.int32))
+        self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
+                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mlen,
+                        self.seed, lattice.i_split, lattice.j_top)
+        self.steps = 0
+
+    def _upload(self, values):
+        arr = ti.ndarray(self.fp, len(values))
+        arr.from_numpy(np.ascontiguousarray(values, dtype=self.np_fp))
+        return arr
+
+    @property
+    def total_steps(self) -> int:
+        return self.burn_in + self.n_bands
+
+    def advance(self, n_steps: int):
+        """Run n_steps more bands in every replica (clipped to burn-in + bands)."""
+        n_steps = min(n_steps, self.total_steps - self.steps)
+        if n_steps <= 0:
+            return 0
+        lat = self.lattice
+        self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
+                           self.hpos, self.hsize, self.stack, self.w_r, self.p_row, self.qtab,
+                           self.mlen, self.mstep,
+                           self.path, self.path_len,
+                           self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
+                           self.rec_cost, self.steps_done, self.err, self.seed, n_steps,
+                           self.burn_in, lat.i_split, lat.j_top)
+        self.steps += n_steps
+        return n_steps
+
+    def export(self) -> dict:
+        """The one way out to NumPy: accumulators and records recorded so far.
+
+        Returns:
+            dict with "records_kind" (B, n) int8, "records_end" (B, n, 2) int32 (i, j),
+            "records_cost" (B, n), "n_recorded" (int), and, if allocated, "occurrence"
+            (B, n_r, n_h) band counts and "omega_halves" (B, n_r, n_h) rotating-side counts
+            in halves (band nodes count 1, inside nodes 2).
+        Raises:
+            RuntimeError: a replica lost its way to a target (a bug, never expected).
+        """
+        if self.err.to_numpy().any():
+            raise RuntimeError("a replica found no path to a target; the lattice is inconsistent")
+        n = max(0, self.steps - self.burn_in)
+        out = {
+            "n_recorded": n,
+            "records_kind": self.rec_kind.to_numpy()[:, :n],
+            "records_end": self.rec_end.to_numpy()[:, :n],
+            "records_cost": self.rec_cost.to_numpy()[:, :n].astype(np.float64),
+        }
+        if self.want_occurrence:
+            out["occurrence"] = self.occurrence.to_numpy()
+        if self.want_omega:
+            out["omega_halves"] = self.omega.to_numpy()
+        return out
+
+    # Introspection used by tests and the benchmark (not needed for runs).
+    def fields(self) -> dict:
+        return {"mu": self.mu.to_numpy(), "T": self.T.to_numpy(), "c": self.c.to_numpy()}
+
+    def last_band(self, b: int):
+        """Nodes (i, j) of replica b's most recent band, split node first."""
+        n = int(self.path_len.to_numpy()[b])
+        return self.path.to_numpy()[b, :n].copy()

@@ -1,0 +1,65 @@
+"""Taichi start-up: one `ti.init` per process, with the settings the engine relies on.
+
+`arch` is the single switch between backends ("cpu", "cuda", "auto"); a GPU request that
+falls back to the CPU is reported, never silent.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+__all__ = ["init_taichi", "active_arch"]
+
+_STATE = {"arch": None, "threads": None}
+
+
+def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
+    """Initialise Taichi once; later calls with the same settings are no-ops.
+
+    Args:
+        arch: "cpu", "cuda" or "auto" (CUDA if present, else CPU, with a warning).
+        threads: CPU worker threads (default: all cores).
+    Returns:
+        the arch actually in use ("cpu" or "cuda").
+    Raises:
+        ValueError: unknown arch; RuntimeError: re-initialising with other settings, or
+        arch="cuda" on a machine without CUDA.
+    """
+    if arch not in ("cpu", "cuda", "auto"):
+        raise ValueError(f"arch must be one of cpu, cuda, auto (got {arch!r})")
+    if _STATE["arch"] is not None:
+        if arch in (_STATE["arch"], "auto") and threads in (None, _STATE["threads"]):
+            return _STATE["arch"]
+        raise RuntimeError(f"Taichi is already initialised with arch={_STATE['arch']}, "
+                           f"threads={_STATE['threads']}; use one setting per process")
+    # No network on these machines: never let ti.init wait on the version server.
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    import taichi as ti
+
+    kwargs = dict(
+        # One replica per thread needs both of these (see engine.py).
+        make_cpu_multithreading_loop=False,
+        default_fp=ti.f64,
+        fast_math=False,
+        log_level=ti.WARN,
+    )
+    if threads:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    if arch == "cpu":
+        ti.init(arch=ti.cpu, **kwargs)
+    else:
+        try:
+            ti.init(arch=ti.cuda, enable_fallback=False, **kwargs)
+        except Exception as err:  # no CUDA driver / device
+            if arch == "cuda":
+                raise RuntimeError(f"arch=cuda requested but CUDA is unavailable: {err}") from err
+            warnings.warn("arch=auto: no CUDA device, running on the CPU", RuntimeWarning)
+            ti.init(arch=ti.cpu, **kwargs)
+    used = "cuda" if ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
+    _STATE.update(arch=used, threads=threads)
+    return used
+
+
+def active_arch():
+    """The arch Taichi was initialised with, or None before init_taichi."""
+    return _STATE["arch"]
