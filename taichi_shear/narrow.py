@@ -28,7 +28,6 @@ every sign change is refined with brentq, and the candidate with the smallest E 
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 
@@ -60,6 +59,9 @@ _J_INF = gamma(0.25) ** 2 / (4.0 * math.sqrt(2.0 * math.pi))
 # results are compared, so integrate tightly (the problems are small and smooth).
 _RTOL = 1e-10
 _ATOL = 1e-13
+# Domes lower than this (in units of R; lam below ~1e-11) are reported as the bottom band:
+# their dissipation differs from p(0)/3 by far less than 1e-12 relative.
+_DOME_MIN = 1e-12
 # Number of points in a reported profile.
 _N_PROFILE = 241
 
@@ -279,7 +281,15 @@ def _nan_big(x):
 def _closed_candidates(H, lam):
     if lam == 0.0:
         return []  # uniform p: r^2 sin t is conserved, so no curve reaches the axis above h = 0
-    roots, _ = _roots(lambda ha: _shoot_closed(ha, H, lam), _closed_grid(H))
+    # A weak gradient G = |p'/p| lifts the bottom band into a dome of height ~ G/6 (from the
+    # axis series h = h_a - G r^2/6 through (1, 0)). Put grid points around that estimate; a
+    # dome lower than _DOME_MIN is the bottom band to every digit we report.
+    h_est = -_p_dlogp(0.0, H, lam)[1] / 6.0
+    if h_est < _DOME_MIN:
+        return []
+    grid = np.concatenate([_closed_grid(H), h_est * np.logspace(-1.5, 1.5, 7)])
+    grid = np.unique(grid[(grid > 0.0) & (grid < H)])
+    roots, _ = _roots(lambda ha: _shoot_closed(ha, H, lam), grid)
     return [x for x in roots if 0.0 < x < H]
 
 
@@ -291,7 +301,10 @@ class NarrowBand:
     """The minimal-dissipation band for one (H/R, lam).
 
     Attributes:
-        kind: "open", "closed" or "bottom".
+        kind: "open", "closed" or "bottom". Any pressure gradient lifts the bottom band into a
+            dome (bowing it up lowers p at first order, lengthens it at second), so "bottom"
+            wins only at lam = 0 exactly, or where the dome would be lower than 1e-12 R
+            (lam below ~1e-11); as lam -> 0 the closed dome tends to it continuously.
         H_over_R: layer height H/R.
         lam: g~/P~ (math.inf for a free surface).
         R_H_over_R: radius where an open band meets the top, else None.

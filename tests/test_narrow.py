@@ -196,6 +196,19 @@ def test_band_meets_loaded_top_at_right_angle():
     assert abs(slope) < 0.05
 
 
+def test_dome_meets_axis_horizontally():
+    # a smooth surface of revolution: every other solution turns like 1/r^2 near the axis
+    band = narrow_band(1.0, math.inf)
+    r, h = band.profile[-2:, 0], band.profile[-2:, 1]
+    assert band.kind == "closed" and abs((h[1] - h[0]) / (r[1] - r[0])) < 0.05
+
+
+def test_vanishing_gradient_gives_bottom_band():
+    # domes lower than 1e-12 R are reported as the bottom band (documented cut-off)
+    assert narrow_band(2.0, 1e-13).kind == "bottom"
+    assert narrow_band(2.0, 1e-9).h_axis_over_R == pytest.approx(1e-8 / 6, rel=1e-3)
+
+
 def _resample(profile, n=4001):
     """Dense cubic resampling of a profile in arc length (a smooth base curve for perturbing)."""
     from scipy.interpolate import CubicSpline
