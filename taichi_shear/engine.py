@@ -296,54 +296,62 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                                 flag[b, ni, nj] = ti.i8(2)   # decreased: upper bounds stay valid
                             mu[b, ni, nj] = new_mu
                             c[b, ni, nj] = new_c
-                # 5. find every node whose successor chain runs into an increase: walk each
-                #    chain once, memoised (bit 4: resolved, bit 8: invalid), so O(nodes) in all.
-                for x0 in range(n_nodes):
-                    if (flag[b, x0 // n_h, x0 % n_h] & 4) == 0:
-                        y = x0
-                        top = 0
-                        res = 0
-                        while True:
-                            yi = y // n_h
-                            yj = y % n_h
-                            fy = ti.cast(flag[b, yi, yj], ti.i32)
-                            if fy & 4:
-                                res = fy & 8
-                                break
-                            if is_target(yi, yj, j_top):
-                                res = 8 if (fy & 1) else 0   # a dearer target: chains into it
-                                break
-                            if fy & 1:
-                                res = 8
-                                stack[b, top] = y
+                # 5. Invalidate every node whose successor chain runs into an increase: the
+                #    descendants of the increased nodes in the successor tree, found by a
+                #    breadth-first walk over predecessors (bit 8 marks them; `stack` lists them).
+                #    Work is O(|invalid| x stencil), not O(lattice).
+                top = 0
+                for q in range(n_path):
+                    for o in ti.static(range(len(offsets))):
+                        ni = path[b, q, 0] + offsets[o][0]
+                        nj = path[b, q, 1] + offsets[o][1]
+                        if 0 <= ni < n_r and 0 <= nj < n_h:
+                            if flag[b, ni, nj] == 1:
+                                flag[b, ni, nj] |= ti.i8(8)
+                                stack[b, top, 0] = ni
+                                stack[b, top, 1] = nj
                                 top += 1
-                                break
-                            m = succ[b, yi, yj]
-                            if m < 0:
-                                res = 0     # unknown (infinite) already: nothing to undo
-                                break
-                            stack[b, top] = y
-                            top += 1
-                            y = (yi + mstep[m, 0]) * n_h + yj + mstep[m, 1]
-                        for q in range(top):
-                            s_node = stack[b, q]
-                            flag[b, s_node // n_h, s_node % n_h] |= ti.i8(4 | res)
-                for ir, jr in ti.ndrange(n_r, n_h):
-                    if not is_target(ir, jr, j_top) and (flag[b, ir, jr] & 8):
-                        T[b, ir, jr] = ti.cast(INF, fp)
-                        succ[b, ir, jr] = -1
-                # ... then re-evaluate reset and cheaper nodes from their neighbours and queue them
-                for ir, jr in ti.ndrange(n_r, n_h):
-                    f = ti.cast(flag[b, ir, jr], ti.i32)
-                    if is_target(ir, jr, j_top):
-                        if f & 2:          # a cheaper target may improve its predecessors
-                            heap_set(b, ir * n_h + jr, T[b, ir, jr], hkey, hnode, hpos, hsize)
-                    elif (f & 8) or (f & 2):
-                        best, arg = best_out(b, ir, jr, c, T, mlen, n_r, n_h)
-                        T[b, ir, jr] = best
-                        succ[b, ir, jr] = arg
-                        heap_set(b, ir * n_h + jr, best, hkey, hnode, hpos, hsize)
-                    flag[b, ir, jr] = ti.i8(0)
+                head = 0
+                while head < top:
+                    xi, xj = stack[b, head, 0], stack[b, head, 1]
+                    head += 1
+                    for m in ti.static(range(n_moves)):
+                        yi = xi - moves_ab[m][0]
+                        yj = xj - moves_ab[m][1]
+                        if 0 <= yi < n_r and 0 <= yj < n_h:
+                            if not is_target(yi, yj, j_top):
+                                if succ[b, yi, yj] == m and (flag[b, yi, yj] & 8) == 0:
+                                    flag[b, yi, yj] |= ti.i8(8)
+                                    stack[b, top, 0] = yi
+                                    stack[b, top, 1] = yj
+                                    top += 1
+                for q in range(top):
+                    xi, xj = stack[b, q, 0], stack[b, q, 1]
+                    if not is_target(xi, xj, j_top):
+                        T[b, xi, xj] = ti.cast(INF, fp)
+                        succ[b, xi, xj] = -1
+                # ... then re-evaluate the reset nodes from their neighbours and queue them,
+                for q in range(top):
+                    xi, xj = stack[b, q, 0], stack[b, q, 1]
+                    if not is_target(xi, xj, j_top):
+                        best, arg = best_out(b, xi, xj, c, T, mlen, n_r, n_h)
+                        T[b, xi, xj] = best
+                        succ[b, xi, xj] = arg
+                        heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
+                    flag[b, xi, xj] = ti.i8(0)
+                # ... and queue the cheaper nodes, whose old values are upper bounds.
+                for q in range(n_path):
+                    for o in ti.static(range(len(offsets))):
+                        ni = path[b, q, 0] + offsets[o][0]
+                        nj = path[b, q, 1] + offsets[o][1]
+                        if 0 <= ni < n_r and 0 <= nj < n_h:
+                            if flag[b, ni, nj] == 2:
+                                if not is_target(ni, nj, j_top):
+                                    best, arg = best_out(b, ni, nj, c, T, mlen, n_r, n_h)
+                                    T[b, ni, nj] = best
+                                    succ[b, ni, nj] = arg
+                                heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
+                            flag[b, ni, nj] = ti.i8(0)
                 steps_done[b] = new_step
 
     kernels = {"init": init_replicas, "advance": advance}
@@ -388,7 +396,8 @@ class BandEngine:
         self.succ = ti.ndarray(i32, shape)
         self.flag = ti.ndarray(i8, shape)
         self.hkey = ti.ndarray(fp, (B, n_r * n_h))
-        self.hnode, self.hpos, self.stack = (ti.ndarray(i32, (B, n_r * n_h)) for _ in range(3))
+        self.hnode, self.hpos = (ti.ndarray(i32, (B, n_r * n_h)) for _ in range(2))
+        self.stack = ti.ndarray(i32, (B, n_r * n_h, 2))   # the invalid set, as a list
         self.hsize = ti.ndarray(i32, B)
         self.path = ti.ndarray(i32, (B, n_r * n_h + 1, 2))
         self.path_len = ti.ndarray(i32, B)

@@ -206,7 +206,7 @@ def _shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
         return _Shot(math.nan, math.nan)
     # Regular solution near the axis: t ~ k r, k = (p'/p)/3, h ~ h_a + k r^2 / 2.
     k = g_a / 3.0
-    d = 1e-6
+    d = min(1e-6, 1e-3 / abs(k))   # keep the series in its range when the apex nears p = 0
     y0 = [d, h_a + 0.5 * k * d * d, k * d, p_a * d ** 3 / 3.0]
     bottom = _event(lambda s, y: y[1], -1)
     split = _event(lambda s, y: y[0] - 1.0, +1)
@@ -251,7 +251,7 @@ def _open_grid():
 def _closed_grid(H):
     # Small lam gives domes of height ~ (p'/p)/6, down to ~1e-7 H; lam = inf packs them below H.
     u = np.concatenate([np.logspace(-11, -1.2, 14), np.linspace(0.1, 0.9, 9),
-                        1.0 - np.logspace(-1.2, -9, 9)])
+                        1.0 - np.logspace(-1.2, -6, 6)])
     return np.sort(H * u)
 
 

@@ -1,0 +1,139 @@
+"""A case: one cell (H/R, g~, P~ or lam) plus how it is sampled (lattice, fluctuations, replicas).
+
+A Case is plain data, validated on construction, so it can be written to YAML/JSON, sent to
+another process and run anywhere with `simulate`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+from .lattice import STENCILS, Lattice
+from .physics import format_lam, lam_from
+from .strengths import DISTRIBUTIONS, Strengths
+
+__all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS"]
+
+ACCUMULATORS = ("occurrence", "omega")
+PRECISIONS = ("f32", "f64")
+ARCHS = ("cpu", "cuda", "auto")
+
+
+def _check(cond, key, allowed, value):
+    if not cond:
+        raise ValueError(f"{key} must be {allowed} (got {value!r})")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One split-bottom case.
+
+    Physics (give g and P, or lam):
+        H_over_R: layer height over disk radius, > 0.
+        g: g~ = g / g_earth, >= 0.
+        P: P~ = P_ext / P0 (P0: the pressure of a 0.1 R pile at Earth gravity), >= 0.
+        lam: g~/P~ in [0, inf]; inf is a free surface (P = 0), 0 a weightless layer under a lid.
+    Lattice:
+        R_over_d: disk radius in grain diameters (lattice units); the paper uses 100.
+        stencil: 4, 8, 16 or 32 neighbours (the main accuracy knob besides R_over_d).
+        margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d).
+    Fluctuations:
+        distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
+        radius: refresh radius xi in grains (0: only the band's own nodes are redrawn).
+        table: samples of P(mu_eff) for distribution "table".
+    Sampling:
+        replicas: independent replicas (error bars come from their spread; >= 2 for errors).
+        bands: bands recorded per replica; burn_in: bands discarded first.
+        seed: reproduces the run exactly on the same machine, precision and arch.
+    Numerics:
+        precision: "f64" (default) or "f32"; arch: "cpu", "cuda" or "auto".
+        accumulate: which maps to accumulate: "occurrence" (P(r, h), for Fig. 2) and/or
+            "omega" (rotating side, needed for R_h, W_h and Omega_H(0)).
+    """
+    H_over_R: float
+    g: float | None = None
+    P: float | None = None
+    lam: float | None = None
+    R_over_d: int = 40
+    stencil: int = 16
+    margin: int = 0
+    distribution: str = "uniform"
+    width: float = 0.5
+    radius: float = 0.0
+    table: tuple = field(default=(), repr=False)
+    replicas: int = 8
+    bands: int = 500
+    burn_in: int = 100
+    seed: int = 1
+    precision: str = "f64"
+    arch: str = "cpu"
+    accumulate: tuple = ACCUMULATORS
+
+    def __post_init__(self):
+        _check(isinstance(self.H_over_R, (int, float)) and 0 < self.H_over_R <= 10,
+               "H_over_R", "a number in (0, 10]", self.H_over_R)
+        if self.lam is None:
+            _check(self.g is not None and self.P is not None, "g/P", "both given (or lam instead)",
+                   (self.g, self.P))
+            for key in ("g", "P"):
+                v = getattr(self, key)
+                _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, key,
+                       "a finite number >= 0", v)
+            _check(not (self.g == 0 and self.P == 0), "g/P", "not both 0", (self.g, self.P))
+            object.__setattr__(self, "lam", lam_from(self.g, self.P))
+        else:
+            _check(isinstance(self.lam, (int, float)) and not math.isnan(self.lam)
+                   and self.lam >= 0, "lam", "a number in [0, inf]", self.lam)
+            if self.g is not None and self.P is not None:
+                _check(lam_from(self.g, self.P) == self.lam, "lam", "equal to g/P when all three are given",
+                       self.lam)
+        _check(isinstance(self.R_over_d, int) and 4 <= self.R_over_d <= 2000, "R_over_d",
+               "an integer in [4, 2000]", self.R_over_d)
+        _check(round(self.H_over_R * self.R_over_d) >= 1, "H_over_R",
+               f"at least one grain thick at R_over_d={self.R_over_d}", self.H_over_R)
+        _check(self.stencil in STENCILS, "stencil", f"one of {STENCILS}", self.stencil)
+        _check(isinstance(self.margin, int) and self.margin >= 0, "margin", "an integer >= 0",
+               self.margin)
+        _check(self.distribution in DISTRIBUTIONS, "distribution", f"one of {DISTRIBUTIONS}",
+               self.distribution)
+        _check(isinstance(self.radius, (int, float)) and 0 <= self.radius <= 10, "radius",
+               "a number of grains in [0, 10]", self.radius)
+        for key, lo in (("replicas", 1), ("bands", 1), ("burn_in", 0)):
+            v = getattr(self, key)
+            _check(isinstance(v, int) and v >= lo, key, f"an integer >= {lo}", v)
+        _check(isinstance(self.seed, int) and 0 <= self.seed < 2**32, "seed",
+               "an integer in [0, 2**32)", self.seed)
+        _check(self.precision in PRECISIONS, "precision", f"one of {PRECISIONS}", self.precision)
+        _check(self.arch in ARCHS, "arch", f"one of {ARCHS}", self.arch)
+        acc = tuple(self.accumulate)
+        _check(all(a in ACCUMULATORS for a in acc), "accumulate", f"a subset of {ACCUMULATORS}",
+               self.accumulate)
+        object.__setattr__(self, "accumulate", acc)
+        object.__setattr__(self, "table", tuple(self.table))
+        self.strengths()   # validates width / table for the family
+
+    def strengths(self) -> Strengths:
+        return Strengths(self.distribution, self.width, self.table)
+
+    def lattice(self) -> Lattice:
+        return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin)
+
+    def with_(self, **changes) -> "Case":
+        """A copy with some fields changed (validated again)."""
+        if ("g" in changes or "P" in changes) and "lam" not in changes:
+            changes["lam"] = None
+        return replace(self, **changes)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["lam"] = format_lam(self.lam)
+        d["accumulate"] = list(self.accumulate)
+        d["table"] = list(self.table)
+        return d
+
+    def label(self) -> str:
+        """Short human label, e.g. 'H/R=0.55, g~=1, P~=1 (lam=1)'."""
+        lam = "inf" if math.isinf(self.lam) else f"{self.lam:g}"
+        if self.g is not None and self.P is not None:
+            return f"H/R={self.H_over_R:g}, g~={self.g:g}, P~={self.P:g} (lam={lam})"
+        return f"H/R={self.H_over_R:g}, lam={lam}"

@@ -1,0 +1,126 @@
+"""Observables from the accumulators, each with a standard error across replicas.
+
+Bands within one replica are correlated (each grows from the last), replicas are not; so every
+error bar is a leave-one-replica-out jackknife of the pooled estimate.
+
+Definitions (MODEL.md): omega(r, h)/Omega is the fraction of bands for which (r, h) is on the
+rotating side. At height h the shear rate is s = -d omega / dr, sampled between columns
+(r = (i + 1/2) d). R_h: where s peaks (parabolic refinement of the largest sample); W_h: the
+standard deviation of s around R_h. Omega_H(0)/Omega: omega on the axis node of the top row.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
+
+__all__ = ["Estimate", "jackknife", "shear_profile", "band_center_width", "fractions",
+           "axis_height"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A value with its standard error (stderr is None when it cannot be estimated,
+    e.g. from a single replica)."""
+    value: float
+    stderr: float | None
+
+    def __str__(self):
+        if self.stderr is None:
+            return f"{self.value:.4g} (no error estimate)"
+        return f"{self.value:.4g} ± {self.stderr:.2g}"
+
+    def to_json(self):
+        return {"value": float(self.value),
+                "stderr": None if self.stderr is None else float(self.stderr)}
+
+
+def jackknife(statistic, per_replica: np.ndarray):
+    """Pooled statistic and its leave-one-replica-out jackknife error.
+
+    Args:
+        statistic: f(sum over replicas of per_replica) -> float or None (undefined).
+        per_replica: array (B, ...) of additive per-replica tallies.
+    Returns:
+        Estimate, or None if the pooled statistic is undefined. stderr is None for B = 1 or
+        when some leave-one-out subset leaves it undefined.
+    """
+    total = per_replica.sum(axis=0)
+    value = statistic(total)
+    if value is None:
+        return None
+    B = per_replica.shape[0]
+    if B < 2:
+        return Estimate(float(value), None)
+    loo = [statistic(total - per_replica[b]) for b in range(B)]
+    if any(v is None for v in loo):
+        return Estimate(float(value), None)
+    loo = np.asarray(loo, dtype=float)
+    return Estimate(float(value), float(math.sqrt((B - 1) / B * np.sum((loo - loo.mean()) ** 2))))
+
+
+def shear_profile(omega_halves_row: np.ndarray, n_bands: int) -> np.ndarray:
+    """s_{i+1/2} = omega_i - omega_{i+1} on one row (omega from counts in halves)."""
+    omega = omega_halves_row / (2.0 * n_bands)
+    return omega[:-1] - omega[1:]
+
+
+def _peak_and_width(s: np.ndarray):
+    """(R, W) in lattice units of a shear-rate sample s at x = i + 1/2, or None if no shear."""
+    weight = np.clip(s, 0.0, None)
+    if weight.sum() <= 1e-12:
+        return None
+    k = int(np.argmax(s))
+    x = k + 0.5
+    if 0 < k < len(s) - 1:
+        curv = s[k - 1] - 2.0 * s[k] + s[k + 1]
+        if curv < 0:
+            x += 0.5 * (s[k - 1] - s[k + 1]) / curv
+    xs = np.arange(len(s)) + 0.5
+    width = math.sqrt(float(np.sum(weight * (xs - x) ** 2) / weight.sum()))
+    return x, width
+
+
+def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: int):
+    """R_h/R and W_h/R at row j, each an Estimate (None where no band crosses the row).
+
+    Args:
+        omega_halves: (B, n_r, n_h) rotating-side counts in halves.
+        n_bands: bands recorded per replica.
+        R_over_d: lattice units per R.
+        j: row index (h = j d).
+    """
+    B = omega_halves.shape[0]
+    # Last channel: the number of bands in the tally, so any (leave-one-out) sum normalises itself.
+    per = np.concatenate([omega_halves[:, :, j].astype(np.float64), np.full((B, 1), n_bands)], axis=1)
+
+    def center(total):
+        pw = _peak_and_width(shear_profile(total[:-1], total[-1]))
+        return None if pw is None else pw[0] / R_over_d
+
+    def width(total):
+        pw = _peak_and_width(shear_profile(total[:-1], total[-1]))
+        return None if pw is None else pw[1] / R_over_d
+
+    return jackknife(center, per), jackknife(width, per)
+
+
+def fractions(records_kind: np.ndarray):
+    """Fractions of open, closed and bottom bands, each an Estimate (jackknife over replicas)."""
+    out = {}
+    for name, code in (("open", KIND_OPEN), ("closed", KIND_CLOSED), ("bottom", KIND_BOTTOM)):
+        per = np.stack([(records_kind == code).sum(axis=1), np.full(len(records_kind),
+                        records_kind.shape[1])], axis=1).astype(float)
+        out[name] = jackknife(lambda t: t[0] / t[1], per)
+    return out
+
+
+def axis_height(records_kind: np.ndarray, records_end: np.ndarray, R_over_d: int):
+    """Mean height h/R where closed bands meet the axis (Estimate), None if none is closed."""
+    closed = records_kind == KIND_CLOSED
+    per = np.stack([(records_end[:, :, 1] * closed).sum(axis=1), closed.sum(axis=1)],
+                   axis=1).astype(float)
+    return jackknife(lambda t: None if t[1] == 0 else t[0] / t[1] / R_over_d, per)

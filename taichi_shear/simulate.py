@@ -1,0 +1,171 @@
+"""Run one case: engine -> accumulators -> observables.
+
+    from taichi_shear import Case, simulate
+    result = simulate(Case(H_over_R=0.6, g=1, P=1))
+    print(result.R_H)           # value ± stderr, R_H/R at the top surface
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .case import Case
+from .lattice import KIND_OPEN
+from .observables import Estimate, axis_height, band_center_width, fractions, jackknife
+
+__all__ = ["simulate", "Result"]
+
+#: Bands per replica and kernel launch: small enough for a live progress bar, large enough
+#: that launch overhead does not show.
+CHUNK = 50
+
+
+@dataclass
+class Result:
+    """Everything one case produced. Observables are computed on first access.
+
+    Attributes:
+        case: the Case.
+        records_kind, records_end, records_cost: per-band records (B, bands) / (B, bands, 2).
+        occurrence: (B, n_r, n_h) band counts, or None if not accumulated.
+        omega_halves: (B, n_r, n_h) rotating-side counts in halves, or None.
+        seconds: wall time of the relaxation (compile excluded), compile_seconds: set-up time.
+        arch: the arch that ran it.
+    """
+    case: Case
+    records_kind: np.ndarray
+    records_end: np.ndarray
+    records_cost: np.ndarray
+    occurrence: np.ndarray | None
+    omega_halves: np.ndarray | None
+    seconds: float
+    compile_seconds: float
+    arch: str = "cpu"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_bands(self) -> int:
+        return int(self.records_kind.shape[1])
+
+    @property
+    def R_over_d(self) -> int:
+        return self.case.R_over_d
+
+    @cached_property
+    def lattice(self):
+        return self.case.lattice()
+
+    @property
+    def bands_per_s(self) -> float:
+        total = self.case.replicas * (self.case.bands + self.case.burn_in)
+        return total / self.seconds if self.seconds > 0 else float("inf")
+
+    # --- maps ---
+    def occurrence_probability(self) -> np.ndarray:
+        """P(r, h): fraction of recorded bands through each node, (n_r, n_h)."""
+        if self.occurrence is None:
+            raise ValueError("this case did not accumulate 'occurrence'")
+        return self.occurrence.sum(axis=0) / (self.occurrence.shape[0] * self.n_bands)
+
+    def omega(self) -> np.ndarray:
+        """omega(r, h)/Omega, (n_r, n_h)."""
+        if self.omega_halves is None:
+            raise ValueError("this case did not accumulate 'omega'")
+        return self.omega_halves.sum(axis=0) / (2.0 * self.omega_halves.shape[0] * self.n_bands)
+
+    # --- profiles ---
+    @cached_property
+    def profiles(self):
+        """{"h": h/R per row, "R_h": [Estimate|None], "W_h": [Estimate|None]}."""
+        if self.omega_halves is None:
+            return None
+        rows = [band_center_width(self.omega_halves, self.n_bands, self.R_over_d, j)
+                for j in range(self.lattice.n_h)]
+        return {"h": np.arange(self.lattice.n_h) / self.R_over_d,
+                "R_h": [r for r, _ in rows], "W_h": [w for _, w in rows]}
+
+    @property
+    def R_H(self) -> Estimate | None:
+        """R_H/R at the top surface; None when no band reaches it."""
+        return None if self.profiles is None else self.profiles["R_h"][-1]
+
+    @property
+    def W_H(self) -> Estimate | None:
+        return None if self.profiles is None else self.profiles["W_h"][-1]
+
+    @cached_property
+    def Omega_H0(self) -> Estimate | None:
+        """Omega_H(r=0)/Omega: omega on the axis at the top."""
+        if self.omega_halves is None:
+            return None
+        j_top = self.lattice.j_top
+        per = np.stack([self.omega_halves[:, 0, j_top].astype(float),
+                        np.full(self.omega_halves.shape[0], 2.0 * self.n_bands)], axis=1)
+        return jackknife(lambda t: t[0] / t[1], per)
+
+    @cached_property
+    def fractions(self) -> dict:
+        """{"open", "closed", "bottom"}: Estimates of the fractions of band kinds."""
+        return fractions(self.records_kind)
+
+    @cached_property
+    def h_axis(self) -> Estimate | None:
+        """Mean height h/R at which closed bands meet the axis."""
+        return axis_height(self.records_kind, self.records_end, self.R_over_d)
+
+    def top_radius(self) -> np.ndarray:
+        """Per-band radius r/R where open bands meet the top (NaN-free: closed ones dropped)."""
+        open_ = self.records_kind == KIND_OPEN
+        return self.records_end[:, :, 0][open_] / self.R_over_d
+
+    def summary(self) -> dict:
+        """The case's entry of summary.json."""
+        c = self.case
+        ej = lambda e: None if e is None else e.to_json()  # noqa: E731
+        return {
+            "H_over_R": c.H_over_R, "g": c.g, "P": c.P,
+            "lam": c.to_json()["lam"], "R_over_d": c.R_over_d, "stencil": c.stencil,
+            "bands": c.bands, "replicas": c.replicas,
+            "R_H_over_R": ej(self.R_H), "W_H_over_R": ej(self.W_H), "Omega_H0": ej(self.Omega_H0),
+            "fraction_open": self.fractions["open"].value,
+            "fraction_closed": self.fractions["closed"].value,
+            "fraction_bottom": self.fractions["bottom"].value,
+            "h_axis_over_R": ej(self.h_axis),
+            "seconds": self.seconds,
+        }
+
+
+def simulate(case: Case, progress=None, threads: int | None = None) -> Result:
+    """Run a case on its arch and return its Result.
+
+    Args:
+        case: the Case.
+        progress: optional callable(bands_done_per_replica) called after every chunk.
+        threads: CPU threads (first call in a process only; default all cores).
+    Returns:
+        Result.
+    """
+    from .runtime import init_taichi
+
+    arch = init_taichi(case.arch, threads)
+    from .engine import BandEngine
+
+    t0 = time.perf_counter()
+    engine = BandEngine(case.lattice(), case.strengths(), case.replicas, case.bands, case.burn_in,
+                        case.radius, case.seed, case.precision,
+                        want_occurrence="occurrence" in case.accumulate,
+                        want_omega="omega" in case.accumulate)
+    t1 = time.perf_counter()
+    while engine.steps < engine.total_steps:
+        engine.advance(CHUNK)
+        if progress is not None:
+            progress(engine.steps)
+    out = engine.export()
+    t2 = time.perf_counter()
+    return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
+                  records_cost=out["records_cost"], occurrence=out.get("occurrence"),
+                  omega_halves=out.get("omega_halves"), seconds=t2 - t1, compile_seconds=t1 - t0,
+                  arch=arch)
