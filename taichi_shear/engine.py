@@ -35,15 +35,16 @@ __all__ = ["BandEngine"]
 _KERNELS = {}
 
 
-def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
-    """Compile-time specialised kernels (stencil unrolled, precision, accumulators on/off)."""
-    key = (tuple(moves), fp, tuple(xi_offsets), want_occurrence, want_omega)
+def _kernels(fp, want_occurrence, want_omega):
+    """Kernels specialised at compile time on precision and on which accumulators exist.
+
+    Stencil moves and refresh offsets are data (small ndarrays), not unrolled code: unrolling
+    the 32-neighbour stencil made one compile take minutes, for no measurable gain.
+    """
+    key = (fp, want_occurrence, want_omega)
     if key in _KERNELS:
         return _KERNELS[key]
 
-    moves_ab = [(a, b) for a, b, _ in moves]
-    n_moves = len(moves)
-    offsets = list(xi_offsets)
     INF = float("inf")
     nd = ti.types.ndarray
 
@@ -72,13 +73,14 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
         return i == 0 or j == j_top
 
     @ti.func
-    def best_out(b, i, j, c: ti.template(), T: ti.template(), mlen: ti.template(), n_r, n_h):
+    def best_out(b, i, j, c: ti.template(), T: ti.template(), mstep: ti.template(),
+                 mlen: ti.template(), n_r, n_h):
         """min over stencil moves of edge cost + T(neighbour), and the argmin move."""
         best = ti.cast(INF, fp)
         arg = -1
-        for m in ti.static(range(n_moves)):
-            vi = i + moves_ab[m][0]
-            vj = j + moves_ab[m][1]
+        for m in range(mstep.shape[0]):
+            vi = i + mstep[m, 0]
+            vj = j + mstep[m, 1]
             if 0 <= vi < n_r and 0 <= vj < n_h:
                 cand = T[b, vi, vj] + 0.5 * mlen[m] * (c[b, i, j] + c[b, vi, vj])
                 if cand < best:
@@ -157,7 +159,8 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
         return node
 
     @ti.func
-    def solve(b, c: ti.template(), T: ti.template(), succ: ti.template(), mlen: ti.template(),
+    def solve(b, c: ti.template(), T: ti.template(), succ: ti.template(), mstep: ti.template(),
+              mlen: ti.template(),
               hkey: ti.template(), hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
               n_r, n_h, i_split, j_top):
         """Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
@@ -168,9 +171,9 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
             xi = x // n_h
             xj = x % n_h
             Tx = T[b, xi, xj]
-            for m in ti.static(range(n_moves)):
-                yi = xi - moves_ab[m][0]
-                yj = xj - moves_ab[m][1]
+            for m in range(mstep.shape[0]):
+                yi = xi - mstep[m, 0]
+                yj = xj - mstep[m, 1]
                 if 0 <= yi < n_r and 0 <= yj < n_h:
                     if not is_target(yi, yj, j_top):
                         cand = Tx + 0.5 * mlen[m] * (c[b, yi, yj] + c[b, xi, xj])
@@ -182,7 +185,7 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
     @ti.kernel
     def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
-                      w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), seed: ti.u32,
+                      w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mlen: nd(), seed: ti.u32,
                       i_split: ti.i32, j_top: ti.i32):
         """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -200,12 +203,12 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                 if is_target(i, j, j_top):
                     T[b, i, j] = 0.0
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            solve(b, c, T, succ, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+            solve(b, c, T, succ, mstep, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
 
     @ti.kernel
     def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(),
-                w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), mstep: nd(),
+                w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), mstep: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(),
                 seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32):
@@ -217,7 +220,7 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
             for _s in range(n_steps):
                 step = steps_done[b]
                 # 1. relax from the nodes the previous refresh queued
-                solve(b, c, T, succ, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+                solve(b, c, T, succ, mstep, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
                 # 2. trace the band from the split node
                 i, j = i_split, 0
                 n_path = 0
@@ -284,9 +287,9 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                 # 4. refresh mu within xi of the band; classify each weight change
                 new_step = step + 1
                 for q in range(n_path):
-                    for o in ti.static(range(len(offsets))):
-                        ni = path[b, q, 0] + offsets[o][0]
-                        nj = path[b, q, 1] + offsets[o][1]
+                    for o in range(offsets.shape[0]):
+                        ni = path[b, q, 0] + offsets[o, 0]
+                        nj = path[b, q, 1] + offsets[o, 1]
                         if 0 <= ni < n_r and 0 <= nj < n_h:
                             new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
                             new_c = w_r[ni] * p_row[nj] * new_mu
@@ -302,9 +305,9 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                 #    Work is O(|invalid| x stencil), not O(lattice).
                 top = 0
                 for q in range(n_path):
-                    for o in ti.static(range(len(offsets))):
-                        ni = path[b, q, 0] + offsets[o][0]
-                        nj = path[b, q, 1] + offsets[o][1]
+                    for o in range(offsets.shape[0]):
+                        ni = path[b, q, 0] + offsets[o, 0]
+                        nj = path[b, q, 1] + offsets[o, 1]
                         if 0 <= ni < n_r and 0 <= nj < n_h:
                             if flag[b, ni, nj] == 1:
                                 flag[b, ni, nj] |= ti.i8(8)
@@ -315,9 +318,9 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                 while head < top:
                     xi, xj = stack[b, head, 0], stack[b, head, 1]
                     head += 1
-                    for m in ti.static(range(n_moves)):
-                        yi = xi - moves_ab[m][0]
-                        yj = xj - moves_ab[m][1]
+                    for m in range(mstep.shape[0]):
+                        yi = xi - mstep[m, 0]
+                        yj = xj - mstep[m, 1]
                         if 0 <= yi < n_r and 0 <= yj < n_h:
                             if not is_target(yi, yj, j_top):
                                 if succ[b, yi, yj] == m and (flag[b, yi, yj] & 8) == 0:
@@ -334,20 +337,20 @@ def _kernels(moves, fp, xi_offsets, want_occurrence, want_omega):
                 for q in range(top):
                     xi, xj = stack[b, q, 0], stack[b, q, 1]
                     if not is_target(xi, xj, j_top):
-                        best, arg = best_out(b, xi, xj, c, T, mlen, n_r, n_h)
+                        best, arg = best_out(b, xi, xj, c, T, mstep, mlen, n_r, n_h)
                         T[b, xi, xj] = best
                         succ[b, xi, xj] = arg
                         heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
                     flag[b, xi, xj] = ti.i8(0)
                 # ... and queue the cheaper nodes, whose old values are upper bounds.
                 for q in range(n_path):
-                    for o in ti.static(range(len(offsets))):
-                        ni = path[b, q, 0] + offsets[o][0]
-                        nj = path[b, q, 1] + offsets[o][1]
+                    for o in range(offsets.shape[0]):
+                        ni = path[b, q, 0] + offsets[o, 0]
+                        nj = path[b, q, 1] + offsets[o, 1]
                         if 0 <= ni < n_r and 0 <= nj < n_h:
                             if flag[b, ni, nj] == 2:
                                 if not is_target(ni, nj, j_top):
-                                    best, arg = best_out(b, ni, nj, c, T, mlen, n_r, n_h)
+                                    best, arg = best_out(b, ni, nj, c, T, mstep, mlen, n_r, n_h)
                                     T[b, ni, nj] = best
                                     succ[b, ni, nj] = arg
                                 heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
@@ -389,7 +392,7 @@ class BandEngine:
         self.fp = {"f32": ti.f32, "f64": ti.f64}[precision]
         self.np_fp = {"f32": np.float32, "f64": np.float64}[precision]
         B, n_r, n_h = n_replicas, lattice.n_r, lattice.n_h
-        self._k = _kernels(lattice.moves, self.fp, refresh_offsets(xi), want_occurrence, want_omega)
+        self._k = _kernels(self.fp, want_occurrence, want_omega)
         fp, i32, i8 = self.fp, ti.i32, ti.i8
         shape = (B, n_r, n_h)
         self.mu, self.c, self.T = (ti.ndarray(fp, shape) for _ in range(3))
@@ -418,14 +421,21 @@ class BandEngine:
         # Move lengths as data, not literals: a Python float literal would be rounded to
         # Taichi's default_fp before any cast.
         self.mlen = self._upload([L for _, _, L in lattice.moves])
-        for arr in (self.occurrence, self.omega, self.scratch, self.steps_done, self.err):
+        for arr in (self.occurrence, self.omega, self.steps_done, self.err):
             arr.fill(0)
-        self.mstep = ti.ndarray(i32, (len(lattice.moves), 2))
-        self.mstep.from_numpy(np.array([(a, b) for a, b, _ in lattice.moves], dtype=np.int32))
+        self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
+        self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
+        self.offsets = self._upload_int(refresh_offsets(xi))
         self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
-                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mlen,
+                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mlen,
                         self.seed, lattice.i_split, lattice.j_top)
         self.steps = 0
+
+    @staticmethod
+    def _upload_int(pairs):
+        arr = ti.ndarray(ti.i32, (len(pairs), 2))
+        arr.from_numpy(np.array(pairs, dtype=np.int32).reshape(len(pairs), 2))
+        return arr
 
     def _upload(self, values):
         arr = ti.ndarray(self.fp, len(values))
@@ -444,7 +454,7 @@ class BandEngine:
         lat = self.lattice
         self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
                            self.hpos, self.hsize, self.stack, self.w_r, self.p_row, self.qtab,
-                           self.mlen, self.mstep,
+                           self.mlen, self.mstep, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.steps_done, self.err, self.seed, n_steps,

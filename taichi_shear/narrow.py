@@ -131,8 +131,8 @@ def _p_dlogp(h: float, H: float, lam: float):
     if depth < 0.0:
         depth = 0.0
     if lam <= 1.0:
-        slope = 10.0 * lam
-        p = slope * depth + 1.0
+        slope = lam
+        p = slope * depth + LID_OVERBURDEN
     else:
         slope = 1.0
         p = depth + (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)

@@ -38,9 +38,9 @@ def pressure(h_over_R, H_over_R: float, lam: float):
     """Hydrostatic pressure at height h, up to a positive constant factor.
 
     p(h) is proportional to (H - h) + h0 with h0 = 0.1 R / lam. A constant factor changes
-    no band, so the scale is chosen to keep both limits exact and O(1):
-    lam <= 1: p = 10 lam (H - h)/R + 1   (lam = 0: exactly uniform, p = 1)
-    lam >  1: p = (H - h)/R + 0.1/lam     (lam = inf: exactly H - h, zero at the top)
+    no band, so the scale is chosen to keep both limits exact, O(1) and continuous in lam:
+    lam <= 1: p = lam (H - h)/R + 0.1    (lam = 0: exactly uniform, p = 0.1)
+    lam >  1: p = (H - h)/R + 0.1/lam    (lam = inf: exactly H - h, zero at the top)
 
     Args:
         h_over_R: height(s) h/R, scalar or array, 0 <= h <= H.
@@ -51,7 +51,7 @@ def pressure(h_over_R, H_over_R: float, lam: float):
     """
     depth = np.maximum(H_over_R - np.asarray(h_over_R, dtype=np.float64), 0.0)
     if lam <= 1.0:
-        return (10.0 * lam) * depth + 1.0
+        return lam * depth + LID_OVERBURDEN
     if math.isinf(lam):
         return depth
     return depth + LID_OVERBURDEN / lam

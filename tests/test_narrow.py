@@ -74,7 +74,7 @@ def test_uniform_shooting_agrees_with_closed_form(H):
     f = lambda u: 2 * u * (a + u * u) ** 2 * math.sqrt(
         (a + u * u) ** 4 / ((a + u * u) ** 4 - a ** 4)) if u > 0 else 2 * a ** 2 * math.sqrt(a / 4)
     E, _ = quad(f, 0.0, math.sqrt(1 - a), epsrel=1e-12, limit=200)
-    assert band.dissipation == pytest.approx(E, rel=1e-7)
+    assert band.dissipation == pytest.approx(E * float(pressure(0.0, H, 0.0)), rel=1e-7)
 
 
 def test_internal_pressure_matches_physics():
