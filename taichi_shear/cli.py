@@ -60,6 +60,32 @@ def _cmd_narrow(args):
 
 
 
+def _cmd_bench(args):
+    from .bench import bench_engine
+
+    out = bench_engine(seconds=args.seconds, replicas=args.replicas, threads=args.threads)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"Taichi engine: {out['bands_per_s']:.0f} bands/s ({out['replicas']} replicas, "
+              f"{out['threads']} threads; {out['bands_per_s_with_maps']:.0f} with maps)")
+        print(f"scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
+        print(f"ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
+    return 0
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1 (got {text!r})") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1 (got {text!r})")
+        return value
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="taichi-shear", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -70,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="g~/P~ in [0, inf]; 'inf' is a free surface, 0 a weightless layer under a lid")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_narrow)
+
+    p = sub.add_parser("bench", help="speed against the scipy baseline, measured in one run")
+    p.add_argument("target", choices=["engine"], help="what to benchmark")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--seconds", type=_positive_float("--seconds"), default=5.0,
+                   help="time per measurement (default 5)")
+    p.add_argument("--replicas", type=_positive_int("--replicas"), default=None)
+    p.add_argument("--threads", type=_positive_int("--threads"), default=None)
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

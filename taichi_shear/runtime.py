@@ -5,6 +5,8 @@ falls back to the CPU is reported, never silent.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import warnings
 
@@ -32,8 +34,10 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
             return _STATE["arch"]
         raise RuntimeError(f"Taichi is already initialised with arch={_STATE['arch']}, "
                            f"threads={_STATE['threads']}; use one setting per process")
-    # No network on these machines: never let ti.init wait on the version server.
+    # No network on these machines: never let ti.init wait on the version server. Keep
+    # Taichi's banner off stdout, which belongs to --json output.
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
     import taichi as ti
 
     kwargs = dict(
@@ -45,16 +49,19 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     )
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
-    if arch == "cpu":
-        ti.init(arch=ti.cpu, **kwargs)
-    else:
-        try:
-            ti.init(arch=ti.cuda, enable_fallback=False, **kwargs)
-        except Exception as err:  # no CUDA driver / device
-            if arch == "cuda":
-                raise RuntimeError(f"arch=cuda requested but CUDA is unavailable: {err}") from err
-            warnings.warn("arch=auto: no CUDA device, running on the CPU", RuntimeWarning)
+    # ti.init prints "[Taichi] Starting on arch=..." to stdout; the arch is reported in
+    # provenance instead.
+    with contextlib.redirect_stdout(io.StringIO()):
+        if arch == "cpu":
             ti.init(arch=ti.cpu, **kwargs)
+        else:
+            try:
+                ti.init(arch=ti.cuda, enable_fallback=False, **kwargs)
+            except Exception as err:  # no CUDA driver / device
+                if arch == "cuda":
+                    raise RuntimeError(f"arch=cuda requested but CUDA is unavailable: {err}") from err
+                warnings.warn("arch=auto: no CUDA device, running on the CPU", RuntimeWarning)
+                ti.init(arch=ti.cpu, **kwargs)
     used = "cuda" if ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
     _STATE.update(arch=used, threads=threads)
     return used
