@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import sys
+import time
 
 __all__ = ["main", "UsageError"]
 
@@ -60,6 +61,102 @@ def _cmd_narrow(args):
 
 
 
+def _load(args):
+    from .scenario import ScenarioError, load_scenario
+
+    try:
+        return load_scenario(args.scenario, args.set or ())
+    except ScenarioError as err:
+        raise UsageError(str(err)) from None
+
+
+def _cmd_validate(args):
+    sc = _load(args)
+    cases = sc.cases()
+    print(f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.settings['model']}, "
+          f"{len(cases)} cases, renders {', '.join(sc.settings['renders'])}")
+    return 0
+
+
+def _cmd_run(args):
+    from pathlib import Path
+
+    from .run import run_scenario
+
+    sc = _load(args)
+    out = Path(args.out) if args.out else Path("renders") / sc.name
+    t0 = time.perf_counter()
+    summary = run_scenario(sc, out, show_progress=not args.quiet)
+    print(f"wrote {out}/summary.json ({len(summary['cases'])} cases) and {out}/renders/ "
+          f"in {time.perf_counter() - t0:.1f} s")
+    for entry in summary["cases"][:20]:
+        r = entry["R_H_over_R"]
+        rh = "closed" if r is None else f"R_H/R = {r['value']:.3f}" + (
+            f" ± {r['stderr']:.3f}" if r["stderr"] is not None else "")
+        print(f"  H/R={entry['H_over_R']:g} lam={entry['lam']}: {rh}, "
+              f"open {entry['fraction_open']:.2f}")
+    return 0
+
+
+def _cmd_render(args):
+    from pathlib import Path
+
+    import yaml
+
+    from .renders import render_run
+    from .scenario import figures_for
+
+    run_dir = Path(args.dir)
+    if not (run_dir / "summary.json").is_file():
+        raise UsageError(f"render: {run_dir}: not a run directory (no summary.json)")
+    settings = yaml.safe_load((run_dir / "scenario.yaml").read_text())
+    try:
+        paths = render_run(run_dir, figures=args.figures or figures_for(settings))
+    except ValueError as err:
+        raise UsageError(f"render: {str(err).splitlines()[0]}") from None
+    print(f"wrote {len(paths)} images to {run_dir / 'renders'}")
+    return 0
+
+
+def _cmd_fit(args):
+    from pathlib import Path
+
+    from .fits import FitError, fit_dir
+
+    run_dir = Path(args.dir)
+    if not (run_dir / "summary.json").is_file():
+        raise UsageError(f"fit: {run_dir}: not a run directory (no summary.json)")
+    try:
+        fits = fit_dir(run_dir)
+    except FitError as err:
+        raise UsageError(f"fit: {str(err).splitlines()[0]}") from None
+    try:
+        from .renders import render_fits
+
+        render_fits(run_dir, fits)
+    except ImportError:
+        pass
+    print(json.dumps(fits, indent=2) if args.json else _describe_fits(fits))
+    return 0
+
+
+def _describe_fits(fits):
+    lines = []
+    for law in ("position", "width", "axial"):
+        f = fits.get(law) or {}
+        if "error" in f:
+            lines.append(f"{law}: not fitted: {f['error']}")
+            continue
+        parts = []
+        for k, v in f.get("params", {}).items():
+            if isinstance(v, dict):
+                continue
+            lo, hi = f["intervals"][k]
+            parts.append(f"{k} = {v:.3g} [{lo:.3g}, {hi:.3g}]")
+        lines.append(f"{law}: " + ", ".join(parts) + f"; reduced chi2 {f.get('reduced_chi2', float('nan')):.2g}")
+    return "\n".join(lines)
+
+
 def _cmd_bench(args):
     from .bench import bench_engine
 
@@ -96,6 +193,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="g~/P~ in [0, inf]; 'inf' is a free surface, 0 a weightless layer under a lid")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_narrow)
+
+    for name, helptext in (("run", "run a scenario: results, summary.json and renders"),
+                           ("validate", "check a scenario completely without running it")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("scenario", help="scenario YAML file")
+        p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                       help="override a scenario key, e.g. --set sampling.bands=200 or --set preset=fast")
+        if name == "run":
+            p.add_argument("--out", help="run directory (default renders/<name>/)")
+            p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=_cmd_run if name == "run" else _cmd_validate)
+
+    p = sub.add_parser("render", help="redraw the images of a run from its saved results")
+    p.add_argument("dir", help="run directory")
+    p.add_argument("--figures", nargs="+", help="subset of figures to draw")
+    p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("fit", help="fit the paper's scaling laws to a run's summary.json")
+    p.add_argument("dir", help="run directory")
+    p.add_argument("--json", action="store_true", help="print fits.json")
+    p.set_defaults(func=_cmd_fit)
 
     p = sub.add_parser("bench", help="speed against the scipy baseline, measured in one run")
     p.add_argument("target", choices=["engine"], help="what to benchmark")

@@ -138,13 +138,15 @@ class Result:
         }
 
 
-def simulate(case: Case, progress=None, threads: int | None = None) -> Result:
+def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: int = 0) -> Result:
     """Run a case on its arch and return its Result.
 
     Args:
         case: the Case.
         progress: optional callable(bands_done_per_replica) called after every chunk.
         threads: CPU threads (first call in a process only; default all cores).
+        keep_bands: keep the paths of replica 0's first `keep_bands` recorded bands (for an
+            animation) in result.extra["bands_sample"]; costs one kernel launch per kept band.
     Returns:
         Result.
     """
@@ -159,8 +161,15 @@ def simulate(case: Case, progress=None, threads: int | None = None) -> Result:
                         want_occurrence="occurrence" in case.accumulate,
                         want_omega="omega" in case.accumulate)
     t1 = time.perf_counter()
+    sample = []
     while engine.steps < engine.total_steps:
-        engine.advance(CHUNK)
+        if len(sample) < keep_bands and engine.steps >= case.burn_in:
+            engine.advance(1)
+            sample.append(engine.last_band(0))
+        elif len(sample) < keep_bands:
+            engine.advance(min(CHUNK, case.burn_in - engine.steps))
+        else:
+            engine.advance(CHUNK)
         if progress is not None:
             progress(engine.steps)
     out = engine.export()
@@ -168,4 +177,4 @@ def simulate(case: Case, progress=None, threads: int | None = None) -> Result:
     return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
                   records_cost=out["records_cost"], occurrence=out.get("occurrence"),
                   omega_halves=out.get("omega_halves"), seconds=t2 - t1, compile_seconds=t1 - t0,
-                  arch=arch)
+                  arch=arch, extra={"bands_sample": sample} if sample else {})

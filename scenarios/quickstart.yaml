@@ -1,0 +1,14 @@
+# A first look: a free-surface layer and a lidded one, at modest resolution.
+# Runs in well under a minute on 2 cores (Taichi compile included).
+name: quickstart
+description: Free surface vs a lid at Earth gravity, H/R = 0.5
+model: fluctuating
+lattice: {R_over_d: 40, stencil: 16}
+fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+sampling: {replicas: 8, bands: 500, burn_in: 100, seed: 1}
+cases:
+  - {H_over_R: 0.5, g: 1, P: 0}     # free surface (lam = inf)
+  - {H_over_R: 0.5, g: 1, P: 1}     # under a lid of the reference pressure (lam = 1)
+  - {H_over_R: 0.8, g: 1, P: 1}     # deeper: the band closes into a dome
+renders: [cases, animation]
+animation: {case: 1, bands: 60}

@@ -1,0 +1,130 @@
+"""Results on disk: one run directory per scenario.
+
+    DIR/summary.json      the contract other tools read (see README, "summary.json")
+    DIR/scenario.yaml     the scenario as resolved (defaults filled in)
+    DIR/provenance.json   package, Taichi and numpy versions, arch, seeds, timings
+    DIR/cases/NNN.npz     per case: maps, profiles, per-band records (see `save_case`)
+    DIR/renders/*.png     figures, redrawn by `taichi-shear render DIR`
+
+Everything is first written into DIR/.partial-<pid>/ and moved into place at the end, so an
+interrupted or refused run leaves no half-written results behind.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["save_case", "load_case", "write_json", "read_summary", "RunWriter", "case_arrays"]
+
+
+def _est_arrays(estimates):
+    value = np.array([np.nan if e is None else e.value for e in estimates])
+    stderr = np.array([np.nan if (e is None or e.stderr is None) else e.stderr for e in estimates])
+    return value, stderr
+
+
+def case_arrays(result) -> dict:
+    """Arrays of one case, as saved in its .npz (NaN marks 'undefined at this height').
+
+    Keys: r_over_R (n_r), h_over_R (n_h), occurrence (n_r, n_h) probability or absent,
+    omega (n_r, n_h) or absent, R_h / R_h_stderr / W_h / W_h_stderr (n_h),
+    records_kind (B, n) [0 open, 1 closed, 2 bottom], records_end (B, n, 2) node (i, j),
+    records_cost (B, n), bands_sample (K, L, 2) node paths of replica 0 padded with -1
+    (only if the case kept bands for an animation).
+    """
+    lat = result.lattice
+    out = {
+        "r_over_R": np.arange(lat.n_r) / lat.R_over_d,
+        "h_over_R": np.arange(lat.n_h) / lat.R_over_d,
+        "records_kind": result.records_kind,
+        "records_end": result.records_end,
+        "records_cost": result.records_cost,
+    }
+    if result.occurrence is not None:
+        out["occurrence"] = result.occurrence_probability()
+    if result.omega_halves is not None:
+        out["omega"] = result.omega()
+        out["R_h"], out["R_h_stderr"] = _est_arrays(result.profiles["R_h"])
+        out["W_h"], out["W_h_stderr"] = _est_arrays(result.profiles["W_h"])
+    sample = result.extra.get("bands_sample")
+    if sample:
+        L = max(len(p) for p in sample)
+        arr = np.full((len(sample), L, 2), -1, dtype=np.int32)
+        for k, p in enumerate(sample):
+            arr[k, :len(p)] = p
+        out["bands_sample"] = arr
+    return out
+
+
+def save_case(path: Path, result, meta: dict):
+    """Write one case's arrays and its metadata (JSON string under key 'meta')."""
+    arrays = case_arrays(result)
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def load_case(path: Path) -> dict:
+    """Arrays of a saved case plus 'meta' (a dict)."""
+    with np.load(path, allow_pickle=False) as z:
+        out = {k: z[k] for k in z.files}
+    out["meta"] = json.loads(str(out["meta"]))
+    return out
+
+
+def _no_nan(obj):
+    """Refuse to write NaN/inf into JSON silently (inf lam is the string 'inf' upstream)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ValueError(f"refusing to write a non-finite number ({obj}) to JSON")
+    if isinstance(obj, dict):
+        for v in obj.values():
+            _no_nan(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            _no_nan(v)
+
+
+def write_json(path: Path, obj):
+    _no_nan(obj)
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def read_summary(run_dir) -> dict:
+    return json.loads((Path(run_dir) / "summary.json").read_text())
+
+
+class RunWriter:
+    """Stages a run's files in a hidden directory inside `out_dir`; `commit()` moves them in.
+
+    The final directory holds either the previous complete run or the new complete one,
+    never a mixture or a half-written file.
+    """
+
+    def __init__(self, out_dir):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.stage = self.out_dir / f".partial-{os.getpid()}"
+        if self.stage.exists():
+            shutil.rmtree(self.stage)
+        (self.stage / "cases").mkdir(parents=True)
+        (self.stage / "renders").mkdir()
+
+    def path(self, name) -> Path:
+        return self.stage / name
+
+    def commit(self):
+        for name in ("cases", "renders"):
+            target = self.out_dir / name
+            if target.exists():
+                shutil.rmtree(target)
+        for item in self.stage.iterdir():
+            os.replace(item, self.out_dir / item.name)
+        self.stage.rmdir()
+
+    def abort(self):
+        shutil.rmtree(self.stage, ignore_errors=True)
