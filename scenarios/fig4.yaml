@@ -1,0 +1,18 @@
+# Fig. 4a,b,d,e: R_H against g~ and against lam = g~/P~ for several heights and lids,
+# W_H and Omega_H(0) against H. Two lids, so that the collapse onto lam can be seen.
+name: fig4
+description: Universal characteristics of shear zones (paper Fig. 4a, b, d, e)
+model: fluctuating
+lattice: {R_over_d: 100, stencil: 16}
+fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 4}
+grid:
+  H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+  g: [0.01, 0.1, 1, 10, 100]
+  P: [1, 4]
+renders: [fig4]
+presets:
+  fast:
+    lattice: {R_over_d: 30}
+    sampling: {bands: 300, burn_in: 100}
+    grid: {H_over_R: [0.2, 0.4, 0.6, 0.8, 1.0], g: [0.01, 1, 100], P: [1, 4]}

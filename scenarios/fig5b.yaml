@@ -1,0 +1,16 @@
+# Fig. 5b: the band position R_h inside the bulk for H/R = 0.55 at lam = 0.25, 0.5 and inf,
+# set as in the paper's simulations (g~ = 0.25, 0.5, 1 with P~ = 1, 1, 0), with the
+# continuum narrow band overlaid.
+name: fig5b
+description: Band position inside the bulk, H/R = 0.55 (paper Fig. 5b)
+model: fluctuating
+lattice: {R_over_d: 100, stencil: 16}
+fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+sampling: {replicas: 16, bands: 4000, burn_in: 500, seed: 5}
+cases:
+  - {H_over_R: 0.55, g: 0.25, P: 1}
+  - {H_over_R: 0.55, g: 0.5, P: 1}
+  - {H_over_R: 0.55, g: 1, P: 0}
+renders: [fig5b, cases]
+presets:
+  fast: {lattice: {R_over_d: 40}, sampling: {replicas: 8, bands: 800, burn_in: 200}}

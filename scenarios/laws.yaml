@@ -1,0 +1,19 @@
+# Data for the scaling laws (taichi-shear fit DIR): open bands over a wide range of lam for
+# the position and width laws, and heights past the transition for the axial decay.
+name: laws
+description: Heights x lam grid for the position, width and axial-velocity laws
+model: fluctuating
+lattice: {R_over_d: 100, stencil: 16}
+fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 6}
+grid:
+  H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]
+  lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]
+renders: [fig4]
+presets:
+  fast:
+    lattice: {R_over_d: 30}
+    sampling: {bands: 300, burn_in: 100}
+    grid:
+      H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2]
+      lam: [0.01, 0.1, 1, 10, inf]
