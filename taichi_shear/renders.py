@@ -1,0 +1,808 @@
+"""Figures of a run, redrawn from its files on disk (never from a live simulation).
+
+    from taichi_shear.renders import render_run
+    render_run("runs/fig2")                    # figures named in scenario.yaml `renders`
+    render_run("runs/fig2", figures=["fig2"])  # or by name, see FIGURES
+
+Reads `summary.json` and `cases/NNN.npz` (see `results`), writes PNGs (and one GIF for
+"animation") into `renders/`. Off-screen only: the Agg backend, no window is ever opened.
+Nothing here imports taichi, so a run can be redrawn on any machine with numpy and matplotlib.
+
+Figures (the paper's numbering):
+    cases      one PNG per case: the mirrored occurrence map P(r, h) and the profile R_h(h)
+               with the continuum narrow band.
+    fig2       occurrence maps, rows H/R = 0.48 ... 1.10 (bottom to top), columns g~ = 0.01,
+               1, 100, all at P~ = 1; one shared colour scale.
+    fig3       phase maps over (g~, H/R) of R_H/R, W_H/R and 1 - Omega_H(0)/Omega with the
+               open/closed transition (fraction of open bands = 1/2).
+    fig4       R_H/R vs g~ and vs lam, W_H/R and Omega_H(0)/Omega vs H/R.
+    fig5b      R_h(h) in the bulk for H/R = 0.55 at lam = 0.25, 0.5, inf.
+    animation  GIF: each instantaneous band over the occurrence map accumulated so far.
+`render_fits` draws the collapse plots of the three fitted laws (Fig. 4c, 4d inset, 4f).
+"""
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import colors, ticker  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
+
+from .narrow import narrow_band  # noqa: E402
+from .results import load_case, read_summary  # noqa: E402
+
+__all__ = ["FIGURES", "FIT_FIGURES", "render_run", "render_fits"]
+
+FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation")
+FIT_FIGURES = ("fig4c_collapse", "fig4d_collapse", "fig4f_collapse")
+
+#: Matching tolerance for the controls a figure asks for (H/R, g~, P~, lam).
+TOL = 1e-9
+#: The paper's Fig. 2 grid (P~ = 1).
+FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
+FIG2_G = (0.01, 1.0, 100.0)
+#: Fig. 5b: H/R and the three lam.
+FIG5B_H = 0.55
+FIG5B_LAM = (0.25, 0.5, math.inf)
+#: Animation: at most this many frames (bands are subsampled evenly), frames per second.
+MAX_FRAMES = 48
+FPS = 10
+
+DPI = 120
+# Occurrence probabilities span ~1 near the split down to ~1/bands at the fringe of the zone:
+# a square-root scale shows the fringe without saturating the core.
+_OCC_GAMMA = 0.5
+_OCC_CMAP = "magma"
+_OCC_LABEL = "occurrence probability"
+# A white halo keeps a thin line readable on any colour of a map.
+_HALO = [patheffects.withStroke(linewidth=3.5, foreground="w")]
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+
+def _lam_value(lam) -> float:
+    """lam as saved (float or "inf") -> float (math.inf for a free surface)."""
+    if isinstance(lam, str):
+        if lam.strip().lower() in ("inf", "+inf", "infinity"):
+            return math.inf
+        raise ValueError(f"lam must be a number or 'inf' (got {lam!r})")
+    return float(lam)
+
+
+def _close(a, b) -> bool:
+    if a is None or b is None:
+        return False
+    a, b = float(a), float(b)
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return abs(a - b) <= TOL
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return "—"
+    x = float(x)
+    return "∞" if math.isinf(x) else f"{x:g}"
+
+
+def _load_cases(run_dir: Path) -> list:
+    """[(stem, arrays)] of every saved case, in file-name order."""
+    return [(p.stem, load_case(p)) for p in sorted((run_dir / "cases").glob("*.npz"))]
+
+
+def _estimate(obs):
+    """(value, stderr) of a summary observable; NaN where it is null."""
+    if obs is None:
+        return math.nan, math.nan
+    if isinstance(obs, dict):
+        v = obs.get("value")
+        e = obs.get("stderr")
+        return (math.nan if v is None else float(v)), (math.nan if e is None else float(e))
+    return float(obs), math.nan
+
+
+@functools.lru_cache(maxsize=64)
+def _narrow_profile(H_over_R: float, lam: float) -> np.ndarray:
+    return narrow_band(H_over_R, lam).profile
+
+
+def _case_label(meta: dict) -> str:
+    lam = _lam_value(meta["lam"])
+    parts = [f"H/R = {meta['H_over_R']:g}"]
+    if meta.get("g") is not None:
+        parts.append(rf"$\tilde g$ = {meta['g']:g}")
+    if meta.get("P") is not None:
+        parts.append(rf"$\tilde P$ = {meta['P']:g}")
+    parts.append(f"λ = {_fmt(lam)}")
+    parts.append(f"R/d = {meta['R_over_d']}")
+    parts.append(f"{meta['replicas']}×{meta['bands']} bands")
+    return ", ".join(parts)
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing helpers
+# --------------------------------------------------------------------------------------------
+
+def _mirror(occ: np.ndarray):
+    """(n_r, n_h) map on r >= 0 -> (n_h, 2 n_r - 1) image on -r_max..r_max (row = height)."""
+    return np.concatenate([occ[:0:-1], occ], axis=0).T
+
+
+def _extent(arrays):
+    r, h = arrays["r_over_R"], arrays["h_over_R"]
+    dr = r[1] - r[0] if r.size > 1 else 1.0
+    dh = h[1] - h[0] if h.size > 1 else dr
+    return [-r[-1] - dr / 2, r[-1] + dr / 2, -dh / 2, h[-1] + dh / 2]
+
+
+def _occ_norm(vmax: float):
+    return colors.PowerNorm(gamma=_OCC_GAMMA, vmin=0.0, vmax=max(vmax, 1e-12))
+
+
+def _draw_occurrence(ax, arrays, norm, labels=True):
+    """Mirrored occurrence map on ax; returns the image (or None if not accumulated)."""
+    if "occurrence" not in arrays:
+        ax.text(0.5, 0.5, "occurrence not accumulated", ha="center", va="center",
+                transform=ax.transAxes)
+        return None
+    im = ax.imshow(_mirror(arrays["occurrence"]), origin="lower", extent=_extent(arrays),
+                   aspect="equal", cmap=_OCC_CMAP, norm=norm, interpolation="nearest")
+    if labels:
+        ax.set_xlabel("r/R")
+        ax.set_ylabel("h/R")
+    return im
+
+
+def _png(fig, path: Path) -> Path:
+    # Fixed metadata keeps the bytes of a redraw identical (no software/date stamp).
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
+def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
+    """R_h(h) with its stderr band and the continuum narrow band (dashed)."""
+    drew = False
+    if "R_h" in arrays:
+        h = arrays["h_over_R"]
+        R, e = arrays["R_h"], arrays["R_h_stderr"]
+        ax.plot(R, h, color=color, lw=1.8, label=label or r"$R_h$ (fluctuating band)")
+        e0 = np.where(np.isfinite(e), e, 0.0)
+        ax.fill_betweenx(h, R - e0, R + e0, where=np.isfinite(R), color=color, alpha=0.25,
+                         lw=0)
+        drew = bool(np.isfinite(R).any())
+    lam = _lam_value(meta["lam"])
+    prof = _narrow_profile(float(meta["H_over_R"]), lam)
+    ax.plot(prof[:, 0], prof[:, 1], ls="--", color=color if label else "k", lw=1.3,
+            label=narrow_label or "narrow band (continuum)")
+    return drew
+
+
+# --------------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------------
+
+def _fig_cases(cases, summary, out_dir: Path) -> list:
+    paths = []
+    for stem, arr in cases:
+        meta = arr["meta"]
+        fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 5.2), layout="constrained",
+                                       gridspec_kw={"width_ratios": [2.2, 1]})
+        occ = arr.get("occurrence")
+        im = _draw_occurrence(ax0, arr, _occ_norm(1.0 if occ is None else float(occ.max())))
+        if im is not None:
+            # An inset in axes coordinates follows the box left after aspect="equal", so the
+            # bar is as tall as the map (a plain colorbar would span the whole panel height).
+            fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=_OCC_LABEL)
+        ax0.set_title("occurrence probability P(r, h), mirrored section")
+        drew = _draw_profile(ax1, arr, meta)
+        if not drew:
+            ax1.text(0.5, 0.5, "no $R_h$ defined\n(omega not accumulated\nor no open band)",
+                     ha="center", va="center", transform=ax1.transAxes)
+        ax1.set_xlim(0.0, max(1.05, float(arr["r_over_R"][-1])))
+        ax1.set_ylim(0.0, float(arr["h_over_R"][-1]) * 1.02)
+        ax1.set_xlabel(r"$R_h/R$")
+        ax1.set_ylabel("h/R")
+        ax1.set_title(r"shear-zone centre $R_h(h)$")
+        ax1.grid(alpha=0.3)
+        ax1.legend(loc="lower left", fontsize=9)
+        fig.suptitle(f"case {stem}: {_case_label(meta)}")
+        paths.append(_png(fig, out_dir / f"case_{stem}.png"))
+    return paths
+
+
+def _find(cases, H=None, g=None, lam=None, P=None):
+    """Cases matching every given control (P = 1 preferred over P missing)."""
+    hits = []
+    for stem, arr in cases:
+        m = arr["meta"]
+        if H is not None and not _close(m["H_over_R"], H):
+            continue
+        if g is not None and not _close(m.get("g"), g):
+            continue
+        if lam is not None and not _close(_lam_value(m["lam"]), lam):
+            continue
+        if P is not None and m.get("P") is not None and not _close(m["P"], P):
+            continue
+        hits.append((stem, arr))
+    if P is not None:
+        hits.sort(key=lambda sa: sa[1]["meta"].get("P") is None)
+    return hits
+
+
+def _fig2(cases, summary, out_dir: Path) -> list:
+    grid, missing = {}, []
+    for H in FIG2_H:
+        for g in FIG2_G:
+            hit = _find(cases, H=H, g=g, P=1.0)
+            if hit and "occurrence" in hit[0][1]:
+                grid[H, g] = hit[0]
+            else:
+                missing.append(f"({H:g}, {g:g})")
+    if missing:
+        raise ValueError("fig2 needs P~=1 cases with occurrence at (H/R, g~) in "
+                         f"{{0.48, 0.55, 0.77, 0.88, 1.10}} x {{0.01, 1, 100}}; missing: "
+                         + ", ".join(missing))
+    vmax = max(float(a["occurrence"].max()) for _, a in grid.values())
+    norm = _occ_norm(vmax)
+    rows = FIG2_H[::-1]             # the paper: H grows from the bottom row to the top row
+    r_max = max(float(a["r_over_R"][-1]) for _, a in grid.values())
+    h_tops = [float(grid[H, FIG2_G[0]][1]["h_over_R"][-1]) for H in rows]
+    dh = 1.0 / float(grid[rows[0], FIG2_G[0]][1]["meta"]["R_over_d"])
+    # aspect="equal": size the figure so the panels fill it (panel ~3.6 in wide for 2 r_max).
+    scale = 3.6 / (2 * r_max + dh)
+    height = scale * sum(h + dh for h in h_tops) + 0.35 * len(rows) + 1.3
+    fig, axes = plt.subplots(len(rows), len(FIG2_G), figsize=(13, height), layout="constrained",
+                             sharex=True,
+                             gridspec_kw={"height_ratios": [h + dh for h in h_tops]})
+    im = None
+    for i, H in enumerate(rows):
+        for k, g in enumerate(FIG2_G):
+            ax = axes[i, k]
+            im = _draw_occurrence(ax, grid[H, g][1], norm, labels=False)
+            ax.set_xlim(-r_max, r_max)
+            if i == 0:
+                ax.set_title(rf"$\tilde g$ = {g:g}", fontsize=13)
+            if k == 0:
+                ax.set_ylabel(f"H/R = {H:g}\n\nh/R", fontsize=11)
+            else:
+                ax.tick_params(labelleft=False)
+            if i == len(rows) - 1:
+                ax.set_xlabel("r/R")
+    fig.colorbar(im, ax=axes, label=_OCC_LABEL, shrink=0.6, aspect=30)
+    fig.suptitle(r"Fig. 2: occurrence probability of the shear band, $\tilde P$ = 1",
+                 fontsize=14)
+    return [_png(fig, out_dir / "fig2.png")]
+
+
+def _summary_cases(summary) -> list:
+    return list(summary.get("cases", []))
+
+
+def _transition(points):
+    """H/R where fraction_open falls through 1/2, from (H, fraction_open) pairs; NaN if never."""
+    pts = sorted((h, f) for h, f in points if f is not None)
+    for (h0, f0), (h1, f1) in zip(pts, pts[1:]):
+        if f0 >= 0.5 > f1 or f0 > 0.5 >= f1:
+            return h0 + (f0 - 0.5) * (h1 - h0) / (f0 - f1)
+    return math.nan
+
+
+def _edges(centres, log=False):
+    c = np.log10(centres) if log else np.asarray(centres, float)
+    if c.size == 1:
+        e = np.array([c[0] - 0.5, c[0] + 0.5])
+    else:
+        mid = 0.5 * (c[1:] + c[:-1])
+        e = np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+    return 10 ** e if log else e
+
+
+def _fig3(cases, summary, out_dir: Path) -> list:
+    rows = [c for c in _summary_cases(summary) if c.get("g") is not None and c["g"] > 0
+            and c.get("P") is not None]
+    Ps = sorted({float(c["P"]) for c in rows})
+    # The paper's maps are at P~ = 1; other P~ only add their transition lines (dotted).
+    P_main = 1.0 if any(_close(p, 1.0) for p in Ps) else (
+        max(Ps, key=lambda p: sum(_close(c["P"], p) for c in rows)) if Ps else None)
+    main = [c for c in rows if P_main is not None and _close(c["P"], P_main)]
+    gs = sorted({float(c["g"]) for c in main})
+    Hs = sorted({float(c["H_over_R"]) for c in main})
+    if len(gs) < 2 or len(Hs) < 2:
+        raise ValueError("fig3 needs cases at >= 2 values of g~ (> 0) and >= 2 values of H/R "
+                         f"at one P~ (got g~ = {gs}, H/R = {Hs} at P~ = {P_main})")
+    keys = ("R_H_over_R", "W_H_over_R", "Omega_H0")
+    maps = {k: np.full((len(Hs), len(gs)), np.nan) for k in keys}
+    for c in main:
+        i, j = Hs.index(float(c["H_over_R"])), gs.index(float(c["g"]))
+        for k in keys:
+            maps[k][i, j] = _estimate(c.get(k))[0]
+    maps["Omega_H0"] = 1.0 - maps["Omega_H0"]
+
+    def line(P):
+        pts = [c for c in rows if _close(c["P"], P)]
+        g_line = sorted({float(c["g"]) for c in pts})
+        H_line = [_transition([(float(c["H_over_R"]), c.get("fraction_open")) for c in pts
+                               if _close(c["g"], g)]) for g in g_line]
+        return np.array(g_line), np.array(H_line)
+
+    ge, He = _edges(gs, log=True), _edges(Hs)
+    titles = ((r"a   $R_H/R$", "R_H_over_R", "viridis"),
+              (r"b   $W_H/R$", "W_H_over_R", "plasma"),
+              (r"c   $1 - \Omega_H(0)/\Omega$", "Omega_H0", "cividis"))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), layout="constrained", sharey=True)
+    for ax, (title, key, cmap) in zip(axes, titles):
+        data = np.ma.masked_invalid(maps[key])
+        cm = plt.get_cmap(cmap).with_extremes(bad="0.85")
+        mesh = ax.pcolormesh(ge, He, data, cmap=cm, shading="flat")
+        fig.colorbar(mesh, ax=ax, label=title.split("   ")[1], shrink=0.9)
+        gl, Hl = line(P_main)
+        ax.plot(gl, Hl, "k--", lw=1.6, path_effects=_HALO,
+                label=rf"open/closed, $\tilde P$ = {P_main:g}")
+        for P in Ps:
+            if not _close(P, P_main):
+                gl, Hl = line(P)
+                if np.isfinite(Hl).any():
+                    ax.plot(gl, Hl, "k:", lw=1.6, path_effects=_HALO,
+                            label=rf"open/closed, $\tilde P$ = {P:g}")
+        ax.set_xscale("log")
+        ax.set_xlim(ge[0], ge[-1])
+        ax.set_ylim(He[0], He[-1])
+        ax.set_xlabel(r"$\tilde g$")
+        ax.set_title(title)
+    axes[0].set_ylabel("H/R")
+    axes[0].legend(loc="upper left", fontsize=8, framealpha=0.8)
+    fig.suptitle(rf"Fig. 3: top-surface phase maps, $\tilde P$ = {P_main:g} "
+                 "(grey: undefined; dashed: fraction of open bands = 1/2)")
+    return [_png(fig, out_dir / "fig3.png")]
+
+
+def _lam_axis(ax, lams):
+    """Log axis for lam with 0 and inf drawn at the edges; returns lam -> x position."""
+    finite = sorted(l for l in lams if 0 < l < math.inf)
+    lo = finite[0] if finite else 1.0
+    hi = finite[-1] if finite else 1.0
+    x_inf, x_zero = 10.0 * hi, 0.1 * lo
+
+    def pos(l):
+        return x_inf if math.isinf(l) else (x_zero if l == 0 else l)
+
+    ax.set_xscale("log")
+    ticks = [10.0 ** k for k in range(math.floor(math.log10(lo)), math.ceil(math.log10(hi)) + 1)]
+    ticks = [t for t in ticks if lo / 1.01 <= t <= hi * 1.01] or [lo]
+    labels = [f"{t:g}" for t in ticks]
+    if any(math.isinf(l) for l in lams):
+        ticks.append(x_inf)
+        labels.append("∞")
+        ax.axvline(math.sqrt(hi * x_inf), color="0.6", lw=0.8, ls=":")
+    if any(l == 0 for l in lams):
+        ticks.insert(0, x_zero)
+        labels.insert(0, "0")
+        ax.axvline(math.sqrt(lo * x_zero), color="0.6", lw=0.8, ls=":")
+    ax.set_xticks(ticks, labels)
+    ax.minorticks_off()
+    return pos
+
+
+def _groups(rows, key):
+    out = {}
+    for c in rows:
+        out.setdefault(key(c), []).append(c)
+    return dict(sorted(out.items()))
+
+
+def _errline(ax, x, rows, obs, **kw):
+    v, e = zip(*[_estimate(c.get(obs)) for c in rows]) if rows else ((), ())
+    x, v, e = np.array(x, float), np.array(v, float), np.array(e, float)
+    order = np.argsort(x)
+    x, v, e = x[order], v[order], e[order]
+    ok = np.isfinite(v)
+    if ok.any():
+        ax.errorbar(x[ok], v[ok], yerr=np.where(np.isfinite(e[ok]), e[ok], 0.0), capsize=2,
+                    marker=kw.pop("marker", "o"), ms=4, **kw)
+    return bool(ok.any())
+
+
+def _fig4(cases, summary, out_dir: Path) -> list:
+    rows = _summary_cases(summary)
+    if len(rows) < 2:
+        raise ValueError(f"fig4 needs >= 2 cases in summary.json (got {len(rows)})")
+    for c in rows:
+        c["_lam"] = _lam_value(c["lam"])
+    fig, axes = plt.subplots(2, 2, figsize=(13, 10), layout="constrained")
+    (ax_a, ax_b), (ax_d, ax_e) = axes
+    by_H = _groups(rows, lambda c: float(c["H_over_R"]))
+    Hcol = {H: plt.get_cmap("viridis")(i / max(1, len(by_H) - 1)) for i, H in enumerate(by_H)}
+    markers = "osD^vP*X"
+    Ps = sorted({float(c["P"]) for c in rows if c.get("P") is not None})
+
+    # a: R_H vs g~ at fixed P~, colour = H, marker = P~
+    any_a = False
+    for H, grp in by_H.items():
+        for m, P in enumerate(Ps):
+            sel = [c for c in grp if c.get("g") is not None and c["g"] > 0
+                   and _close(c.get("P"), P)]
+            if len(sel) >= 1:
+                any_a |= _errline(ax_a, [c["g"] for c in sel], sel, "R_H_over_R",
+                                  color=Hcol[H], marker=markers[m % len(markers)],
+                                  label=rf"H/R = {H:g}, $\tilde P$ = {P:g}")
+    ax_a.set_xscale("log")
+    ax_a.set_xlabel(r"$\tilde g$")
+    ax_a.set_title(r"a   $R_H/R$ vs $\tilde g$")
+
+    # b: R_H vs lam, one line per H
+    pos = _lam_axis(ax_b, [c["_lam"] for c in rows])
+    any_b = False
+    for H, grp in by_H.items():
+        any_b |= _errline(ax_b, [pos(c["_lam"]) for c in grp], grp, "R_H_over_R",
+                          color=Hcol[H], label=f"H/R = {H:g}")
+    ax_b.set_xlabel("λ")
+    ax_b.set_title(r"b   $R_H/R$ vs λ")
+    for ax in (ax_a, ax_b):
+        ax.set_ylabel(r"$R_H/R$")
+
+    # d, e: W_H and Omega_H(0) vs H, one line per lam (thicker: larger g~ at that lam)
+    by_lam = _groups(rows, lambda c: c["_lam"])
+    n = len(by_lam)
+    for ax, obs, title, ylab in ((ax_d, "W_H_over_R", r"d   $W_H/R$ vs H/R", r"$W_H/R$"),
+                                 (ax_e, "Omega_H0", r"e   $\Omega_H(0)/\Omega$ vs H/R",
+                                  r"$\Omega_H(0)/\Omega$")):
+        any_p = False
+        for i, (lam, grp) in enumerate(by_lam.items()):
+            col = plt.get_cmap("plasma")(0.85 * i / max(1, n - 1))
+            by_g = _groups(grp, lambda c: -1.0 if c.get("g") is None else float(c["g"]))
+            for k, (g, sub) in enumerate(by_g.items()):
+                any_p |= _errline(ax, [c["H_over_R"] for c in sub], sub, obs, color=col,
+                                  lw=1.0 + 1.2 * k, label=f"λ = {_fmt(lam)}" if k == 0 else None)
+        ax.set_xlabel("H/R")
+        ax.set_ylabel(ylab)
+        ax.set_title(title)
+        if not any_p:
+            ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
+    if not any_a:
+        ax_a.text(0.5, 0.5, r"no data (needs $\tilde g$ > 0 and $\tilde P$)", ha="center",
+                  va="center", transform=ax_a.transAxes)
+    if not any_b:
+        ax_b.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax_b.transAxes)
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, ncol=2 if len(ax.get_legend_handles_labels()[0]) > 6 else 1)
+    fig.suptitle("Fig. 4: top-surface characteristics of the shear zone "
+                 r"(line width in d, e grows with $\tilde g$)")
+    for c in rows:
+        c.pop("_lam", None)
+    return [_png(fig, out_dir / "fig4.png")]
+
+
+def _fig5b(cases, summary, out_dir: Path) -> list:
+    picked, missing = [], []
+    for lam in FIG5B_LAM:
+        hit = [sa for sa in _find(cases, H=FIG5B_H, lam=lam) if "R_h" in sa[1]]
+        if hit:
+            picked.append((lam, hit[0]))
+        else:
+            missing.append(_fmt(lam).replace("∞", "inf"))
+    if missing:
+        raise ValueError(f"fig5b needs H/R={FIG5B_H:g} cases (with omega) at lam 0.25, 0.5, inf;"
+                         f" missing lam {', '.join(missing)}")
+    fig, ax = plt.subplots(figsize=(8.5, 7), layout="constrained")
+    for i, (lam, (stem, arr)) in enumerate(picked):
+        _draw_profile(ax, arr, arr["meta"], color=f"C{i}", label=f"λ = {_fmt(lam)}",
+                      narrow_label=f"λ = {_fmt(lam)}, narrow band (continuum)")
+    ax.set_xlabel(r"$R_h/R$")
+    ax.set_ylabel("h/R")
+    ax.set_ylim(0.0, FIG5B_H * 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=9, loc="lower left")
+    ax.set_title(f"Fig. 5b: shear-zone centre in the bulk, H/R = {FIG5B_H:g}\n"
+                 "solid: fluctuating band ± stderr, dashed: continuum narrow band")
+    return [_png(fig, out_dir / "fig5b.png")]
+
+
+def _fig_animation(cases, summary, out_dir: Path) -> list:
+    import imageio.v3 as iio
+
+    hit = next(((s, a) for s, a in cases if "bands_sample" in a), None)
+    if hit is None:
+        raise ValueError("animation needs a case saved with bands_sample "
+                         "(result.extra['bands_sample']); none of the run's cases has one")
+    stem, arr = hit
+    sample = arr["bands_sample"]
+    R_over_d = int(arr["meta"]["R_over_d"])
+    n_r, n_h = arr["r_over_R"].size, arr["h_over_R"].size
+    K = sample.shape[0]
+    frames_at = np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int))
+    counts = np.zeros((n_r, n_h))
+    ext = _extent(arr)
+    # Size the frame to the section (aspect="equal") plus room for the title and labels.
+    fig, ax = plt.subplots(figsize=(10, 8.2 * (ext[3] - ext[2]) / (ext[1] - ext[0]) + 1.8),
+                           layout="constrained")
+    norm = _occ_norm(1.0)
+    im = ax.imshow(_mirror(counts), origin="lower", extent=ext, aspect="equal",
+                   cmap=_OCC_CMAP, norm=norm, interpolation="nearest")
+    fig.colorbar(im, cax=ax.inset_axes([1.015, 0.0, 0.02, 1.0]),
+                 label=_OCC_LABEL + "\n(bands so far)")
+    right, = ax.plot([], [], color="cyan", lw=2.0, label="instantaneous band")
+    left, = ax.plot([], [], color="cyan", lw=2.0)
+    ax.set_xlabel("r/R")
+    ax.set_ylabel("h/R")
+    ax.legend(loc="upper right", fontsize=9)
+    title = ax.set_title("")
+    frames = []
+    nxt = 0
+    for k in range(K):
+        path = sample[k]
+        path = path[path[:, 0] >= 0]
+        counts[path[:, 0], path[:, 1]] += 1      # a path visits each node at most once
+        if nxt < frames_at.size and k == frames_at[nxt]:
+            nxt += 1
+            im.set_data(_mirror(counts / (k + 1)))
+            r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
+            right.set_data(r, h)
+            left.set_data(-r, h)
+            title.set_text(f"case {stem}: {_case_label(arr['meta'])}\nband {k + 1} of {K} "
+                           "(replica 0)")
+            fig.canvas.draw()
+            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    out = out_dir / "animation.gif"
+    iio.imwrite(out, np.stack(frames), extension=".gif", duration=int(1000 / FPS), loop=0)
+    return [out]
+
+
+_DRAW = {"cases": _fig_cases, "fig2": _fig2, "fig3": _fig3, "fig4": _fig4, "fig5b": _fig5b,
+         "animation": _fig_animation}
+
+
+def _figures_from_scenario(run_dir: Path):
+    path = run_dir / "scenario.yaml"
+    if not path.exists():
+        return ["cases"]
+    import yaml
+
+    doc = yaml.safe_load(path.read_text()) or {}
+    names = doc.get("renders") if isinstance(doc, dict) else None
+    if names is None:
+        return ["cases"]
+    if isinstance(names, str):
+        names = [names]
+    return list(names)
+
+
+def _check_names(names, allowed, what="figure"):
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise ValueError(f"unknown {what} name(s) {', '.join(map(repr, bad))}; "
+                         f"allowed: {', '.join(allowed)}")
+
+
+def render_run(run_dir, out_dir=None, figures=None) -> list:
+    """Draw a run's figures from its files.
+
+    Args:
+        run_dir: directory with summary.json and cases/NNN.npz.
+        out_dir: where the files go (default run_dir/renders; created if needed).
+        figures: names from FIGURES; None reads the list under `renders` in
+            run_dir/scenario.yaml, or draws ["cases"] when there is none.
+    Returns:
+        list of pathlib.Path of the files written, in the order of `figures`.
+    Raises:
+        ValueError: an unknown figure name, or a figure whose cases are not in the run (the
+            message says which cases it needs).
+        FileNotFoundError: no summary.json in run_dir.
+    """
+    run_dir = Path(run_dir)
+    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    _check_names(names, FIGURES)
+    summary = read_summary(run_dir)
+    cases = _load_cases(run_dir)
+    out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name in names:
+        paths += _DRAW[name](cases, summary, out_dir)
+    return paths
+
+
+# --------------------------------------------------------------------------------------------
+# Collapse plots of the fitted laws
+# --------------------------------------------------------------------------------------------
+
+def _key_lookup(d: dict, lam: float):
+    """Value of a dict keyed by str(lam) ("inf", "0.25", "1", ...) at lam; None if absent."""
+    for k, v in d.items():
+        try:
+            if _close(_lam_value(k if k in ("inf",) else float(k)), lam):
+                return v
+        except (TypeError, ValueError):
+            continue
+    return None
+
+
+def _plain_log_ticks(ax):
+    """Decimal tick labels (0.5, not 5x10^-1); minor ones only on ranges under a decade."""
+    for axis, lim in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        axis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+        short = lim[0] > 0 and lim[1] / lim[0] < 10.0
+        axis.set_minor_formatter(ticker.FormatStrFormatter("%g") if short
+                                 else ticker.NullFormatter())
+
+
+def _lam_colours(lams):
+    ls = sorted(set(lams))
+    return {l: plt.get_cmap("plasma")(0.85 * i / max(1, len(ls) - 1)) for i, l in enumerate(ls)}
+
+
+def _open_rows(rows, obs):
+    from .fits import MIN_OPEN_FRACTION
+
+    out = []
+    for c in rows:
+        v, e = _estimate(c.get(obs))
+        fo = c.get("fraction_open")
+        if math.isfinite(v) and (fo is None or fo >= MIN_OPEN_FRACTION):
+            out.append((c, v, e))
+    return out
+
+
+def _fit_fig4c(rows, fits, out_dir):
+    from .fits import logistic_f
+
+    p = fits["position"]["params"]
+    a, b, c_ = p["a"], p["b"], p["c"]
+    data = _open_rows(rows, "R_H_over_R")
+    lams = [_lam_value(c["lam"]) for c, _, _ in data]
+    col = _lam_colours(lams)
+    fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
+    for l in sorted(set(lams)):
+        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
+        f = logistic_f(l, a, b, c_)
+        H = np.array([c["H_over_R"] for c, _, _ in sel])
+        y = (1.0 - np.array([v for _, v, _ in sel])) / f
+        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
+        ok = y > 0
+        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
+                    label=f"λ = {_fmt(l)}")
+    Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
+    xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
+    ax.plot(xx, xx ** 2.5, "k--", label=r"$(H/R)^{5/2}$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("H/R")
+    ax.set_ylabel(r"$(1 - R_H/R)\,/\,f(\lambda)$")
+    ax.set_title(f"Fig. 4c: position law collapse; f(λ) = a + b/(1 + exp(−(ln λ + c))),\n"
+                 f"a = {a:.3g}, b = {b:.3g}, c = {c_:.3g}")
+    ax.grid(alpha=0.3, which="both")
+    _plain_log_ticks(ax)
+    ax.legend(loc="upper left", fontsize=9)
+    # Inset: f(lam) vs ln lam, free per-lam values (if any) and the fitted logistic.
+    # Data of a collapse lie along the diagonal: the lower-right corner is free for the inset.
+    ins = ax.inset_axes([0.6, 0.08, 0.37, 0.33])
+    free = fits["position"].get("extra", {}).get("f_free_per_lambda", {})
+    finite = sorted(l for l in set(lams) if 0 < l < math.inf) or [1.0]
+    lo, hi = math.log(finite[0]) - 2.0, math.log(finite[-1]) + 2.0
+    x_inf = hi + 1.5
+    ll = np.linspace(lo, hi, 200)
+    ins.plot(ll, logistic_f(np.exp(ll), a, b, c_), "k-", lw=1.2)
+    for l in sorted(set(lams)):
+        fv = _key_lookup(free, l)
+        x = x_inf if math.isinf(l) else (lo if l == 0 else math.log(l))
+        if fv is not None:
+            ins.errorbar([x], [fv["value"]], yerr=[fv.get("stderr") or 0.0], fmt="o", ms=4,
+                         color=col[l], capsize=2)
+        else:
+            ins.plot([x], [logistic_f(l, a, b, c_)], "o", ms=4, color=col[l])
+    if any(math.isinf(l) for l in lams):
+        ins.axhline(a + b, color="0.5", lw=0.8, ls=":")
+        ticks = [t for t in ins.get_xticks() if lo <= t <= hi]
+        ins.set_xticks(ticks + [x_inf], [f"{t:g}" for t in ticks] + ["∞"])
+    ins.set_xlabel("ln λ", fontsize=9)
+    ins.set_ylabel("f(λ)", fontsize=9)
+    ins.tick_params(labelsize=8)
+    return _png(fig, out_dir / "fig4c_collapse.png")
+
+
+def _fit_fig4d(rows, fits, out_dir):
+    from .fits import logistic_f
+
+    p = fits["position"]["params"]
+    k, beta = fits["width"]["params"]["k"], fits["width"]["params"]["beta"]
+    data = _open_rows(rows, "W_H_over_R")
+    lams = [_lam_value(c["lam"]) for c, _, _ in data]
+    col = _lam_colours(lams)
+    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
+    for l in sorted(set(lams)):
+        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
+        f = logistic_f(l, p["a"], p["b"], p["c"])
+        H = np.array([c["H_over_R"] for c, _, _ in sel])
+        y = np.array([v for _, v, _ in sel]) / f
+        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
+        ok = y > 0
+        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
+                    label=f"λ = {_fmt(l)}")
+    Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
+    xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
+    ax.plot(xx, k * xx ** beta, "k--", label=rf"{k:.3g} $(H/R)^{{{beta:.3g}}}$ (fit)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("H/R")
+    ax.set_ylabel(r"$W_H\,/\,(R\,f(\lambda))$")
+    ax.set_title(r"Fig. 4d inset: width law collapse, $W_H/R = k\,f(\lambda)\,(H/R)^\beta$"
+                 f"\nk = {k:.3g}, β = {beta:.3g} (paper: β = 2/3)")
+    ax.grid(alpha=0.3, which="both")
+    _plain_log_ticks(ax)
+    ax.legend(loc="upper left", fontsize=9)
+    return _png(fig, out_dir / "fig4d_collapse.png")
+
+
+def _fit_fig4f(rows, fits, out_dir):
+    from .fits import logistic_f
+
+    p = fits["position"]["params"]
+    ax_p = fits["axial"]["params"]
+    alpha, sigma, Hc = ax_p["alpha"], ax_p["sigma"], ax_p["H_c"]
+    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
+    pts = []
+    for c in rows:
+        v, e = _estimate(c.get("Omega_H0"))
+        l = _lam_value(c["lam"])
+        hc = _key_lookup(Hc, l)
+        if math.isfinite(v) and hc is not None:
+            f = logistic_f(l, p["a"], p["b"], p["c"])
+            pts.append((l, f * (c["H_over_R"] - hc), v, e))
+    col = _lam_colours([q[0] for q in pts])
+    for l in sorted({q[0] for q in pts}):
+        sel = np.array([q[1:] for q in pts if q[0] == l], float)
+        ax.errorbar(sel[:, 0], sel[:, 1], yerr=np.nan_to_num(sel[:, 2]), fmt="o", ms=5,
+                    capsize=2, color=col[l],
+                    label=f"λ = {_fmt(l)}, $H_c/R$ = {_key_lookup(Hc, l):.3g}")
+    hx = np.array([q[1] for q in pts] or [0.0, 1.0])
+    xx = np.linspace(min(hx.min(), 0.0), max(hx.max(), sigma) * 1.1, 300)
+    ax.plot(xx, np.exp(-(np.maximum(xx, 0.0) / sigma) ** alpha), "k--",
+            label=rf"$\exp[-(\tilde H/\sigma)^\alpha]$, α = {alpha:.3g}, σ = {sigma:.3g}")
+    ax.set_xlabel(r"$\tilde H = f(\lambda)\,(H - H_c)/R$")
+    ax.set_ylabel(r"$\Omega_H(0)/\Omega$")
+    ax.set_title(r"Fig. 4f: axial angular velocity collapse (paper: α ≈ 2.8)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=9)
+    return _png(fig, out_dir / "fig4f_collapse.png")
+
+
+def render_fits(run_dir, fits: dict, out_dir=None) -> list:
+    """Collapse plots of the fitted laws (Fig. 4c with its f(lam) inset, 4d inset, 4f).
+
+    Args:
+        run_dir: directory with summary.json.
+        fits: dict as returned by fits.fit_laws (or read from fits.json).
+        out_dir: where the PNGs go (default run_dir/renders).
+    Returns:
+        paths of the PNGs written; a law whose fit entry is missing or has "error" is skipped
+        (and so is every plot that needs f(lam) when the position fit failed).
+    """
+    run_dir = Path(run_dir)
+    rows = _summary_cases(read_summary(run_dir))
+    out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def ok(name):
+        entry = fits.get(name)
+        return isinstance(entry, dict) and "error" not in entry and "params" in entry
+
+    paths = []
+    if not ok("position"):
+        return paths
+    paths.append(_fit_fig4c(rows, fits, out_dir))
+    if ok("width"):
+        paths.append(_fit_fig4d(rows, fits, out_dir))
+    if ok("axial"):
+        paths.append(_fit_fig4f(rows, fits, out_dir))
+    return paths
