@@ -123,7 +123,7 @@ def _case_label(meta: dict) -> str:
         parts.append(rf"$\tilde P$ = {meta['P']:g}")
     parts.append(f"λ = {_fmt(lam)}")
     parts.append(f"R/d = {meta['R_over_d']}")
-    parts.append(f"{meta['replicas']}×{meta['bands']} bands")
+    parts.append(f"{meta['bands']} bands × {meta['replicas']} replicas")
     return ", ".join(parts)
 
 
@@ -180,7 +180,10 @@ def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
                          lw=0)
         drew = bool(np.isfinite(R).any())
     lam = _lam_value(meta["lam"])
-    prof = _narrow_profile(float(meta["H_over_R"]), lam)
+    try:
+        prof = _narrow_profile(float(meta["H_over_R"]), lam)
+    except (ValueError, RuntimeError):   # no continuum band for these controls: draw none
+        return drew
     ax.plot(prof[:, 0], prof[:, 1], ls="--", color=color if label else "k", lw=1.3,
             label=narrow_label or "narrow band (continuum)")
     return drew
@@ -190,7 +193,11 @@ def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
 # Figures
 # --------------------------------------------------------------------------------------------
 
-def _fig_cases(cases, summary, out_dir: Path) -> list:
+def _select_cases(cases, summary):
+    return cases
+
+
+def _fig_cases(cases, out_dir: Path) -> list:
     paths = []
     for stem, arr in cases:
         meta = arr["meta"]
@@ -213,7 +220,7 @@ def _fig_cases(cases, summary, out_dir: Path) -> list:
         ax1.set_ylabel("h/R")
         ax1.set_title(r"shear-zone centre $R_h(h)$")
         ax1.grid(alpha=0.3)
-        ax1.legend(loc="lower left", fontsize=9)
+        ax1.legend(loc="best", fontsize=9)
         fig.suptitle(f"case {stem}: {_case_label(meta)}")
         paths.append(_png(fig, out_dir / f"case_{stem}.png"))
     return paths
@@ -238,7 +245,7 @@ def _find(cases, H=None, g=None, lam=None, P=None):
     return hits
 
 
-def _fig2(cases, summary, out_dir: Path) -> list:
+def _select_fig2(cases, summary):
     grid, missing = {}, []
     for H in FIG2_H:
         for g in FIG2_G:
@@ -251,6 +258,10 @@ def _fig2(cases, summary, out_dir: Path) -> list:
         raise ValueError("fig2 needs P~=1 cases with occurrence at (H/R, g~) in "
                          f"{{0.48, 0.55, 0.77, 0.88, 1.10}} x {{0.01, 1, 100}}; missing: "
                          + ", ".join(missing))
+    return grid
+
+
+def _fig2(grid, out_dir: Path) -> list:
     vmax = max(float(a["occurrence"].max()) for _, a in grid.values())
     norm = _occ_norm(vmax)
     rows = FIG2_H[::-1]             # the paper: H grows from the bottom row to the top row
@@ -259,7 +270,7 @@ def _fig2(cases, summary, out_dir: Path) -> list:
     dh = 1.0 / float(grid[rows[0], FIG2_G[0]][1]["meta"]["R_over_d"])
     # aspect="equal": size the figure so the panels fill it (panel ~3.6 in wide for 2 r_max).
     scale = 3.6 / (2 * r_max + dh)
-    height = scale * sum(h + dh for h in h_tops) + 0.35 * len(rows) + 1.3
+    height = scale * sum(h + dh for h in h_tops) + 0.3 * len(rows) + 1.2
     fig, axes = plt.subplots(len(rows), len(FIG2_G), figsize=(13, height), layout="constrained",
                              sharex=True,
                              gridspec_kw={"height_ratios": [h + dh for h in h_tops]})
@@ -306,7 +317,7 @@ def _edges(centres, log=False):
     return 10 ** e if log else e
 
 
-def _fig3(cases, summary, out_dir: Path) -> list:
+def _select_fig3(cases, summary):
     rows = [c for c in _summary_cases(summary) if c.get("g") is not None and c["g"] > 0
             and c.get("P") is not None]
     Ps = sorted({float(c["P"]) for c in rows})
@@ -319,6 +330,11 @@ def _fig3(cases, summary, out_dir: Path) -> list:
     if len(gs) < 2 or len(Hs) < 2:
         raise ValueError("fig3 needs cases at >= 2 values of g~ (> 0) and >= 2 values of H/R "
                          f"at one P~ (got g~ = {gs}, H/R = {Hs} at P~ = {P_main})")
+    return rows, Ps, P_main, main, gs, Hs
+
+
+def _fig3(sel, out_dir: Path) -> list:
+    rows, Ps, P_main, main, gs, Hs = sel
     keys = ("R_H_over_R", "W_H_over_R", "Omega_H0")
     maps = {k: np.full((len(Hs), len(gs)), np.nan) for k in keys}
     for c in main:
@@ -411,12 +427,14 @@ def _errline(ax, x, rows, obs, **kw):
     return bool(ok.any())
 
 
-def _fig4(cases, summary, out_dir: Path) -> list:
+def _select_fig4(cases, summary):
     rows = _summary_cases(summary)
     if len(rows) < 2:
         raise ValueError(f"fig4 needs >= 2 cases in summary.json (got {len(rows)})")
-    for c in rows:
-        c["_lam"] = _lam_value(c["lam"])
+    return [dict(c, _lam=_lam_value(c["lam"])) for c in rows]
+
+
+def _fig4(rows, out_dir: Path) -> list:
     fig, axes = plt.subplots(2, 2, figsize=(13, 10), layout="constrained")
     (ax_a, ax_b), (ax_d, ax_e) = axes
     by_H = _groups(rows, lambda c: float(c["H_over_R"]))
@@ -478,12 +496,10 @@ def _fig4(cases, summary, out_dir: Path) -> list:
             ax.legend(fontsize=8, ncol=2 if len(ax.get_legend_handles_labels()[0]) > 6 else 1)
     fig.suptitle("Fig. 4: top-surface characteristics of the shear zone "
                  r"(line width in d, e grows with $\tilde g$)")
-    for c in rows:
-        c.pop("_lam", None)
     return [_png(fig, out_dir / "fig4.png")]
 
 
-def _fig5b(cases, summary, out_dir: Path) -> list:
+def _select_fig5b(cases, summary):
     picked, missing = [], []
     for lam in FIG5B_LAM:
         hit = [sa for sa in _find(cases, H=FIG5B_H, lam=lam) if "R_h" in sa[1]]
@@ -494,6 +510,10 @@ def _fig5b(cases, summary, out_dir: Path) -> list:
     if missing:
         raise ValueError(f"fig5b needs H/R={FIG5B_H:g} cases (with omega) at lam 0.25, 0.5, inf;"
                          f" missing lam {', '.join(missing)}")
+    return picked
+
+
+def _fig5b(picked, out_dir: Path) -> list:
     fig, ax = plt.subplots(figsize=(8.5, 7), layout="constrained")
     for i, (lam, (stem, arr)) in enumerate(picked):
         _draw_profile(ax, arr, arr["meta"], color=f"C{i}", label=f"λ = {_fmt(lam)}",
@@ -502,19 +522,23 @@ def _fig5b(cases, summary, out_dir: Path) -> list:
     ax.set_ylabel("h/R")
     ax.set_ylim(0.0, FIG5B_H * 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=9, loc="lower left")
+    ax.legend(fontsize=9, loc="upper left")
     ax.set_title(f"Fig. 5b: shear-zone centre in the bulk, H/R = {FIG5B_H:g}\n"
                  "solid: fluctuating band ± stderr, dashed: continuum narrow band")
     return [_png(fig, out_dir / "fig5b.png")]
 
 
-def _fig_animation(cases, summary, out_dir: Path) -> list:
-    import imageio.v3 as iio
-
+def _select_animation(cases, summary):
     hit = next(((s, a) for s, a in cases if "bands_sample" in a), None)
     if hit is None:
         raise ValueError("animation needs a case saved with bands_sample "
                          "(result.extra['bands_sample']); none of the run's cases has one")
+    return hit
+
+
+def _fig_animation(hit, out_dir: Path) -> list:
+    import imageio.v3 as iio
+
     stem, arr = hit
     sample = arr["bands_sample"]
     R_over_d = int(arr["meta"]["R_over_d"])
@@ -559,8 +583,10 @@ def _fig_animation(cases, summary, out_dir: Path) -> list:
     return [out]
 
 
-_DRAW = {"cases": _fig_cases, "fig2": _fig2, "fig3": _fig3, "fig4": _fig4, "fig5b": _fig5b,
-         "animation": _fig_animation}
+# name -> (select: picks the cases or raises ValueError saying what is missing, draw)
+_FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
+         "fig3": (_select_fig3, _fig3), "fig4": (_select_fig4, _fig4),
+         "fig5b": (_select_fig5b, _fig5b), "animation": (_select_animation, _fig_animation)}
 
 
 def _figures_from_scenario(run_dir: Path):
@@ -607,9 +633,12 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     cases = _load_cases(run_dir)
     out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # Every figure picks its cases first, so a missing case stops the call before any file
+    # is written.
+    selected = [(name, _FIGS[name][0](cases, summary)) for name in names]
     paths = []
-    for name in names:
-        paths += _DRAW[name](cases, summary, out_dir)
+    for name, sel in selected:
+        paths += _FIGS[name][1](sel, out_dir)
     return paths
 
 

@@ -155,6 +155,14 @@ def test_missing_cases_say_what_is_needed(runs, figure, needs):
         render_run(small, out_dir=small / "tmp", figures=[figure])
 
 
+def test_missing_cases_stop_before_any_file(runs, tmp_path):
+    _, small = runs
+    with pytest.raises(ValueError, match="fig5b needs"):
+        render_run(small, out_dir=tmp_path / "o", figures=["cases", "fig5b"])
+    out = tmp_path / "o"
+    assert not out.exists() or not any(out.iterdir())
+
+
 def test_fig4_needs_two_cases(runs, tmp_path):
     _, small = runs
     d = tmp_path / "one"
