@@ -1,0 +1,207 @@
+"""The choice of P(mu_eff), measured against the free-surface laws (issue 5, "P(mu_eff)").
+
+    python benchmarks/strength_study.py [--quick] --out benchmarks/strength_study.json
+
+The paper does not print the distribution of local strengths. With a free surface (lam = inf,
+Case(H_over_R=H, g=1, P=0)) the paper's model should give the Fenistein-van Hecke law
+1 - R_H/R = (H/R)^(5/2) and W_H/R ~ (H/R)^(2/3). For every configuration (family, width,
+refresh radius xi, R/d) this script runs H/R in HEIGHTS and measures:
+
+* f: weighted least squares of 1 - R_H/R = f (H/R)^(5/2), f free, weights 1/stderr^2 (stderr
+  floored at 1e-3 R as in taichi_shear.fits); f_err is the 1-sigma error times
+  max(1, sqrt(reduced chi^2)) (Birge ratio, as in fits.py);
+* rms_rel: RMS over heights of (y - f x^(5/2)) / (f x^(5/2)), the relative deviation of the data
+  from the fitted curve;
+* p: the free exponent, weighted straight-line fit of ln(1 - R_H/R) against ln(H/R)
+  (sigma_ln = stderr / (1 - R_H/R)), with its Birge-scaled 1-sigma error;
+* beta: the same log-log fit for W_H/R against H/R.
+
+H/R is the lattice's own height round(H R/d)/(R/d) (equal to the nominal one on the grid used).
+
+Stages: (1) the families and widths at xi = 0, R/d = 60; (2) xi = 1, 2 for the two best by
+SCORE; (3) the best overall at R/d = 100 (resolution effect). --quick: fewer bands, stage 1 only
+for a subset (a smoke test, not for the table).
+
+SCORE = |f - 1| + |p - 5/2| / (5/2) + |beta - 2/3| / (2/3) + rms_rel: the sum of relative
+distances from the three laws plus the curve's misfit (smaller is better).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import sys
+import time
+
+import numpy as np
+
+HEIGHTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
+FLOOR = 1e-3
+STAGE1 = (
+    ("uniform", 0.1), ("uniform", 0.3), ("uniform", 0.5), ("uniform", 0.8),
+    ("normal", 0.1), ("normal", 0.2), ("normal", 0.4),
+)
+RADII = (1, 2)
+#: Stage 2b: further widths of the best family at the best xi (brackets the optimum).
+REFINE = {"uniform": (0.05, 0.2), "normal": (0.05, 0.15)}
+
+
+def _wls_line(x, y, sig):
+    """Weighted fit y = A + B x; returns (A, B, errA, errB, chi2_red) with Birge-scaled errors."""
+    w = 1.0 / sig ** 2
+    X = np.stack([np.ones_like(x), x], axis=1)
+    cov = np.linalg.inv(X.T @ (X * w[:, None]))
+    coef = cov @ (X.T @ (w * y))
+    res = (y - X @ coef) / sig
+    dof = max(1, len(x) - 2)
+    chi2 = float(res @ res) / dof
+    scale = math.sqrt(max(1.0, chi2))
+    return coef[0], coef[1], math.sqrt(cov[0, 0]) * scale, math.sqrt(cov[1, 1]) * scale, chi2
+
+
+def analyse(rows):
+    """rows: list of dicts with H, R_H, R_H_err, W_H, W_H_err (open cases only)."""
+    H = np.array([r["H"] for r in rows])
+    y = 1.0 - np.array([r["R_H"] for r in rows])
+    sy = np.maximum(FLOOR, np.array([r["R_H_err"] for r in rows]))
+    W = np.array([r["W_H"] for r in rows])
+    sW = np.maximum(FLOOR, np.array([r["W_H_err"] for r in rows]))
+    x = H ** 2.5
+    w = 1.0 / sy ** 2
+    f = float(np.sum(w * x * y) / np.sum(w * x * x))
+    chi2 = float(np.sum(w * (y - f * x) ** 2)) / max(1, len(H) - 1)
+    f_err = math.sqrt(1.0 / np.sum(w * x * x)) * math.sqrt(max(1.0, chi2))
+    rms_rel = float(np.sqrt(np.mean(((y - f * x) / (f * x)) ** 2)))
+    ok = y > 0
+    lnA, p, _, p_err, p_chi2 = _wls_line(np.log(H[ok]), np.log(y[ok]), sy[ok] / y[ok])
+    lnk, beta, _, beta_err, b_chi2 = _wls_line(np.log(H), np.log(W), sW / W)
+    out = {"f": f, "f_err": f_err, "f_chi2_red": chi2, "rms_rel": rms_rel,
+           "p": float(p), "p_err": float(p_err), "p_prefactor": float(math.exp(lnA)),
+           "p_chi2_red": float(p_chi2),
+           "beta": float(beta), "beta_err": float(beta_err), "k": float(math.exp(lnk)),
+           "beta_chi2_red": float(b_chi2)}
+    out["score"] = (abs(f - 1) + abs(p - 2.5) / 2.5 + abs(beta - 2 / 3) / (2 / 3) + rms_rel)
+    return out
+
+
+def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, seed):
+    from taichi_shear import Case, simulate
+
+    rows, t0 = [], time.perf_counter()
+    for H in HEIGHTS:
+        case = Case(H_over_R=H, g=1, P=0, R_over_d=R_over_d, stencil=16,
+                    distribution=distribution, width=width, radius=radius,
+                    replicas=replicas, bands=bands, burn_in=burn_in, seed=seed,
+                    accumulate=("omega",))
+        res = simulate(case)
+        H_lat = case.lattice().n_h - 1
+        H_lat = H_lat / R_over_d
+        fo = res.fractions["open"].value
+        if res.R_H is None or res.W_H is None or fo < 0.5:
+            print(f"  H/R={H}: not open (fraction {fo:.2f}), dropped", file=sys.stderr)
+            continue
+        rows.append({"H": H_lat, "R_H": res.R_H.value, "R_H_err": res.R_H.stderr or 0.0,
+                     "W_H": res.W_H.value, "W_H_err": res.W_H.stderr or 0.0,
+                     "fraction_open": fo, "seconds": res.seconds})
+    seconds = time.perf_counter() - t0
+    cfg = {"distribution": distribution, "width": width, "radius": radius,
+           "R_over_d": R_over_d, "stencil": 16, "replicas": replicas, "bands": bands,
+           "burn_in": burn_in, "seed": seed, "seconds": seconds, "cases": rows}
+    cfg.update(analyse(rows))
+    print(f"{distribution:8s} w={width:<4g} xi={radius} R/d={R_over_d}: f={cfg['f']:.3f}±"
+          f"{cfg['f_err']:.3f} p={cfg['p']:.2f}±{cfg['p_err']:.2f} rms={cfg['rms_rel']:.3f} "
+          f"beta={cfg['beta']:.2f}±{cfg['beta_err']:.2f} score={cfg['score']:.3f} "
+          f"({seconds:.1f} s)", file=sys.stderr)
+    return cfg
+
+
+def narrow_reference():
+    """The continuum narrow band (no fluctuations), fitted like the others (R_H only)."""
+    from taichi_shear.narrow import narrow_band
+
+    t0 = time.perf_counter()
+    H = np.array(HEIGHTS)
+    y = np.array([1.0 - narrow_band(h, math.inf).R_H_over_R for h in HEIGHTS])
+    x = H ** 2.5
+    f = float(np.sum(x * y) / np.sum(x * x))
+    rms_rel = float(np.sqrt(np.mean(((y - f * x) / (f * x)) ** 2)))
+    _, p, _, _, _ = _wls_line(np.log(H), np.log(y), np.full_like(H, 1e-6))
+    return {"distribution": "narrow (continuum)", "width": 0.0, "radius": 0, "R_over_d": None,
+            "f": f, "f_err": 0.0, "rms_rel": rms_rel, "p": float(p), "p_err": 0.0,
+            "beta": None, "beta_err": None, "score": None,
+            "seconds": time.perf_counter() - t0,
+            "cases": [{"H": float(h), "R_H": float(1 - v)} for h, v in zip(H, y)]}
+
+
+def table(configs):
+    lines = ["| family | width | xi | R/d | seed | f ± err | free exponent | RMS rel. dev. | "
+             "beta ± err | score | seconds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in configs:
+        beta = "–" if c["beta"] is None else f"{c['beta']:.3f} ± {c['beta_err']:.3f}"
+        score = "–" if c["score"] is None else f"{c['score']:.3f}"
+        lines.append(f"| {c['distribution']} | {c['width']:g} | {c['radius']:g} | "
+                     f"{c['R_over_d'] or '∞'} | {c.get('seed', '–')} | "
+                     f"{c['f']:.3f} ± {c['f_err']:.3f} | {c['p']:.2f} ± {c['p_err']:.2f} | "
+                     f"{c['rms_rel']:.3f} | {beta} | {score} | {c['seconds']:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smoke test: fewer bands and configs")
+    ap.add_argument("--out", default=None, help="JSON output path")
+    ap.add_argument("--seed", type=int, default=5)
+    args = ap.parse_args(argv)
+    from taichi_shear.runtime import init_taichi
+
+    init_taichi("cpu")
+    if args.quick:
+        bands, burn_in, replicas = 200, 50, 4
+        stage1 = STAGE1[1:3] + STAGE1[5:6]
+    else:
+        bands, burn_in, replicas = 800, 200, 8
+        stage1 = STAGE1
+    t0 = time.perf_counter()
+    configs = [run_config(d, w, 0, 60, bands, burn_in, replicas, args.seed) for d, w in stage1]
+    best = sorted(configs, key=lambda c: c["score"])[:2]
+    if not args.quick:
+        for b in best:
+            for xi in RADII:
+                configs.append(run_config(b["distribution"], b["width"], xi, 60, bands, burn_in,
+                                          replicas, args.seed))
+    top = min(configs, key=lambda c: c["score"])
+    if not args.quick:
+        done = {(c["distribution"], c["width"], c["radius"]) for c in configs}
+        for w in REFINE[top["distribution"]]:
+            if (top["distribution"], w, top["radius"]) not in done:
+                configs.append(run_config(top["distribution"], w, top["radius"], 60, bands,
+                                          burn_in, replicas, args.seed))
+        top = min(configs, key=lambda c: c["score"])
+        configs.append(run_config(top["distribution"], top["width"], top["radius"], 60, bands,
+                                  burn_in, replicas, args.seed + 1))
+    configs.append(run_config(top["distribution"], top["width"], top["radius"],
+                              60 if args.quick else 100, bands, burn_in, replicas, args.seed))
+    # the current default at R/d = 100 too, for a like-for-like comparison
+    if not args.quick and not (top["distribution"] == "uniform" and top["width"] == 0.5
+                               and top["radius"] == 0):
+        configs.append(run_config("uniform", 0.5, 0, 100, bands, burn_in, replicas, args.seed))
+    configs.append(narrow_reference())
+    out = {"command": "python benchmarks/strength_study.py" + (" --quick" if args.quick else "")
+           + (f" --out {args.out}" if args.out else ""),
+           "date": datetime.datetime.now().isoformat(timespec="seconds"),
+           "platform": platform.platform(), "python": sys.version.split()[0],
+           "heights": HEIGHTS, "stderr_floor": FLOOR, "total_seconds": time.perf_counter() - t0,
+           "best": {k: top[k] for k in ("distribution", "width", "radius", "R_over_d")},
+           "configs": configs}
+    print(table(configs))
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(out, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
