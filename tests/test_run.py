@@ -1,0 +1,113 @@
+"""End to end: a tiny scenario writes every output, and `render DIR` redraws it identically."""
+import json
+import math
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from taichi_shear.cli import main
+from taichi_shear.results import load_case
+
+pytestmark = pytest.mark.usefixtures("taichi_cpu")
+
+TINY = """\
+name: tiny
+model: {model}
+lattice: {{R_over_d: 16, stencil: 16}}
+sampling: {{replicas: 3, bands: 30, burn_in: 5, seed: 7}}
+cases:
+  - {{H_over_R: 0.4, g: 1, P: 0}}
+  - {{H_over_R: 1.2, lam: 1}}
+renders: {renders}
+{extra}
+"""
+
+CASE_KEYS = {"H_over_R", "g", "P", "lam", "R_over_d", "stencil", "bands", "R_H_over_R",
+             "W_H_over_R", "Omega_H0", "fraction_open", "fraction_closed", "fraction_bottom",
+             "seconds"}
+
+
+def _no_nan(text):
+    def refuse(c):
+        raise AssertionError(f"non-finite number {c} in JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory, taichi_cpu):
+    tmp = tmp_path_factory.mktemp("run")
+    path = tmp / "tiny.yaml"
+    path.write_text(TINY.format(model="fluctuating", renders="[cases, animation]",
+                                extra="animation: {case: 0, bands: 12}"))
+    out = tmp / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_run_writes_every_output(tiny_run):
+    out = tiny_run
+    summary = _no_nan((out / "summary.json").read_text())
+    assert summary["scenario"] == "tiny" and len(summary["cases"]) == 2
+    free, deep = summary["cases"]
+    for entry in summary["cases"]:
+        assert CASE_KEYS <= set(entry)
+    assert free["lam"] == "inf" and free["fraction_open"] == 1.0
+    assert 0 < free["R_H_over_R"]["value"] < 1 and free["R_H_over_R"]["stderr"] >= 0
+    assert deep["lam"] == 1.0 and deep["fraction_open"] == 0.0
+    assert deep["R_H_over_R"] is None and deep["W_H_over_R"] is None      # no band at the top
+    prov = _no_nan((out / "provenance.json").read_text())
+    assert prov["seed"] == 7 and prov["arch"] == "cpu" and "taichi" in prov and "numpy" in prov
+    assert "numerics" in (out / "scenario.yaml").read_text()           # resolved, defaults in
+    case = load_case(out / "cases" / "000.npz")
+    assert case["occurrence"].shape == case["omega"].shape
+    assert case["records_kind"].shape == (3, 30)
+    assert case["bands_sample"].shape[0] == 12
+    assert case["meta"]["H_over_R"] == 0.4
+    pngs = sorted((out / "renders").glob("*.png"))
+    assert len(pngs) == 2 and (out / "renders" / "animation.gif").exists()
+    for p in pngs:
+        img = iio.imread(p)
+        assert img.shape[0] > 300 and img.shape[1] > 300 and img.std() > 5
+    assert not list(out.glob(".partial-*"))
+
+
+def test_render_redraws_the_same_images(tiny_run):
+    before = {p.name: iio.imread(p) for p in (tiny_run / "renders").glob("*.png")}
+    for p in (tiny_run / "renders").glob("*.png"):
+        p.unlink()
+    assert main(["render", str(tiny_run)]) == 0
+    after = {p.name: iio.imread(p) for p in (tiny_run / "renders").glob("*.png")}
+    assert before.keys() == after.keys()
+    for name in before:
+        np.testing.assert_array_equal(before[name], after[name])
+
+
+def test_rerun_with_the_same_seed_is_identical(tiny_run, tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(model="fluctuating", renders="[cases]", extra=""))
+    assert main(["run", str(path), "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    a, b = load_case(tiny_run / "cases" / "001.npz"), load_case(tmp_path / "again" / "cases" / "001.npz")
+    for key in ("records_end", "records_cost", "omega", "occurrence"):
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_narrow_and_deterministic_models(tmp_path):
+    from taichi_shear import narrow_band
+
+    for model in ("narrow", "deterministic"):
+        path = tmp_path / f"{model}.yaml"
+        path.write_text(TINY.format(model=model, renders="[cases]", extra="").replace("name: tiny", f"name: {model}"))
+        out = tmp_path / model
+        assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+        free, deep = _no_nan((out / "summary.json").read_text())["cases"]
+        expected = narrow_band(0.4, math.inf).R_H_over_R
+        tol = 1e-12 if model == "narrow" else 0.08        # R/d = 16 lattice vs continuum
+        assert free["R_H_over_R"]["value"] == pytest.approx(expected, abs=tol)
+        assert free["R_H_over_R"]["stderr"] == 0.0
+        assert deep["fraction_open"] == 0.0
+
+
+def test_render_refuses_a_directory_without_results(tmp_path, capsys):
+    assert main(["render", str(tmp_path)]) == 2
+    assert "no summary.json" in capsys.readouterr().err
