@@ -176,8 +176,9 @@ def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
         R, e = arrays["R_h"], arrays["R_h_stderr"]
         ax.plot(R, h, color=color, lw=1.8, label=label or r"$R_h$ (fluctuating band)")
         e0 = np.where(np.isfinite(e), e, 0.0)
-        ax.fill_betweenx(h, R - e0, R + e0, where=np.isfinite(R), color=color, alpha=0.25,
-                         lw=0)
+        # R_h is a radius: an error band reaching past the axis is clipped at r = 0.
+        ax.fill_betweenx(h, np.clip(R - e0, 0.0, None), R + e0, where=np.isfinite(R),
+                         color=color, alpha=0.25, lw=0)
         drew = bool(np.isfinite(R).any())
     lam = _lam_value(meta["lam"])
     try:
