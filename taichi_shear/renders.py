@@ -417,8 +417,15 @@ def _groups(rows, key):
 
 
 def _errline(ax, x, rows, obs, **kw):
+    from .fits import MIN_OPEN_FRACTION
+
     v, e = zip(*[_estimate(c.get(obs)) for c in rows]) if rows else ((), ())
     x, v, e = np.array(x, float), np.array(v, float), np.array(e, float)
+    if obs in ("R_H_over_R", "W_H_over_R"):
+        # Position and width of an *open* zone: a handful of open bands in a closed zone give
+        # a top-surface peak that is real but says nothing about the open branch (as in fits).
+        fo = np.array([c.get("fraction_open", 1.0) for c in rows], float)
+        v = np.where(fo >= MIN_OPEN_FRACTION, v, np.nan)
     order = np.argsort(x)
     x, v, e = x[order], v[order], e[order]
     ok = np.isfinite(v)
@@ -496,7 +503,7 @@ def _fig4(rows, out_dir: Path) -> list:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, ncol=2 if len(ax.get_legend_handles_labels()[0]) > 6 else 1)
     fig.suptitle("Fig. 4: top-surface characteristics of the shear zone "
-                 r"(line width in d, e grows with $\tilde g$)")
+                 r"(a, b, d: open zones only; line width in d, e grows with $\tilde g$)")
     return [_png(fig, out_dir / "fig4.png")]
 
 
