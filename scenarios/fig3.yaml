@@ -4,7 +4,7 @@ name: fig3
 description: Phase diagrams in the (g, H) plane under the lid P~ = 1 (paper Fig. 3)
 model: fluctuating
 lattice: {R_over_d: 100, stencil: 16}
-fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 3}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0, 1.1, 1.2]

@@ -4,7 +4,7 @@ name: fig4
 description: Universal characteristics of shear zones (paper Fig. 4a, b, d, e)
 model: fluctuating
 lattice: {R_over_d: 100, stencil: 16}
-fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 4}
 grid:
   H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]

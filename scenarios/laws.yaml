@@ -4,7 +4,7 @@ name: laws
 description: Heights x lam grid for the position, width and axial-velocity laws
 model: fluctuating
 lattice: {R_over_d: 100, stencil: 16}
-fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 6}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]

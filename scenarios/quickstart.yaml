@@ -4,7 +4,7 @@ name: quickstart
 description: Free surface vs a lid at Earth gravity, H/R = 0.5
 model: fluctuating
 lattice: {R_over_d: 40, stencil: 16}
-fluctuations: {distribution: uniform, width: 0.5, radius: 0}
+fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 500, burn_in: 100, seed: 1}
 cases:
   - {H_over_R: 0.5, g: 1, P: 0}     # free surface (lam = inf)

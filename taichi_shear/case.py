@@ -58,8 +58,10 @@ class Case:
     stencil: int = 16
     margin: int = 0
     distribution: str = "uniform"
-    width: float = 0.5
-    radius: float = 0.0
+    # Default P(mu_eff): uniform, half-width 0.1, refreshed within one grain of the band; the
+    # free-surface law is followed best with it (benchmarks/strength_study.md).
+    width: float = 0.1
+    radius: float = 1.0
     table: tuple = field(default=(), repr=False)
     replicas: int = 8
     bands: int = 500

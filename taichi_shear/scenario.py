@@ -53,8 +53,8 @@ SCHEMA = {
     }},
     "fluctuations": {"kind": "section", "keys": {
         "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "uniform"},
-        "width": dict(_num(0, 1, lo_open=True), default=0.5),
-        "radius": dict(_num(0, 10), default=0.0),
+        "width": dict(_num(0, 1, lo_open=True), default=0.1),    # see Case
+        "radius": dict(_num(0, 10), default=1.0),
         "table": {"kind": "path", "default": None},
     }},
     "sampling": {"kind": "section", "keys": {

@@ -31,7 +31,7 @@ class Strengths:
         values: samples for "table" (all > 0).
     """
     distribution: str = "uniform"
-    width: float = 0.5
+    width: float = 0.1
     values: tuple = field(default=(), repr=False)
 
     def __post_init__(self):

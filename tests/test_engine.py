@@ -87,7 +87,7 @@ def _open_threshold(g, heights):
 
 def test_gravity_under_a_lid_pushes_the_band_out_and_opens_it():
     """Fixed P~ > 0: R_H grows with g~, and the open->closed transition moves to larger H/R."""
-    R_H = [simulate(Case(H_over_R=0.5, g=g, P=1, R_over_d=30, replicas=6, bands=200,
+    R_H = [simulate(Case(H_over_R=0.3, g=g, P=1, R_over_d=30, replicas=6, bands=200,
                          burn_in=50)).R_H for g in (0.01, 1, 100)]
     low, mid, high = R_H
     assert high.value - low.value > 3 * np.hypot(low.stderr, high.stderr)
