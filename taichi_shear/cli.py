@@ -94,7 +94,7 @@ def _cmd_run(args):
         rh = "closed" if r is None else f"R_H/R = {r['value']:.3f}" + (
             f" ± {r['stderr']:.3f}" if r["stderr"] is not None else "")
         print(f"  H/R={entry['H_over_R']:g} lam={entry['lam']}: {rh}, "
-              f"open {entry['fraction_open']:.2f}")
+              f"open {entry['fraction_open']:.3g}")
     return 0
 
 

@@ -6,7 +6,8 @@ error bar is a leave-one-replica-out jackknife of the pooled estimate.
 Definitions (MODEL.md): omega(r, h)/Omega is the fraction of bands for which (r, h) is on the
 rotating side. At height h the shear rate is s = -d omega / dr, sampled between columns
 (r = (i + 1/2) d). R_h: where s peaks (parabolic refinement of the largest sample); W_h: the
-standard deviation of s around R_h. Omega_H(0)/Omega: omega on the axis node of the top row.
+standard deviation of s around R_h. Both are None at heights crossed by fewer than
+MIN_CROSSING of the bands. Omega_H(0)/Omega: omega on the axis node of the top row.
 """
 from __future__ import annotations
 
@@ -68,10 +69,17 @@ def shear_profile(omega_halves_row: np.ndarray, n_bands: int) -> np.ndarray:
     return omega[:-1] - omega[1:]
 
 
+#: R_h and W_h are reported only at heights that at least this fraction of the bands cross:
+#: a peak made by a handful of stray bands (53 of 64000 open bands in a closed zone) is real
+#: but is not the position of the zone.
+MIN_CROSSING = 0.01
+
+
 def _peak_and_width(s: np.ndarray):
-    """(R, W) in lattice units of a shear-rate sample s at x = i + 1/2, or None if no shear."""
+    """(R, W) in lattice units of a shear-rate sample s at x = i + 1/2, or None where (almost)
+    no band crosses: sum(s) = omega on the axis = the fraction of bands crossing this row."""
     weight = np.clip(s, 0.0, None)
-    if weight.sum() <= 1e-12:
+    if weight.sum() < MIN_CROSSING:
         return None
     k = int(np.argmax(s))
     x = k + 0.5
