@@ -188,15 +188,20 @@ def _shoot_open(R_H: float, H: float, lam: float, dense=False) -> _Shot:
     axis = _event(lambda s, y: y[0] - 1e-9, -1)
     up = _event(lambda s, y: y[1] - H - 1e-12, +1)
     sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
-    if sol.t_events[0].size:
-        g = sol.y_events[0][0][0] - 1.0
-        E = sol.y_events[0][0][3]
-    elif sol.t_events[1].size:
-        g = sol.y_events[1][0][1]
-        E = sol.y_events[1][0][3]
-    else:
+    g, E = _residual(sol)
+    if math.isnan(g):
         return _Shot(math.nan, math.nan)
     return _Shot(g, E + E0, sol if dense else None, (R_H, H))
+
+
+def _residual(sol):
+    """(miss, dissipation) of a shot that came back to the bottom (miss = r - 1 there) or to
+    the split radius (miss = h there); (nan, nan) if it hit neither."""
+    if sol.t_events[0].size:
+        return sol.y_events[0][0][0] - 1.0, sol.y_events[0][0][3]
+    if sol.t_events[1].size:
+        return sol.y_events[1][0][1], sol.y_events[1][0][3]
+    return math.nan, math.nan
 
 
 def _shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
@@ -213,13 +218,8 @@ def _shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
     axis = _event(lambda s, y: y[0] - 0.5 * d, -1)
     up = _event(lambda s, y: y[1] - H, +1)
     sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
-    if sol.t_events[0].size:
-        g = sol.y_events[0][0][0] - 1.0
-        E = sol.y_events[0][0][3]
-    elif sol.t_events[1].size:
-        g = sol.y_events[1][0][1]
-        E = sol.y_events[1][0][3]
-    else:
+    g, E = _residual(sol)
+    if math.isnan(g):
         return _Shot(math.nan, math.nan)
     return _Shot(g, E, sol if dense else None, (0.0, h_a))
 
