@@ -168,6 +168,9 @@ def _cmd_bench(args):
               f"{out['threads']} threads; {out['bands_per_s_with_maps']:.0f} with maps)")
         print(f"scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
         print(f"ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
+        d = out["default_strengths"]
+        print(f"default P(mu) (uniform {d['width']}, xi = {d['xi']}): {d['bands_per_s']:.0f} vs "
+              f"{d['scipy_bands_per_s']:.0f} bands/s, ratio {d['ratio']:.1f}x")
     return 0
 
 
