@@ -3,16 +3,18 @@
 Each replica keeps its own strength field mu, node weights c, and the cost-to-go field T
 (minimal cost from a node to any target: top row or axis column) with successor pointers.
 One step of one replica:
-  1. relax T by queue-based Bellman-Ford (SPFA), warm-started from the previous step;
+  1. relax T (Bellman's equations, solved label-setting with a binary heap per replica),
+     warm-started from the previous step and stopped once the split node's value is final;
   2. trace the band from the split node along the successors to a target;
   3. record it (accumulators, per-band records) once the burn-in is over;
   4. redraw mu within the refresh radius xi of the band, and seed the next relaxation.
 
 Why a warm start works: after a refresh only the nodes whose successor chain runs through a
 node whose weight *increased* hold a value that is too low; they are reset to infinity. Every
-other value is the cost of a real path under the new weights, hence an upper bound, and SPFA
-from upper bounds converges to the exact field. Only the reset region and whatever a
-*decreased* weight improves are ever touched, instead of the whole lattice every step.
+other value is the cost of a real path under the new weights, hence an upper bound, and the
+relaxation from upper bounds converges to the exact field. Only the reset region and whatever
+a *decreased* weight improves are ever touched, instead of the whole lattice every step; and
+nodes dearer than the band are left queued (they cannot lie on it) for a later step.
 
 Random numbers are counter-based (a hash of seed, replica, step, node), so a replica's
 sequence of bands does not depend on which thread runs it, on the thread count, or on the

@@ -257,7 +257,7 @@ def _select_fig2(cases, summary):
                 missing.append(f"({H:g}, {g:g})")
     if missing:
         raise ValueError("fig2 needs P~=1 cases with occurrence at (H/R, g~) in "
-                         f"{{0.48, 0.55, 0.77, 0.88, 1.10}} x {{0.01, 1, 100}}; missing: "
+                         "{0.48, 0.55, 0.77, 0.88, 1.10} x {0.01, 1, 100}; missing: "
                          + ", ".join(missing))
     return grid
 

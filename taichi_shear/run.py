@@ -5,11 +5,9 @@ of a scenario, shows a progress bar, and writes the run directory atomically (re
 """
 from __future__ import annotations
 
-import math
 import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 

@@ -1,6 +1,4 @@
 """The Taichi engine against scipy, and the physics the fluctuating-band model must show."""
-import hashlib
-import json
 import os
 import subprocess
 import sys
@@ -9,7 +7,7 @@ import numpy as np
 import pytest
 
 from taichi_shear import Case, narrow_band, simulate
-from taichi_shear.lattice import KIND_OPEN, Lattice
+from taichi_shear.lattice import Lattice
 from taichi_shear.reference import ReferenceGraph
 from taichi_shear.strengths import Strengths
 

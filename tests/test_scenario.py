@@ -1,9 +1,7 @@
 """Scenario files: good ones validate and run, bad ones are refused with one precise line."""
-import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
