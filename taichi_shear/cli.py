@@ -236,6 +236,10 @@ def main(argv=None) -> int:
     except UsageError as err:
         print(str(err).splitlines()[0], file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # run_scenario has already removed its staging folder: nothing half-written remains.
+        print("taichi-shear: interrupted; no results were written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

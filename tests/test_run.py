@@ -111,3 +111,39 @@ def test_narrow_and_deterministic_models(tmp_path):
 def test_render_refuses_a_directory_without_results(tmp_path, capsys):
     assert main(["render", str(tmp_path)]) == 2
     assert "no summary.json" in capsys.readouterr().err
+
+
+def test_fit_command_writes_fits_and_collapse_plots(tmp_path, capsys):
+    """`taichi-shear fit DIR` on a summary that follows the paper's laws exactly."""
+    from taichi_shear.fits import logistic_f
+    from taichi_shear.results import write_json
+
+    a, b, c, beta = 2.7, -1.7, 1.5, 2 / 3
+    cases = []
+    for lam in (0.01, 0.1, 1.0, 10.0, math.inf):
+        f = float(logistic_f(lam, a, b, c))
+        H_c = 0.4 + 0.05 * math.log10(lam) if math.isfinite(lam) else 0.6
+        for H in (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8):
+            omega = 1.0 if H <= H_c else math.exp(-((f * (H - H_c)) / 0.1) ** 2.8)
+            is_open = omega > 0.5
+            cases.append({
+                "H_over_R": H, "g": None, "P": None, "lam": "inf" if math.isinf(lam) else lam,
+                "R_over_d": 100, "stencil": 16, "bands": 100,
+                "R_H_over_R": {"value": 1 - f * H ** 2.5, "stderr": 1e-3} if is_open else None,
+                "W_H_over_R": {"value": 0.05 * f * H ** beta, "stderr": 1e-3} if is_open else None,
+                "Omega_H0": {"value": omega, "stderr": 1e-3},
+                "fraction_open": float(is_open), "fraction_closed": float(not is_open),
+                "fraction_bottom": 0.0, "seconds": 0.0})
+    write_json(tmp_path / "summary.json", {"scenario": "synthetic", "cases": cases})
+    assert main(["fit", str(tmp_path), "--json"]) == 0
+    fits = _no_nan((tmp_path / "fits.json").read_text())
+    assert json.loads(capsys.readouterr().out) == fits
+    pos = fits["position"]["params"]
+    assert pos["a"] == pytest.approx(a, abs=1e-3) and pos["c"] == pytest.approx(c, abs=1e-3)
+    assert fits["width"]["params"]["beta"] == pytest.approx(beta, abs=1e-3)
+    assert (tmp_path / "renders" / "fig4c_collapse.png").exists()
+
+
+def test_fit_command_refuses_a_directory_without_results(tmp_path, capsys):
+    assert main(["fit", str(tmp_path)]) == 2
+    assert "no summary.json" in capsys.readouterr().err
