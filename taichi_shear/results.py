@@ -107,6 +107,7 @@ class RunWriter:
 
     def __init__(self, out_dir):
         self.out_dir = Path(out_dir)
+        self.created = not self.out_dir.exists()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.stage = self.out_dir / f".partial-{os.getpid()}"
         if self.stage.exists():
@@ -128,3 +129,5 @@ class RunWriter:
 
     def abort(self):
         shutil.rmtree(self.stage, ignore_errors=True)
+        if self.created and not any(self.out_dir.iterdir()):
+            self.out_dir.rmdir()        # a folder this run made and filled with nothing

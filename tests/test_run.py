@@ -147,3 +147,24 @@ def test_fit_command_writes_fits_and_collapse_plots(tmp_path, capsys):
 def test_fit_command_refuses_a_directory_without_results(tmp_path, capsys):
     assert main(["fit", str(tmp_path)]) == 2
     assert "no summary.json" in capsys.readouterr().err
+
+
+def test_interrupted_run_leaves_nothing_half_written(tmp_path, monkeypatch, capsys):
+    import taichi_shear.run as run_module
+
+    real = run_module.run_case
+    calls = []
+
+    def interrupt_second(case, **kw):
+        calls.append(case)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(case, **kw)
+
+    monkeypatch.setattr(run_module, "run_case", interrupt_second)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(model="fluctuating", renders="[cases]", extra=""))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not out.exists()
