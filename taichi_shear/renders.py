@@ -691,24 +691,33 @@ def _open_rows(rows, obs):
     return out
 
 
+def _draw_scaled_by_f(ax, data, position, scale):
+    """Each open case's observable scaled by f(lam) (y = scale(value, f)) against H/R, one
+    colour per lam, errors scaled by 1/f. Returns (lams of the points, colour per lam)."""
+    from .fits import logistic_f
+
+    lams = [_lam_value(c["lam"]) for c, _, _ in data]
+    col = _lam_colours(lams)
+    for l in sorted(set(lams)):
+        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
+        f = logistic_f(l, position["a"], position["b"], position["c"])
+        H = np.array([c["H_over_R"] for c, _, _ in sel])
+        y = scale(np.array([v for _, v, _ in sel]), f)
+        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
+        ok = y > 0
+        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
+                    label=f"λ = {_fmt(l)}")
+    return lams, col
+
+
 def _fit_fig4c(rows, fits, out_dir):
     from .fits import logistic_f
 
     p = fits["position"]["params"]
     a, b, c_ = p["a"], p["b"], p["c"]
     data = _open_rows(rows, "R_H_over_R")
-    lams = [_lam_value(c["lam"]) for c, _, _ in data]
-    col = _lam_colours(lams)
     fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
-    for l in sorted(set(lams)):
-        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
-        f = logistic_f(l, a, b, c_)
-        H = np.array([c["H_over_R"] for c, _, _ in sel])
-        y = (1.0 - np.array([v for _, v, _ in sel])) / f
-        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
-        ok = y > 0
-        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}")
+    lams, col = _draw_scaled_by_f(ax, data, p, lambda v, f: (1.0 - v) / f)
     Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
     xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
     ax.plot(xx, xx ** 2.5, "k--", label=r"$(H/R)^{5/2}$")
@@ -749,23 +758,11 @@ def _fit_fig4c(rows, fits, out_dir):
 
 
 def _fit_fig4d(rows, fits, out_dir):
-    from .fits import logistic_f
-
     p = fits["position"]["params"]
     k, beta = fits["width"]["params"]["k"], fits["width"]["params"]["beta"]
     data = _open_rows(rows, "W_H_over_R")
-    lams = [_lam_value(c["lam"]) for c, _, _ in data]
-    col = _lam_colours(lams)
     fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
-    for l in sorted(set(lams)):
-        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
-        f = logistic_f(l, p["a"], p["b"], p["c"])
-        H = np.array([c["H_over_R"] for c, _, _ in sel])
-        y = np.array([v for _, v, _ in sel]) / f
-        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
-        ok = y > 0
-        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}")
+    _draw_scaled_by_f(ax, data, p, lambda v, f: v / f)
     Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
     xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
     ax.plot(xx, k * xx ** beta, "k--", label=rf"{k:.3g} $(H/R)^{{{beta:.3g}}}$ (fit)")
