@@ -59,3 +59,22 @@ def test_fractions_add_up():
     f = fractions(kinds)
     assert f["open"].value == pytest.approx(3 / 8) and f["closed"].value == pytest.approx(4 / 8)
     assert sum(v.value for v in f.values()) == pytest.approx(1.0)
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_error_bars_match_the_scatter_between_independent_runs():
+    """The jackknife stderr of one run predicts how much independent runs (other seeds) differ.
+
+    Measured: sd across 48 seeds / rms stderr = 0.98 for R_H (R/d 40, H/R 0.3, lam 1), 1.05 at
+    H/R 0.5, lam 100, 0.97 at R/d 100. With 48 runs the sd is known to about 10 %, the jackknife
+    of 6 replicas has heavier tails, hence the bounds.
+    """
+    from taichi_shear import Case, simulate
+
+    runs = [simulate(Case(H_over_R=0.3, lam=1.0, R_over_d=40, replicas=6, bands=200, burn_in=50,
+                          seed=seed, accumulate=("omega",))) for seed in range(1, 49)]
+    for name in ("R_H", "W_H"):
+        values = np.array([getattr(r, name).value for r in runs])
+        errors = np.array([getattr(r, name).stderr for r in runs])
+        ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
+        assert 0.6 < ratio < 1.6, (name, ratio)
