@@ -24,29 +24,29 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
-def _nonneg_float_or_inf(name):
+def _number(name, convert, ok, allowed):
+    """argparse type: convert the text, check it, or refuse in one line naming what is allowed."""
     def parse(text):
         try:
-            value = float(text)
+            value = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be a number >= 0 or 'inf' (got {text!r})") from None
-        if math.isnan(value) or value < 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a number >= 0 or 'inf' (got {text!r})")
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"{name} must be {allowed} (got {text!r})")
         return value
     return parse
+
+
+def _nonneg_float_or_inf(name):
+    return _number(name, float, lambda v: v >= 0, "a number >= 0 or 'inf'")   # NaN fails v >= 0
 
 
 def _positive_float(name):
-    def parse(text):
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number > 0 (got {text!r})") from None
-        if not (value > 0) or math.isinf(value):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0 (got {text!r})")
-        return value
-    return parse
+    return _number(name, float, lambda v: 0 < v < math.inf, "a finite number > 0")
+
+
+def _positive_int(name):
+    return _number(name, int, lambda v: v >= 1, "an integer >= 1")
 
 
 def _cmd_narrow(args):
@@ -172,18 +172,6 @@ def _cmd_bench(args):
         print(f"default P(mu) (uniform {d['width']}, xi = {d['xi']}): {d['bands_per_s']:.0f} vs "
               f"{d['scipy_bands_per_s']:.0f} bands/s, ratio {d['ratio']:.1f}x")
     return 0
-
-
-def _positive_int(name):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1 (got {text!r})") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1 (got {text!r})")
-        return value
-    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
