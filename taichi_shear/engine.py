@@ -32,7 +32,7 @@ import taichi as ti
 
 from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN, Lattice
 
-__all__ = ["BandEngine"]
+__all__ = ["BandEngine", "array_specs", "memory_estimate"]
 
 _KERNELS = {}
 
@@ -370,6 +370,54 @@ def refresh_offsets(xi: float):
     return [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1) if a * a + b * b <= xi * xi]
 
 
+_TI_DTYPES = {"f32": ti.f32, "f64": ti.f64, "i32": ti.i32, "i8": ti.i8}
+_BYTES = {"f32": 4, "f64": 8, "i32": 4, "i8": 1}
+
+
+def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str = "f64",
+                want_occurrence: bool = True, want_omega: bool = True) -> dict:
+    """Every array a BandEngine allocates: {name: (dtype, shape)}.
+
+    The one table both the allocation and the memory estimate read, so they cannot drift
+    apart. Accumulators a case did not ask for get a 1-element stand-in, never filled.
+    """
+    B, n_r, n_h = n_replicas, lattice.n_r, lattice.n_h
+    n = n_r * n_h
+    fp = precision
+    grid = (B, n_r, n_h)
+    n_rec = max(n_bands, 1)
+    return {
+        "mu": (fp, grid), "c": (fp, grid), "T": (fp, grid),
+        "succ": ("i32", grid), "flag": ("i8", grid),
+        "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
+        "stack": ("i32", (B, n, 2)),          # the invalid set, as a list
+        "hsize": ("i32", (B,)),
+        "path": ("i32", (B, n + 1, 2)), "path_len": ("i32", (B,)),
+        "steps_done": ("i32", (B,)), "err": ("i32", (B,)),
+        "occurrence": ("i32", grid if want_occurrence else (1, 1, 1)),
+        "omega": ("i32", grid if want_omega else (1, 1, 1)),
+        "scratch": ("i8", grid if want_omega else (1, 1, 1)),
+        "rec_kind": ("i8", (B, n_rec)), "rec_end": ("i32", (B, n_rec, 2)),
+        "rec_cost": (fp, (B, n_rec)),
+    }
+
+
+def memory_estimate(lattice: Lattice, n_replicas: int, n_bands: int, precision: str = "f64",
+                    want_occurrence: bool = True, want_omega: bool = True) -> dict:
+    """What a case would allocate, before allocating it.
+
+    Returns:
+        {"bytes": total bytes of the engine's arrays, "max_elements": the largest array's
+        element count (Taichi and the kernels index with 32-bit integers: it must stay below
+        2**31), "largest": that array's name}.
+    """
+    specs = array_specs(lattice, n_replicas, n_bands, precision, want_occurrence, want_omega)
+    sizes = {name: math.prod(shp) for name, (_, shp) in specs.items()}
+    largest = max(sizes, key=sizes.get)
+    return {"bytes": sum(_BYTES[specs[k][0]] * v for k, v in sizes.items()),
+            "max_elements": sizes[largest], "largest": largest}
+
+
 class BandEngine:
     """All replicas of one case, resident in Taichi ndarrays.
 
@@ -393,29 +441,10 @@ class BandEngine:
         self.seed = int(seed) & 0xFFFFFFFF
         self.fp = {"f32": ti.f32, "f64": ti.f64}[precision]
         self.np_fp = {"f32": np.float32, "f64": np.float64}[precision]
-        B, n_r, n_h = n_replicas, lattice.n_r, lattice.n_h
         self._k = _kernels(self.fp, want_occurrence, want_omega)
-        fp, i32, i8 = self.fp, ti.i32, ti.i8
-        shape = (B, n_r, n_h)
-        self.mu, self.c, self.T = (ti.ndarray(fp, shape) for _ in range(3))
-        self.succ = ti.ndarray(i32, shape)
-        self.flag = ti.ndarray(i8, shape)
-        self.hkey = ti.ndarray(fp, (B, n_r * n_h))
-        self.hnode, self.hpos = (ti.ndarray(i32, (B, n_r * n_h)) for _ in range(2))
-        self.stack = ti.ndarray(i32, (B, n_r * n_h, 2))   # the invalid set, as a list
-        self.hsize = ti.ndarray(i32, B)
-        self.path = ti.ndarray(i32, (B, n_r * n_h + 1, 2))
-        self.path_len = ti.ndarray(i32, B)
-        self.steps_done = ti.ndarray(i32, B)
-        self.err = ti.ndarray(i32, B)
-        # Accumulators the case did not ask for get a 1-element stand-in, never filled.
-        self.occurrence = ti.ndarray(i32, shape if want_occurrence else (1, 1, 1))
-        self.omega = ti.ndarray(i32, shape if want_omega else (1, 1, 1))
-        self.scratch = ti.ndarray(i8, shape if want_omega else (1, 1, 1))
-        n_rec = max(n_bands, 1)
-        self.rec_kind = ti.ndarray(i8, (B, n_rec))
-        self.rec_end = ti.ndarray(i32, (B, n_rec, 2))
-        self.rec_cost = ti.ndarray(fp, (B, n_rec))
+        for name, (dtype, shp) in array_specs(lattice, n_replicas, n_bands, precision,
+                                              want_occurrence, want_omega).items():
+            setattr(self, name, ti.ndarray(_TI_DTYPES[dtype], shp))
         self.want_occurrence, self.want_omega = want_occurrence, want_omega
         self.w_r = self._upload(lattice.radial_weight)
         self.p_row = self._upload(lattice.row_pressure)
@@ -489,6 +518,36 @@ class BandEngine:
         if self.want_omega:
             out["omega_halves"] = self.omega.to_numpy()
         return out
+
+    # --- checkpoint / resume: the whole state of a case between two chunks ---
+    #: Every array a later step reads. The per-step scratch (flag, scratch, stack) is back to
+    #: zero between steps and is not part of the state.
+    STATE_ARRAYS = ("mu", "c", "T", "succ", "hkey", "hnode", "hpos", "hsize", "steps_done",
+                    "err", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
+                    "path_len")
+
+    def get_state(self) -> dict:
+        """The engine's state as NumPy arrays (plus "steps"); `set_state` on an engine built
+        with the same arguments continues exactly where this one stopped."""
+        state = {name: getattr(self, name).to_numpy() for name in self.STATE_ARRAYS}
+        state["steps"] = np.array(self.steps, dtype=np.int64)
+        return state
+
+    def set_state(self, state: dict):
+        """Load a state saved by `get_state` from an engine with the same arguments.
+
+        Raises:
+            ValueError: an array is missing or has another shape or dtype (another case).
+        """
+        for name in self.STATE_ARRAYS:
+            arr = getattr(self, name)
+            want = np.dtype(arr.to_numpy().dtype)
+            got = state.get(name)
+            if got is None or tuple(got.shape) != tuple(arr.shape) or got.dtype != want:
+                raise ValueError(f"checkpoint does not match this case: array {name!r}")
+        for name in self.STATE_ARRAYS:
+            getattr(self, name).from_numpy(np.ascontiguousarray(state[name]))
+        self.steps = int(state["steps"])
 
     # Introspection used by tests and the benchmark (not needed for runs).
     def fields(self) -> dict:
