@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, replace
 
-from .lattice import STENCILS, Lattice
+from .lattice import MOVE_COSTS, STENCILS, Lattice
 from .physics import format_lam, lam_from
 from .strengths import DISTRIBUTIONS, Strengths
 
@@ -35,7 +35,10 @@ class Case:
         lam: g~/P~ in [0, inf]; inf is a free surface (P = 0), 0 a weightless layer under a lid.
     Lattice:
         R_over_d: disk radius in grain diameters (lattice units); the paper uses 100.
-        stencil: 4, 8, 16 or 32 neighbours (the main accuracy knob besides R_over_d).
+        stencil: 4, 8, 16, 32 or 48 neighbours (the lattice's accuracy knob; R_over_d is the
+            grain size, i.e. physics).
+        move_cost: "grains" (default: a move pays, and its band refreshes, every grain it
+            crosses) or "endpoints" (the older convention: only its two end grains).
         margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d).
     Fluctuations:
         distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
@@ -56,6 +59,7 @@ class Case:
     lam: float | None = None
     R_over_d: int = 40
     stencil: int = 16
+    move_cost: str = "grains"
     margin: int = 0
     distribution: str = "uniform"
     # Default P(mu_eff): uniform, half-width 0.1, refreshed within one grain of the band; the
@@ -94,6 +98,7 @@ class Case:
         _check(round(self.H_over_R * self.R_over_d) >= 1, "H_over_R",
                f"at least one grain thick at R_over_d={self.R_over_d}", self.H_over_R)
         _check(self.stencil in STENCILS, "stencil", f"one of {STENCILS}", self.stencil)
+        _check(self.move_cost in MOVE_COSTS, "move_cost", f"one of {MOVE_COSTS}", self.move_cost)
         _check(isinstance(self.margin, int) and self.margin >= 0, "margin", "an integer >= 0",
                self.margin)
         _check(self.distribution in DISTRIBUTIONS, "distribution", f"one of {DISTRIBUTIONS}",
@@ -118,7 +123,8 @@ class Case:
         return Strengths(self.distribution, self.width, self.table)
 
     def lattice(self) -> Lattice:
-        return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin)
+        return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin,
+                       self.move_cost)
 
     def with_(self, **changes) -> "Case":
         """A copy with some fields changed (validated again)."""

@@ -75,8 +75,19 @@ def _kernels(fp, want_occurrence, want_omega):
         return i == 0 or j == j_top
 
     @ti.func
+    def edge_cost(b, i, j, m, c: ti.template(), mcell: ti.template(), mcw: ti.template(),
+                  mnc: ti.template()):
+        """Cost of move m from node (i, j): sum over the grains it pays for of weight * c.
+        Every such grain lies in the box spanned by the move's ends, so it is in the lattice
+        whenever both ends are."""
+        cost = ti.cast(0.0, fp)
+        for kc in range(mnc[m]):
+            cost += mcw[m, kc] * c[b, i + mcell[m, kc, 0], j + mcell[m, kc, 1]]
+        return cost
+
+    @ti.func
     def best_out(b, i, j, c: ti.template(), T: ti.template(), mstep: ti.template(),
-                 mlen: ti.template(), n_r, n_h):
+                 mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), n_r, n_h):
         """min over stencil moves of edge cost + T(neighbour), and the argmin move."""
         best = ti.cast(INF, fp)
         arg = -1
@@ -84,7 +95,7 @@ def _kernels(fp, want_occurrence, want_omega):
             vi = i + mstep[m, 0]
             vj = j + mstep[m, 1]
             if 0 <= vi < n_r and 0 <= vj < n_h:
-                cand = T[b, vi, vj] + 0.5 * mlen[m] * (c[b, i, j] + c[b, vi, vj])
+                cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
                 if cand < best:
                     best = cand
                     arg = m
@@ -162,7 +173,7 @@ def _kernels(fp, want_occurrence, want_omega):
 
     @ti.func
     def solve(b, c: ti.template(), T: ti.template(), succ: ti.template(), mstep: ti.template(),
-              mlen: ti.template(),
+              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
               hkey: ti.template(), hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
               n_r, n_h, i_split, j_top):
         """Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
@@ -178,7 +189,7 @@ def _kernels(fp, want_occurrence, want_omega):
                 yj = xj - mstep[m, 1]
                 if 0 <= yi < n_r and 0 <= yj < n_h:
                     if not is_target(yi, yj, j_top):
-                        cand = Tx + 0.5 * mlen[m] * (c[b, yi, yj] + c[b, xi, xj])
+                        cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                         if cand < T[b, yi, yj]:
                             T[b, yi, yj] = cand
                             succ[b, yi, yj] = m
@@ -187,7 +198,8 @@ def _kernels(fp, want_occurrence, want_omega):
     @ti.kernel
     def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
-                      w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mlen: nd(), seed: ti.u32,
+                      w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
+                      mnc: nd(), seed: ti.u32,
                       i_split: ti.i32, j_top: ti.i32):
         """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -205,12 +217,14 @@ def _kernels(fp, want_occurrence, want_omega):
                 if is_target(i, j, j_top):
                     T[b, i, j] = 0.0
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            solve(b, c, T, succ, mstep, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+            solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r, n_h, i_split,
+                  j_top)
 
     @ti.kernel
     def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(),
-                w_r: nd(), p_row: nd(), qtab: nd(), mlen: nd(), mstep: nd(), offsets: nd(),
+                w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
+                offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(),
                 seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32):
@@ -222,23 +236,27 @@ def _kernels(fp, want_occurrence, want_omega):
             for _s in range(n_steps):
                 step = steps_done[b]
                 # 1. relax from the nodes the previous refresh queued
-                solve(b, c, T, succ, mstep, mlen, hkey, hnode, hpos, hsize, n_r, n_h, i_split, j_top)
-                # 2. trace the band from the split node
+                solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r, n_h, i_split,
+                  j_top)
+                # 2. trace the band from the split node: every grain its moves pay for, in
+                #    order (a move's first grain is the previous move's last)
                 i, j = i_split, 0
-                n_path = 0
-                while not is_target(i, j, j_top) and n_path < n_nodes:
-                    path[b, n_path, 0] = i
-                    path[b, n_path, 1] = j
-                    n_path += 1
+                path[b, 0, 0] = i
+                path[b, 0, 1] = j
+                n_path = 1
+                n_moves = 0
+                while not is_target(i, j, j_top) and n_moves < n_nodes:
                     m = succ[b, i, j]
                     if m < 0:
                         err[b] = 1          # no path to a target: cannot happen on a valid lattice
                         break
+                    for kc in range(1, mnc[m]):
+                        path[b, n_path, 0] = i + mcell[m, kc, 0]
+                        path[b, n_path, 1] = j + mcell[m, kc, 1]
+                        n_path += 1
                     i += mstep[m, 0]
                     j += mstep[m, 1]
-                path[b, n_path, 0] = i
-                path[b, n_path, 1] = j
-                n_path += 1
+                    n_moves += 1
                 path_len[b] = n_path
                 # 3. record
                 k = step - burn_in
@@ -253,8 +271,15 @@ def _kernels(fp, want_occurrence, want_omega):
                     rec_end[b, k, 1] = j
                     rec_cost[b, k] = T[b, i_split, 0]
                     if ti.static(want_occurrence):
+                        # a grain the band crosses twice (two moves touching it) counts once:
+                        # bit 4 of flag marks it while counting
                         for q in range(n_path):
-                            occurrence[b, path[b, q, 0], path[b, q, 1]] += 1
+                            pi, pj = path[b, q, 0], path[b, q, 1]
+                            if (flag[b, pi, pj] & 4) == 0:
+                                flag[b, pi, pj] |= ti.i8(4)
+                                occurrence[b, pi, pj] += 1
+                        for q in range(n_path):
+                            flag[b, path[b, q, 0], path[b, q, 1]] = ti.i8(0)
                     if ti.static(want_omega):
                         # Rotating side = inside the curve band + axis + disk: parity of band
                         # crossings of the ray from a node towards +r (half-open in h); the
@@ -301,9 +326,11 @@ def _kernels(fp, want_occurrence, want_omega):
                                 flag[b, ni, nj] = ti.i8(2)   # decreased: upper bounds stay valid
                             mu[b, ni, nj] = new_mu
                             c[b, ni, nj] = new_c
-                # 5. Invalidate every node whose successor chain runs into an increase: the
-                #    descendants of the increased nodes in the successor tree, found by a
-                #    breadth-first walk over predecessors (bit 8 marks them; `stack` lists them).
+                # 5. Invalidate every node whose value runs through an increase: a node whose
+                #    successor move pays for an increased grain (its start, its interior, or
+                #    its end), and then the descendants of those in the successor tree, found
+                #    by a breadth-first walk over predecessors. Bits of flag: 1 increased,
+                #    2 decreased, 8 invalid (on `stack`), 16 interior scan done.
                 #    Work is O(|invalid| x stencil), not O(lattice).
                 top = 0
                 for q in range(n_path):
@@ -311,11 +338,25 @@ def _kernels(fp, want_occurrence, want_omega):
                         ni = path[b, q, 0] + offsets[o, 0]
                         nj = path[b, q, 1] + offsets[o, 1]
                         if 0 <= ni < n_r and 0 <= nj < n_h:
-                            if flag[b, ni, nj] == 1:
-                                flag[b, ni, nj] |= ti.i8(8)
-                                stack[b, top, 0] = ni
-                                stack[b, top, 1] = nj
-                                top += 1
+                            if (flag[b, ni, nj] & 3) == 1 and (flag[b, ni, nj] & 16) == 0:
+                                flag[b, ni, nj] |= ti.i8(16)
+                                if (flag[b, ni, nj] & 8) == 0:
+                                    flag[b, ni, nj] |= ti.i8(8)
+                                    stack[b, top, 0] = ni
+                                    stack[b, top, 1] = nj
+                                    top += 1
+                                # moves that cross this grain between their ends ("endpoints"
+                                # moves have no interior: mnc = 2, nothing to do)
+                                for m in range(mstep.shape[0]):
+                                    for kc in range(1, mnc[m] - 1):
+                                        yi = ni - mcell[m, kc, 0]
+                                        yj = nj - mcell[m, kc, 1]
+                                        if 0 <= yi < n_r and 0 <= yj < n_h:
+                                            if succ[b, yi, yj] == m and (flag[b, yi, yj] & 8) == 0:
+                                                flag[b, yi, yj] |= ti.i8(8)
+                                                stack[b, top, 0] = yi
+                                                stack[b, top, 1] = yj
+                                                top += 1
                 head = 0
                 while head < top:
                     xi, xj = stack[b, head, 0], stack[b, head, 1]
@@ -335,16 +376,19 @@ def _kernels(fp, want_occurrence, want_omega):
                     if not is_target(xi, xj, j_top):
                         T[b, xi, xj] = ti.cast(INF, fp)
                         succ[b, xi, xj] = -1
-                # ... then re-evaluate the reset nodes from their neighbours and queue them,
+                # ... then re-evaluate the reset nodes from their neighbours and queue them
+                # (a refreshed grain keeps its bits 1/2 for the last loop),
                 for q in range(top):
                     xi, xj = stack[b, q, 0], stack[b, q, 1]
                     if not is_target(xi, xj, j_top):
-                        best, arg = best_out(b, xi, xj, c, T, mstep, mlen, n_r, n_h)
+                        best, arg = best_out(b, xi, xj, c, T, mstep, mcell, mcw, mnc, n_r, n_h)
                         T[b, xi, xj] = best
                         succ[b, xi, xj] = arg
                         heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
-                    flag[b, xi, xj] = ti.i8(0)
-                # ... and queue the cheaper nodes, whose old values are upper bounds.
+                    flag[b, xi, xj] &= ti.i8(3)
+                # ... and relax what a decreased grain made cheaper, from upper bounds: the
+                # grain's own moves (best_out), the moves into it (queued: solve relaxes its
+                # predecessors), and the moves that cross it between their ends.
                 for q in range(n_path):
                     for o in range(offsets.shape[0]):
                         ni = path[b, q, 0] + offsets[o, 0]
@@ -352,10 +396,27 @@ def _kernels(fp, want_occurrence, want_omega):
                         if 0 <= ni < n_r and 0 <= nj < n_h:
                             if flag[b, ni, nj] == 2:
                                 if not is_target(ni, nj, j_top):
-                                    best, arg = best_out(b, ni, nj, c, T, mstep, mlen, n_r, n_h)
-                                    T[b, ni, nj] = best
-                                    succ[b, ni, nj] = arg
+                                    best, arg = best_out(b, ni, nj, c, T, mstep, mcell, mcw, mnc,
+                                                         n_r, n_h)
+                                    if best < T[b, ni, nj]:
+                                        T[b, ni, nj] = best
+                                        succ[b, ni, nj] = arg
                                 heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
+                                for m in range(mstep.shape[0]):
+                                    for kc in range(1, mnc[m] - 1):
+                                        yi = ni - mcell[m, kc, 0]
+                                        yj = nj - mcell[m, kc, 1]
+                                        vi = yi + mstep[m, 0]
+                                        vj = yj + mstep[m, 1]
+                                        if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
+                                                and 0 <= vj < n_h and not is_target(yi, yj, j_top):
+                                            cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell,
+                                                                            mcw, mnc)
+                                            if cand < T[b, yi, yj]:
+                                                T[b, yi, yj] = cand
+                                                succ[b, yi, yj] = m
+                                                heap_set(b, yi * n_h + yj, cand, hkey, hnode,
+                                                         hpos, hsize)
                             flag[b, ni, nj] = ti.i8(0)
                 steps_done[b] = new_step
 
@@ -392,7 +453,9 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
         "stack": ("i32", (B, n, 2)),          # the invalid set, as a list
         "hsize": ("i32", (B,)),
-        "path": ("i32", (B, n + 1, 2)), "path_len": ("i32", (B,)),
+        # a band has at most n - 1 moves (a minimal path visits no node twice), each adding
+        # at most max_cells - 1 grains
+        "path": ("i32", (B, (n - 1) * (lattice.max_cells - 1) + 1, 2)), "path_len": ("i32", (B,)),
         "steps_done": ("i32", (B,)), "err": ("i32", (B,)),
         "occurrence": ("i32", grid if want_occurrence else (1, 1, 1)),
         "omega": ("i32", grid if want_omega else (1, 1, 1)),
@@ -449,16 +512,29 @@ class BandEngine:
         self.w_r = self._upload(lattice.radial_weight)
         self.p_row = self._upload(lattice.row_pressure)
         self.qtab = self._upload(strengths.quantile_table())
-        # Move lengths as data, not literals: a Python float literal would be rounded to
-        # Taichi's default_fp before any cast.
-        self.mlen = self._upload([L for _, _, L in lattice.moves])
+        # The grains each move pays for, and their weights, as data, not literals (a Python
+        # float literal would be rounded to Taichi's default_fp before any cast); padded to
+        # the longest move, mnc[m] of them used.
+        n_moves, width = len(lattice.moves), lattice.max_cells
+        cell = np.zeros((n_moves, width, 2), dtype=np.int32)
+        weight = np.zeros((n_moves, width), dtype=self.np_fp)
+        for m, cells in enumerate(lattice.cells):
+            cell[m, :len(cells)] = [(di, dj) for di, dj, _ in cells]
+            weight[m, :len(cells)] = [w for _, _, w in cells]
+        self.mcell = ti.ndarray(ti.i32, cell.shape)
+        self.mcell.from_numpy(cell)
+        self.mcw = ti.ndarray(self.fp, weight.shape)
+        self.mcw.from_numpy(weight)
+        self.mnc = ti.ndarray(ti.i32, n_moves)
+        self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
         for arr in (self.occurrence, self.omega, self.steps_done, self.err):
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
         self.offsets = self._upload_int(refresh_offsets(xi))
         self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
-                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mlen,
+                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mcell,
+                        self.mcw, self.mnc,
                         self.seed, lattice.i_split, lattice.j_top)
         self.steps = 0
 
@@ -485,7 +561,7 @@ class BandEngine:
         lat = self.lattice
         self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
                            self.hpos, self.hsize, self.stack, self.w_r, self.p_row, self.qtab,
-                           self.mlen, self.mstep, self.offsets,
+                           self.mstep, self.mcell, self.mcw, self.mnc, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.steps_done, self.err, self.seed, n_steps,

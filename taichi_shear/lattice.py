@@ -1,9 +1,15 @@
-"""The (r, h) lattice of the fluctuating-band model: nodes, stencils, node weights.
+"""The (r, h) lattice of the fluctuating-band model: grains, stencils, move costs.
 
-Node (i, j) sits at r = i d, h = j d. Node weight c = (r/R)^2 * p(h) * mu; an edge u -> v of
-Euclidean length L (in units of d) costs L * (c_u + c_v) / 2. The band starts at the split
-node (R/d, 0) and ends on the first target: the top row (open) or the axis column (closed;
-"bottom" when it reaches the axis along h = 0).
+Node (i, j) sits at r = i d, h = j d and stands for one grain: the unit cell centred on it.
+Node weight c = (r/R)^2 * p(h) * mu. A move u -> u + (a, b) is a straight segment; with the
+default move cost "grains" it pays the line integral of c along the segment, i.e. the sum over
+the grains it crosses of (length inside the grain) * c(grain), and the band is every grain its
+moves cross: a connected chain one grain wide, as in the paper. With "endpoints" (the older
+convention) a move of length L pays L * (c_u + c_v) / 2 and the band is its move endpoints
+only, so a long move hops over the grains between them without paying or refreshing them.
+Both conventions are the same data to the engine: per move, the grains it touches and a weight
+for each. The band starts at the split node (R/d, 0) and ends on the first target: the top row
+(open) or the axis column (closed; "bottom" when it reaches the axis along h = 0).
 """
 from __future__ import annotations
 
@@ -15,10 +21,12 @@ import numpy as np
 
 from .physics import pressure
 
-__all__ = ["STENCILS", "stencil_moves", "Lattice", "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM",
+__all__ = ["STENCILS", "MOVE_COSTS", "stencil_moves", "move_cells", "Lattice", "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM",
            "KIND_NAMES"]
 
-STENCILS = (4, 8, 16, 32)
+STENCILS = (4, 8, 16, 32, 48)
+MOVE_COSTS = ("grains", "endpoints")
+_STENCIL_REACH = {8: 1, 16: 2, 32: 3, 48: 4}
 
 # Band kinds as stored in per-band records (int codes shared with the kernels).
 KIND_OPEN, KIND_CLOSED, KIND_BOTTOM = 0, 1, 2
@@ -28,8 +36,9 @@ KIND_NAMES = ("open", "closed", "bottom")
 def stencil_moves(stencil: int):
     """Moves (a, b) = (di, dj) of a stencil with their lengths.
 
-    4: von Neumann. 8, 16, 32: every (a, b) with gcd(|a|, |b|) = 1 and max(|a|, |b|) <= m,
-    m = 1, 2, 3; such moves never jump over a lattice node, so a band is a chain of nodes.
+    4: von Neumann. 8, 16, 32, 48: every (a, b) with gcd(|a|, |b|) = 1 and
+    max(|a|, |b|) <= m, m = 1, 2, 3, 4; such a move passes through no other node (though it
+    crosses the grains between its ends: see `move_cells`).
 
     Returns:
         list of (a, b, length) tuples, in a fixed order (ties in the trace resolve by it).
@@ -41,12 +50,50 @@ def stencil_moves(stencil: int):
     if stencil == 4:
         moves = [(1, 0), (-1, 0), (0, 1), (0, -1)]
     else:
-        m = {8: 1, 16: 2, 32: 3}[stencil]
+        m = _STENCIL_REACH[stencil]
         moves = [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1)
                  if (a, b) != (0, 0) and math.gcd(abs(a), abs(b)) == 1]
         # Inward/upward moves first: the band mostly rises towards the axis.
         moves.sort(key=lambda ab: (-ab[1], ab[0], abs(ab[0]) + abs(ab[1])))
     return [(a, b, math.hypot(a, b)) for a, b in moves]
+
+
+def move_cells(a: int, b: int, move_cost: str = "grains"):
+    """The grains a move (a, b) from (0, 0) pays for, with the weight of each.
+
+    "grains": an exact grid traversal (Amanatides-Woo) of the segment (0, 0) -> (a, b) through
+    the unit cells centred on the nodes; each cell it crosses with a length > 0 is listed with
+    that length. Where the segment passes exactly through a cell corner (a and b both odd, at
+    the midpoint) it touches the two corner cells over zero length: they are not crossed, and
+    the chain steps diagonally there, as it does for an 8-neighbour move.
+    "endpoints": the two end cells, each with half the move's length.
+
+    Returns:
+        list of (di, dj, length), in order along the segment: first (0, 0), last (a, b); the
+        lengths add up to hypot(a, b).
+    """
+    from fractions import Fraction
+
+    L = math.hypot(a, b)
+    if move_cost == "endpoints":
+        return [(0, 0, 0.5 * L), (a, b, 0.5 * L)]
+    if move_cost != "grains":
+        raise ValueError(f"move_cost must be one of {MOVE_COSTS} (got {move_cost!r})")
+    # Parameters t in (0, 1) where the segment crosses a cell boundary x = k + 1/2 or
+    # y = l + 1/2, exactly (fractions), so a corner crossing is one t, not two.
+    ts = {Fraction(0), Fraction(1)}
+    for n in (a, b):
+        for k in range(min(0, n), max(0, n)):
+            ts.add(Fraction(2 * k + 1, 2 * n))
+    ts = sorted(ts)
+    cells = []
+    for t0, t1 in zip(ts[:-1], ts[1:]):
+        tm = (t0 + t1) / 2
+        # the cell holding the midpoint of this piece: round to the nearest node (never a tie)
+        i, j = math.floor(a * tm + Fraction(1, 2)), math.floor(b * tm + Fraction(1, 2))
+        cells.append((i, j, float(t1 - t0) * L))
+    assert cells[0][:2] == (0, 0) and cells[-1][:2] == (a, b)
+    return cells
 
 
 @dataclass(frozen=True)
@@ -56,8 +103,9 @@ class Lattice:
     Args:
         H_over_R: layer height H/R (> 0).
         R_over_d: disk radius in grain diameters (the lattice unit).
-        stencil: 4, 8, 16 or 32.
+        stencil: 4, 8, 16, 32 or 48.
         lam: g~/P~ in [0, inf].
+        move_cost: "grains" (default: a move pays every grain it crosses) or "endpoints".
         margin: extra columns beyond the split, in units of d. The band pays r^2 for every
             step outwards, so it stays near r <= R; `margin` only has to be wide enough that
             results do not depend on it (tested).
@@ -67,6 +115,7 @@ class Lattice:
     stencil: int
     lam: float
     margin: int = 0
+    move_cost: str = "grains"
 
     def __post_init__(self):
         if self.margin == 0:
@@ -97,6 +146,35 @@ class Lattice:
     @cached_property
     def moves(self):
         return stencil_moves(self.stencil)
+
+    @cached_property
+    def cells(self):
+        """Per stencil move, the grains it pays for: list of [(di, dj, length), ...]."""
+        return [move_cells(a, b, self.move_cost) for a, b, _ in self.moves]
+
+    @property
+    def max_cells(self) -> int:
+        """The most grains one move touches (2 with "endpoints")."""
+        return max(len(c) for c in self.cells)
+
+    def expand(self, nodes: np.ndarray) -> np.ndarray:
+        """The band of a chain of move endpoints: every grain its moves pay for, in order
+        (each move's first grain is the previous move's last, listed once)."""
+        index = {(a, b): m for m, (a, b, _) in enumerate(self.moves)}
+        out = [tuple(nodes[0])]
+        for u, v in zip(nodes[:-1], nodes[1:]):
+            m = index[(int(v[0] - u[0]), int(v[1] - u[1]))]
+            out.extend((int(u[0]) + di, int(u[1]) + dj) for di, dj, _ in self.cells[m][1:])
+        return np.array(out, dtype=np.int64)
+
+    def path_cost(self, c: np.ndarray, nodes: np.ndarray) -> float:
+        """Cost of a chain of move endpoints under node weights c (n_r, n_h)."""
+        index = {(a, b): m for m, (a, b, _) in enumerate(self.moves)}
+        total = 0.0
+        for u, v in zip(nodes[:-1], nodes[1:]):
+            m = index[(int(v[0] - u[0]), int(v[1] - u[1]))]
+            total += sum(w * c[u[0] + di, u[1] + dj] for di, dj, w in self.cells[m])
+        return float(total)
 
     @cached_property
     def radial_weight(self) -> np.ndarray:

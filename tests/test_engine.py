@@ -14,24 +14,18 @@ from taichi_shear.strengths import Strengths
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 
-def path_cost(lattice, mu, nodes):
-    c = lattice.node_weight(mu)
-    steps = np.diff(nodes, axis=0)
-    lengths = np.hypot(steps[:, 0], steps[:, 1])
-    return float(np.sum(lengths * 0.5 * (c[nodes[:-1, 0], nodes[:-1, 1]] + c[nodes[1:, 0], nodes[1:, 1]])))
-
-
-@pytest.mark.parametrize("stencil", [4, 8, 16, 32])
+@pytest.mark.parametrize("stencil", [4, 8, 16, 32, 48])
 @pytest.mark.parametrize("lam, xi, H_over_R", [(1.0, 0.0, 0.6), (np.inf, 1.5, 0.4), (0.0, 0.0, 0.9)])
-def test_relaxation_matches_dijkstra(stencil, lam, xi, H_over_R):
-    """Every band, warm start after warm start, is the scipy-Dijkstra minimum on its field."""
+@pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
+def test_relaxation_matches_dijkstra(stencil, lam, xi, H_over_R, move_cost):
+    """Every band, warm start after warm start, is the scipy-Dijkstra minimum on its field,
+    with the same move costs; the engine's band is the chain of grains of scipy's path."""
     from taichi_shear.engine import BandEngine
 
-    lattice = Lattice(H_over_R, 24, stencil, lam)
+    lattice = Lattice(H_over_R, 24, stencil, lam, move_cost=move_cost)
     engine = BandEngine(lattice, Strengths("uniform", 0.6), n_replicas=2, n_bands=25, burn_in=0,
                         xi=xi, seed=11, precision="f64")
     ref = ReferenceGraph(lattice)
-    moves = {(a, b) for a, b, _ in lattice.moves}
     target = lattice.target_mask()
     for step in range(25):
         mu = engine.fields()["mu"]
@@ -39,13 +33,55 @@ def test_relaxation_matches_dijkstra(stencil, lam, xi, H_over_R):
         cost = engine.export()["records_cost"][:, -1]
         for b in range(2):
             ref.set_node_weight(lattice.node_weight(mu[b]))
-            best, _ = ref.band()
-            assert cost[b] == pytest.approx(best, rel=1e-6)
-            nodes = engine.last_band(b)
-            assert tuple(nodes[0]) == (lattice.i_split, 0)
-            assert target[tuple(nodes[-1])] and not target[nodes[:-1, 0], nodes[:-1, 1]].any()
-            assert all(tuple(d) in moves for d in np.diff(nodes, axis=0))
-            assert path_cost(lattice, mu[b], nodes) == pytest.approx(best, rel=1e-6)
+            best, nodes = ref.band()
+            assert cost[b] == pytest.approx(best, rel=1e-9)
+            assert lattice.path_cost(lattice.node_weight(mu[b]), nodes) == pytest.approx(best, rel=1e-9)
+            grains = engine.last_band(b)
+            # continuous random strengths: the minimum is unique, so the bands are equal. With
+            # "endpoints" the last move into a zero-weight target (axis; free top) is a tie
+            # between mirror moves, e.g. (-2, 1) and (-2, -1) from (2, j): it pays c_u only.
+            expected = lattice.expand(nodes)
+            if move_cost == "endpoints":
+                grains, expected = grains[:-1], expected[:-1]
+            np.testing.assert_array_equal(grains, expected)
+            assert tuple(grains[0]) == (lattice.i_split, 0)
+            assert target[tuple(engine.last_band(b)[-1])]
+            if move_cost == "grains":     # a connected chain: 8-neighbour steps
+                step_sizes = np.abs(np.diff(grains, axis=0))
+                assert step_sizes.max() <= 1 and step_sizes.sum(axis=1).min() >= 1
+
+
+def test_grains_of_a_move_are_its_exact_grid_traversal():
+    """Each move crosses the grains a dense sampling of its segment finds, over its length."""
+    from taichi_shear.lattice import move_cells, stencil_moves
+
+    for a, b, L in stencil_moves(48):
+        cells = move_cells(a, b)
+        t = (np.arange(200000) + 0.5) / 200000
+        x, y = np.floor(a * t + 0.5).astype(int), np.floor(b * t + 0.5).astype(int)
+        change = np.r_[True, (np.diff(x) != 0) | (np.diff(y) != 0)]
+        seen = list(zip(x[change], y[change]))
+        assert [(i, j) for i, j, _ in cells] == seen
+        for i, j, w in cells:
+            assert w == pytest.approx(L * np.mean((x == i) & (y == j)), abs=1e-4)
+    # the old convention: the two ends, half the length each
+    assert move_cells(2, 1, "endpoints") == [(0, 0, 5 ** 0.5 / 2), (2, 1, 5 ** 0.5 / 2)]
+    # a move through a corner steps diagonally there
+    assert [(i, j) for i, j, _ in move_cells(3, 1)] == [(0, 0), (1, 0), (2, 1), (3, 1)]
+
+
+def test_long_moves_pay_for_the_grains_they_cross():
+    """A strong grain in the middle of a long move's segment now costs that move (it did not
+    with endpoint costs), and the refresh renews it."""
+    lattice = Lattice(0.5, 20, 32, 1.0)
+    old = Lattice(0.5, 20, 32, 1.0, move_cost="endpoints")
+    c = np.ones((lattice.n_r, lattice.n_h))
+    nodes = np.array([(10, 0), (13, 1)])
+    base = lattice.path_cost(c, nodes)
+    c[11, 0] = 100.0                     # crossed by the move (3, 1) from (10, 0)
+    assert lattice.path_cost(c, nodes) > base + 50
+    assert old.path_cost(c, nodes) == pytest.approx(base)
+    assert (11, 0) in map(tuple, lattice.expand(nodes))
 
 
 def test_narrow_band_without_fluctuations():
