@@ -64,6 +64,10 @@ _ATOL = 1e-13
 _DOME_MIN = 1e-12
 # Number of points in a reported profile.
 _N_PROFILE = 241
+# Layers thinner than this (in units of R) get the thin-layer limit of the open band (see
+# `_thin_open`): there 1 - R_H/R ~ H^2 falls below the finest shooting grid point (1e-12) and
+# below what a float next to 1 resolves, while the limit is exact to O(H^2) ~ 1e-10 relative.
+_H_THIN = 1e-5
 
 
 # --------------------------------------------------------------------------------------------
@@ -268,7 +272,9 @@ def _open_candidates(H, lam):
             lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
             res = minimize_scalar(lambda a: _nan_big(shoot(a).g), bounds=(lo, hi),
                                   method="bounded", options={"xatol": 1e-13})
-            if res.fun < 0.0:
+            # A window only if g is positive on both sides of the negative minimum (at the
+            # grid's edge, or when every residual is negative, there is nothing to bracket).
+            if res.fun < 0.0 and shoot(lo).g > 0.0 and shoot(hi).g > 0.0:
                 roots = [brentq(lambda x: shoot(x).g, lo, res.x, xtol=1e-15, rtol=1e-14),
                          brentq(lambda x: shoot(x).g, res.x, hi, xtol=1e-15, rtol=1e-14)]
     return roots
@@ -376,6 +382,49 @@ def _profile_from(shot: _Shot, end_point) -> np.ndarray:
     return np.vstack([pts, end])
 
 
+def _thin_open(H, lam):
+    """The open band of a layer thinner than _H_THIN: the linearised problem, solved exactly.
+
+    With r = 1 - x(h), x = O(H^2), the dissipation is int p (1 - 2x + x'^2/2) dh + O(H^4 p),
+    whose Euler-Lagrange equation (p x')' = -2p with x(0) = 0 and a natural (vertical) top
+    gives x'(h) = 2 int_h^H p / p(h). With p = a z + b (z = H - h the depth; a, b as in
+    physics.pressure) that is x' = z + (b/a)(1 - b/(a z + b)), so
+        1 - R_H = x(H) = H^2/2 + (b/a) (H - (b/a) ln(1 + a H / b)),
+    H^2 for uniform p and H^2/2 for a free surface; E is that integral along x (relative error
+    O(H^4)).
+    """
+    if lam <= 1.0:
+        a, b = lam, LID_OVERBURDEN
+    else:
+        a, b = 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    z = np.linspace(H, 0.0, _N_PROFILE)              # depth, from the split (h = 0) up
+    if b == 0.0:
+        x_prime = z
+    else:
+        u = a * z / b
+        # z + (b/a)(1 - 1/(1 + u)) = z + z / (1 + u): no cancellation at small a.
+        x_prime = z + z / (1.0 + u)
+    h = H - z
+    # x(h) = int_0^h x'(h') dh', exact for the piecewise-linear integrand on this fine grid
+    # up to O(H^3/n^2), far below the float resolution of 1 - x near 1.
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (x_prime[1:] + x_prime[:-1]) * np.diff(h))])
+    u_top = a * H / b if b > 0.0 else math.inf
+    if b == 0.0:
+        x_top = 0.5 * H * H
+    elif u_top < 1e-4:
+        x_top = H * H * (1.0 - u_top / 3.0 + u_top * u_top / 6.0)    # series of the log
+    else:
+        x_top = 0.5 * H * H + (b / a) * (H - (b / a) * math.log1p(u_top))
+    R_H = 1.0 - x_top
+    # int p dh exactly, times the O(H^2) correction of the bent band (trapezoid on the grid)
+    p = a * z + b
+    corr = p * (-2.0 * x + 0.5 * x_prime * x_prime)
+    E = (0.5 * a * H * H + b * H) + float(np.sum(0.5 * (corr[1:] + corr[:-1]) * np.diff(h)))
+    prof = np.column_stack([1.0 - x, h])
+    prof[-1] = (R_H, H)
+    return NarrowBand("open", H, lam, float(R_H), None, float(E), prof)
+
+
 def _bottom(H, lam):
     p0 = float(pressure(0.0, H, lam))
     prof = np.column_stack([np.linspace(1.0, 0.0, _N_PROFILE), np.zeros(_N_PROFILE)])
@@ -384,6 +433,11 @@ def _bottom(H, lam):
 
 def _solve(H, lam, want_profile=True):
     """Best band; returns (NarrowBand or None if want_profile is False, E_open, E_other)."""
+    if H < _H_THIN:
+        # A thin layer: the open band (E ~ p H) beats the bottom band (E = p(0)/3) and any dome
+        # by a factor ~ 1/(3H), so only the open family needs solving, in its thin limit.
+        band = _thin_open(H, lam)
+        return band, band.dissipation, float(pressure(0.0, H, lam)) / 3.0
     cands = []   # (E, kind, parameter)
     for a in _open_candidates(H, lam):
         cands.append((_shoot_open(a, H, lam).E, "open", a))
