@@ -1,16 +1,17 @@
 """Convergence of the lattice narrow band to the continuum narrow band (issue 3).
 
-    python benchmarks/convergence.py [--quick] [--json OUT]
+    python benchmarks/convergence.py [--quick] [--json OUT] [--move-cost grains|endpoints]
 
-For every case, stencil (4, 8, 16, 32) and resolution R/d (25 ... 400) it finds the single
+For every case, stencil (4, 8, 16, 32, 48) and resolution R/d (25 ... 400) it finds the single
 fluctuation-free lattice band (distribution "constant", mu = 1: one BandEngine step, one
 replica) and compares it with `taichi_shear.narrow.narrow_band`:
 
 * where the band ends: R_H/R for an open band (end node (i, j_top): R_H/R = i / (R/d)), h_axis/R
   for a closed dome (end node (0, j): h_axis/R = j / (R/d));
 * its dissipation: lattice cost / (R/d) against E = int r^2 p ds (R = 1). The lattice cost is
-  sum over edges of L (c_u + c_v) / 2 with L in lattice units d and c = (r/R)^2 p(h), so one
-  lattice unit of length is 1/(R/d) in units of R: E_lattice = cost / (R/d).
+  the sum over moves of their costs (default "grains": the length inside each crossed grain
+  times its c = (r/R)^2 p(h); "endpoints": L (c_u + c_v) / 2), lengths in lattice units d, so
+  one lattice unit of length is 1/(R/d) in units of R: E_lattice = cost / (R/d).
 
 The continuum reference is taken at the nominal H/R (what a user asks for). The lattice has
 n_h - 1 = round(H R/d) rows, i.e. its own H_lat = round(H R/d)/(R/d); where H_lat != H (e.g.
@@ -32,7 +33,7 @@ import sys
 import time
 from functools import lru_cache
 
-STENCILS = (4, 8, 16, 32)
+STENCILS = (4, 8, 16, 32, 48)
 RESOLUTIONS = (25, 50, 100, 200, 400)
 QUICK_RESOLUTIONS = (25, 50, 100)
 
@@ -60,7 +61,8 @@ def continuum(H_over_R: float, lam: float):
     return narrow_band(H_over_R, lam)
 
 
-def lattice_band(H_over_R: float, lam: float, R_over_d: int, stencil: int) -> dict:
+def lattice_band(H_over_R: float, lam: float, R_over_d: int, stencil: int,
+                 move_cost: str = "grains") -> dict:
     """The single lattice narrow band of one case.
 
     Needs Taichi initialised (`taichi_shear.runtime.init_taichi`).
@@ -74,7 +76,7 @@ def lattice_band(H_over_R: float, lam: float, R_over_d: int, stencil: int) -> di
     from taichi_shear.lattice import KIND_NAMES, Lattice
     from taichi_shear.strengths import Strengths
 
-    lat = Lattice(H_over_R, R_over_d, stencil, lam)
+    lat = Lattice(H_over_R, R_over_d, stencil, lam, move_cost=move_cost)
     engine = BandEngine(lat, Strengths("constant"), 1, 1, 0, 0.0, 1, "f64",
                         want_occurrence=False, want_omega=False)
     engine.advance(1)
@@ -97,7 +99,8 @@ def _end_value(band_kind: str, R_H, h_axis):
     return R_H if band_kind == "open" else h_axis
 
 
-def compare(H_over_R: float, lam: float, R_over_d: int, stencil: int) -> dict:
+def compare(H_over_R: float, lam: float, R_over_d: int, stencil: int,
+            move_cost: str = "grains") -> dict:
     """Lattice band vs continuum band: signed errors of the end point and of the dissipation.
 
     For an open continuum band the end error is R_H_lat - R_H (a lattice band that closes
@@ -105,9 +108,9 @@ def compare(H_over_R: float, lam: float, R_over_d: int, stencil: int) -> dict:
     counting as a dome of height 0 (it is the dome's lam -> 0 limit). dissipation_rel_error =
     E_lat / E - 1. The "_own_H" variants compare with the continuum at the lattice's H_lat.
     """
-    lb = lattice_band(H_over_R, lam, R_over_d, stencil)
+    lb = lattice_band(H_over_R, lam, R_over_d, stencil, move_cost)
     row = {"H_over_R": H_over_R, "lam": _lam_str(lam), "R_over_d": R_over_d, "stencil": stencil,
-           "lattice": lb}
+           "move_cost": move_cost, "lattice": lb}
     for suffix, H in (("", H_over_R), ("_own_H", lb["H_lat"])):
         nb = continuum(round(H, 12), lam)
         ref_end = _end_value(nb.kind, nb.R_H_over_R, nb.h_axis_over_R)
@@ -126,8 +129,9 @@ def compare(H_over_R: float, lam: float, R_over_d: int, stencil: int) -> dict:
     return row
 
 
-def run(resolutions=RESOLUTIONS, stencils=STENCILS, cases=CASES) -> list:
-    return [compare(H, lam, n, s) for H, lam in cases for s in stencils for n in resolutions]
+def run(resolutions=RESOLUTIONS, stencils=STENCILS, cases=CASES, move_cost="grains") -> list:
+    return [compare(H, lam, n, s, move_cost) for H, lam in cases for s in stencils
+            for n in resolutions]
 
 
 def _fmt_end(row) -> str:
@@ -171,6 +175,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="OUT", help="write every number to this JSON file")
     ap.add_argument("--resolutions", metavar="N", type=int, nargs="+",
                     help=f"R/d values (default {RESOLUTIONS})")
+    ap.add_argument("--move-cost", choices=("grains", "endpoints"), default="grains",
+                    help="how a move pays (default grains, the package default)")
     args = ap.parse_args(argv)
 
     from taichi_shear.runtime import init_taichi
@@ -178,7 +184,7 @@ def main(argv=None) -> int:
     init_taichi("cpu")
     resolutions = tuple(args.resolutions or (QUICK_RESOLUTIONS if args.quick else RESOLUTIONS))
     t0 = time.perf_counter()
-    rows = run(resolutions)
+    rows = run(resolutions, move_cost=args.move_cost)
     seconds = time.perf_counter() - t0
     print(markdown(rows, resolutions, STENCILS))
     print(f"({len(rows)} lattice bands and {len({(r['H_over_R'], r['lam']) for r in rows})} "

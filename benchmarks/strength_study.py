@@ -1,6 +1,7 @@
 """The choice of P(mu_eff), measured against the free-surface laws (issue 5, "P(mu_eff)").
 
-    python benchmarks/strength_study.py [--quick] --out benchmarks/strength_study.json
+    python benchmarks/strength_study.py [--quick] [--stencil 32] [--R-over-d 100]
+        [--move-cost grains] --out benchmarks/strength_study.json
 
 The paper does not print the distribution of local strengths. With a free surface (lam = inf,
 Case(H_over_R=H, g=1, P=0)) the paper's model should give the Fenistein-van Hecke law
@@ -18,9 +19,15 @@ refresh radius xi, R/d) this script runs H/R in HEIGHTS and measures:
 
 H/R is the lattice's own height round(H R/d)/(R/d) (equal to the nominal one on the grid used).
 
-Stages: (1) the families and widths at xi = 0, R/d = 60; (2) xi = 1, 2 for the two best by
-SCORE; (3) the best overall at R/d = 100 (resolution effect). --quick: fewer bands, stage 1 only
-for a subset (a smoke test, not for the table).
+Every configuration runs at one grain size and lattice: by default the paper's R/d = 100 (R/d
+is the grain size, i.e. physics, not a numerical knob), the 32-neighbour stencil (converged
+for the fluctuating zone with chain-of-grains move costs, benchmarks/convergence.md) and
+the package's move costs ("grains").
+
+Stages: (1) the families and widths at xi = 0; (2) xi = 1, 2 for the two best by SCORE;
+(2b) further widths of the best family at its best xi; (3) the winner with another seed, and
+with the older endpoint move costs (what the convention alone changes). --quick: fewer bands,
+stage 1 only for a subset (a smoke test, not for the table).
 
 SCORE = |f - 1| + |p - 5/2| / (5/2) + |beta - 2/3| / (2/3) + rms_rel: the sum of relative
 distances from the three laws plus the curve's misfit (smaller is better).
@@ -86,12 +93,14 @@ def analyse(rows):
     return out
 
 
-def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, seed):
+def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, seed,
+               stencil=32, move_cost="grains"):
     from taichi_shear import Case, simulate
 
     rows, t0 = [], time.perf_counter()
     for H in HEIGHTS:
-        case = Case(H_over_R=H, g=1, P=0, R_over_d=R_over_d, stencil=16,
+        case = Case(H_over_R=H, g=1, P=0, R_over_d=R_over_d, stencil=stencil,
+                    move_cost=move_cost,
                     distribution=distribution, width=width, radius=radius,
                     replicas=replicas, bands=bands, burn_in=burn_in, seed=seed,
                     accumulate=("omega",))
@@ -107,10 +116,12 @@ def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, 
                      "fraction_open": fo, "seconds": res.seconds})
     seconds = time.perf_counter() - t0
     cfg = {"distribution": distribution, "width": width, "radius": radius,
-           "R_over_d": R_over_d, "stencil": 16, "replicas": replicas, "bands": bands,
+           "R_over_d": R_over_d, "stencil": stencil, "move_cost": move_cost,
+           "replicas": replicas, "bands": bands,
            "burn_in": burn_in, "seed": seed, "seconds": seconds, "cases": rows}
     cfg.update(analyse(rows))
-    print(f"{distribution:8s} w={width:<4g} xi={radius} R/d={R_over_d}: f={cfg['f']:.3f}±"
+    print(f"{distribution:8s} w={width:<4g} xi={radius} R/d={R_over_d} {move_cost}: "
+          f"f={cfg['f']:.3f}±"
           f"{cfg['f_err']:.3f} p={cfg['p']:.2f}±{cfg['p_err']:.2f} rms={cfg['rms_rel']:.3f} "
           f"beta={cfg['beta']:.2f}±{cfg['beta_err']:.2f} score={cfg['score']:.3f} "
           f"({seconds:.1f} s)", file=sys.stderr)
@@ -136,14 +147,15 @@ def narrow_reference():
 
 
 def table(configs):
-    lines = ["| family | width | xi | R/d | seed | f ± err | free exponent | RMS rel. dev. | "
-             "beta ± err | score | seconds |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| family | width | xi | R/d | move cost | seed | f ± err | free exponent | "
+             "RMS rel. dev. | beta ± err | score | seconds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in configs:
         beta = "–" if c["beta"] is None else f"{c['beta']:.3f} ± {c['beta_err']:.3f}"
         score = "–" if c["score"] is None else f"{c['score']:.3f}"
         lines.append(f"| {c['distribution']} | {c['width']:g} | {c['radius']:g} | "
-                     f"{c['R_over_d'] or '∞'} | {c.get('seed', '–')} | "
+                     f"{c['R_over_d'] or '∞'} | {c.get('move_cost', '–')} | "
+                     f"{c.get('seed', '–')} | "
                      f"{c['f']:.3f} ± {c['f_err']:.3f} | {c['p']:.2f} ± {c['p_err']:.2f} | "
                      f"{c['rms_rel']:.3f} | {beta} | {score} | {c['seconds']:.1f} |")
     return "\n".join(lines)
@@ -154,6 +166,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="smoke test: fewer bands and configs")
     ap.add_argument("--out", default=None, help="JSON output path")
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--stencil", type=int, default=32)
+    ap.add_argument("--R-over-d", type=int, default=100, help="grain size R/d (physics)")
+    ap.add_argument("--move-cost", choices=("grains", "endpoints"), default="grains")
     args = ap.parse_args(argv)
     from taichi_shear.runtime import init_taichi
 
@@ -164,37 +179,37 @@ def main(argv=None):
     else:
         bands, burn_in, replicas = 800, 200, 8
         stage1 = STAGE1
+    Rd, st, mc = args.R_over_d, args.stencil, args.move_cost
+
+    def run(d, w, xi, seed=args.seed, move_cost=mc):
+        return run_config(d, w, xi, Rd, bands, burn_in, replicas, seed, st, move_cost)
+
     t0 = time.perf_counter()
-    configs = [run_config(d, w, 0, 60, bands, burn_in, replicas, args.seed) for d, w in stage1]
+    configs = [run(d, w, 0) for d, w in stage1]
     best = sorted(configs, key=lambda c: c["score"])[:2]
     if not args.quick:
         for b in best:
             for xi in RADII:
-                configs.append(run_config(b["distribution"], b["width"], xi, 60, bands, burn_in,
-                                          replicas, args.seed))
+                configs.append(run(b["distribution"], b["width"], xi))
     top = min(configs, key=lambda c: c["score"])
     if not args.quick:
         done = {(c["distribution"], c["width"], c["radius"]) for c in configs}
         for w in REFINE[top["distribution"]]:
             if (top["distribution"], w, top["radius"]) not in done:
-                configs.append(run_config(top["distribution"], w, top["radius"], 60, bands,
-                                          burn_in, replicas, args.seed))
+                configs.append(run(top["distribution"], w, top["radius"]))
         top = min(configs, key=lambda c: c["score"])
-        configs.append(run_config(top["distribution"], top["width"], top["radius"], 60, bands,
-                                  burn_in, replicas, args.seed + 1))
-    configs.append(run_config(top["distribution"], top["width"], top["radius"],
-                              60 if args.quick else 100, bands, burn_in, replicas, args.seed))
-    # the current default at R/d = 100 too, for a like-for-like comparison
-    if not args.quick and not (top["distribution"] == "uniform" and top["width"] == 0.5
-                               and top["radius"] == 0):
-        configs.append(run_config("uniform", 0.5, 0, 100, bands, burn_in, replicas, args.seed))
+        configs.append(run(top["distribution"], top["width"], top["radius"], seed=args.seed + 1))
+        other = "endpoints" if mc == "grains" else "grains"
+        configs.append(run(top["distribution"], top["width"], top["radius"], move_cost=other))
     configs.append(narrow_reference())
     out = {"command": "python benchmarks/strength_study.py" + (" --quick" if args.quick else "")
+           + f" --stencil {st} --R-over-d {Rd} --move-cost {mc}"
            + (f" --out {args.out}" if args.out else ""),
            "date": datetime.datetime.now().isoformat(timespec="seconds"),
            "platform": platform.platform(), "python": sys.version.split()[0],
            "heights": HEIGHTS, "stderr_floor": FLOOR, "total_seconds": time.perf_counter() - t0,
-           "best": {k: top[k] for k in ("distribution", "width", "radius", "R_over_d")},
+           "best": {k: top[k] for k in ("distribution", "width", "radius", "R_over_d", "stencil",
+                                        "move_cost")},
            "configs": configs}
     print(table(configs))
     if args.out:

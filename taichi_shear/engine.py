@@ -68,7 +68,9 @@ def _kernels(fp, want_occurrence, want_omega):
         x = u * ti.cast(qtab.shape[0] - 1, fp)
         k = ti.min(ti.cast(ti.floor(x), ti.i32), qtab.shape[0] - 2)
         f = x - ti.cast(k, fp)
-        return qtab[k] * (1.0 - f) + qtab[k + 1] * f
+        # in the engine's precision: Python literals are f64 (default_fp), and an f32 field
+        # assigned an f64 value makes Taichi warn at every compile
+        return ti.cast(qtab[k] * (1.0 - f) + qtab[k + 1] * f, fp)
 
     @ti.func
     def is_target(i, j, j_top):
@@ -94,7 +96,9 @@ def _kernels(fp, want_occurrence, want_omega):
         for m in range(mstep.shape[0]):
             vi = i + mstep[m, 0]
             vj = j + mstep[m, 1]
-            if 0 <= vi < n_r and 0 <= vj < n_h:
+            # costs are >= 0: a neighbour already dearer than the best cannot win, and its
+            # move's grains need not be summed (the same result, fewer loads)
+            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] < best:
                 cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
                 if cand < best:
                     best = cand
@@ -188,7 +192,7 @@ def _kernels(fp, want_occurrence, want_omega):
                 yi = xi - mstep[m, 0]
                 yj = xj - mstep[m, 1]
                 if 0 <= yi < n_r and 0 <= yj < n_h:
-                    if not is_target(yi, yj, j_top):
+                    if not is_target(yi, yj, j_top) and Tx < T[b, yi, yj]:
                         cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                         if cand < T[b, yi, yj]:
                             T[b, yi, yj] = cand
@@ -215,7 +219,7 @@ def _kernels(fp, want_occurrence, want_omega):
                 T[b, i, j] = ti.cast(INF, fp)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
-                    T[b, i, j] = 0.0
+                    T[b, i, j] = ti.cast(0.0, fp)
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
             solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r, n_h, i_split,
                   j_top)
@@ -319,7 +323,7 @@ def _kernels(fp, want_occurrence, want_omega):
                         nj = path[b, q, 1] + offsets[o, 1]
                         if 0 <= ni < n_r and 0 <= nj < n_h:
                             new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
-                            new_c = w_r[ni] * p_row[nj] * new_mu
+                            new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
                             if new_c > c[b, ni, nj]:
                                 flag[b, ni, nj] = ti.i8(1)   # increased: values through it too low
                             elif new_c < c[b, ni, nj]:
@@ -409,7 +413,8 @@ def _kernels(fp, want_occurrence, want_omega):
                                         vi = yi + mstep[m, 0]
                                         vj = yj + mstep[m, 1]
                                         if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
-                                                and 0 <= vj < n_h and not is_target(yi, yj, j_top):
+                                                and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
+                                                and T[b, vi, vj] < T[b, yi, yj]:
                                             cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell,
                                                                             mcw, mnc)
                                             if cand < T[b, yi, yj]:

@@ -128,6 +128,7 @@ class Result:
         return {
             "H_over_R": c.H_over_R, "g": c.g, "P": c.P,
             "lam": c.to_json()["lam"], "R_over_d": c.R_over_d, "stencil": c.stencil,
+            "move_cost": c.move_cost,
             "bands": c.bands, "replicas": c.replicas,
             "R_H_over_R": ej(self.R_H), "W_H_over_R": ej(self.W_H), "Omega_H0": ej(self.Omega_H0),
             "fraction_open": self.fractions["open"].value,

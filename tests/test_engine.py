@@ -203,3 +203,22 @@ def test_single_precision_agrees_with_double():
     d, s = simulate(case), simulate(case.with_(precision="f32"))
     assert np.all(np.isfinite(s.records_cost))
     assert abs(d.R_H.value - s.R_H.value) <= 3 * np.hypot(d.R_H.stderr, s.R_H.stderr) + 1e-12
+
+
+_F32_SCRIPT = """
+from taichi_shear import Case, simulate
+r = simulate(Case(H_over_R=0.5, lam=1.0, R_over_d=20, replicas=2, bands=10, burn_in=2,
+                  precision="f32"))
+print(r.R_H.value)
+"""
+
+
+def test_single_precision_compiles_without_warnings():
+    """f32 kernels are cast throughout: compiling them (no offline cache) prints no Taichi
+    'Assign may lose precision' warning (it used to flood stderr)."""
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", TI_OFFLINE_CACHE="0")
+    proc = subprocess.run([sys.executable, "-c", _F32_SCRIPT], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "lose precision" not in proc.stderr and "Warning" not in proc.stderr
+    assert 0 < float(proc.stdout.split()[-1]) < 1.2
