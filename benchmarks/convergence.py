@@ -169,6 +169,29 @@ def markdown(rows: list, resolutions, stencils) -> str:
     return "\n".join(lines)
 
 
+def summary_markdown(rows: list, resolutions, stencils) -> str:
+    """The summary table: per stencil and R/d, max |R_H error| over the open cases, the range
+    of dissipation errors (nominal and own H), and the closed dome's errors."""
+    lines = ["| stencil | R/d | max \\|ΔR_H/R\\| | ΔE/E (nominal H) | ΔE/E (own H_lat) | "
+             "closed: Δh_axis/R | closed: ΔE/E |", "|---|---|---|---|---|---|---|"]
+    pct = lambda v: f"{100 * v:+.2f} %"  # noqa: E731
+    for s in stencils:
+        for n in resolutions:
+            rs = [r for r in rows if r["stencil"] == s and r["R_over_d"] == n]
+            op = [r for r in rs if r["continuum"]["kind"] == "open"]
+            cl = [r for r in rs if r["continuum"]["kind"] != "open"]
+            end = max(abs(r["end_error"]) for r in op)
+            e_nom = [r["dissipation_rel_error"] for r in op]
+            e_own = [r["dissipation_rel_error_own_H"] for r in op]
+            cells = [f"{end:.4f}", f"{pct(min(e_nom))} … {pct(max(e_nom))}",
+                     f"{pct(min(e_own))} … {pct(max(e_own))}"]
+            for r in cl:
+                mark = "" if r["kind_match"] else f" ({r['lattice']['kind']})"
+                cells += [f"{r['end_error']:+.4f}{mark}", pct(r["dissipation_rel_error"])]
+            lines.append(f"| {s} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help=f"R/d in {QUICK_RESOLUTIONS} only")
@@ -186,6 +209,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     rows = run(resolutions, move_cost=args.move_cost)
     seconds = time.perf_counter() - t0
+    print(summary_markdown(rows, resolutions, STENCILS))
+    print()
     print(markdown(rows, resolutions, STENCILS))
     print(f"({len(rows)} lattice bands and {len({(r['H_over_R'], r['lam']) for r in rows})} "
           f"cases in {seconds:.1f} s; † = the lattice's H = round(H R/d)/(R/d) differs from "

@@ -3,7 +3,7 @@
 name: fig2
 description: Gravity turns closed shear zones into open ones (paper Fig. 2)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 16}
+lattice: {R_over_d: 100, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 2000, burn_in: 500, seed: 2}
 grid: {H_over_R: [0.48, 0.55, 0.77, 0.88, 1.10], g: [0.01, 1, 100], P: [1]}

@@ -3,7 +3,7 @@
 name: fig3
 description: Phase diagrams in the (g, H) plane under the lid P~ = 1 (paper Fig. 3)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 16}
+lattice: {R_over_d: 100, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 3}
 grid:

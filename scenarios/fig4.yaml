@@ -3,7 +3,7 @@
 name: fig4
 description: Universal characteristics of shear zones (paper Fig. 4a, b, d, e)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 16}
+lattice: {R_over_d: 100, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 4}
 grid:

@@ -4,7 +4,7 @@
 name: fig5b
 description: Band position inside the bulk, H/R = 0.55 (paper Fig. 5b)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 16}
+lattice: {R_over_d: 100, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 16, bands: 4000, burn_in: 500, seed: 5}
 cases:

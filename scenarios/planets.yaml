@@ -4,7 +4,7 @@
 name: planets
 description: Shear zone of a lidded layer from Earth to a small asteroid
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 16}
+lattice: {R_over_d: 100, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 7}
 grid:

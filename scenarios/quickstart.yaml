@@ -3,7 +3,7 @@
 name: quickstart
 description: Free surface vs a lid at Earth gravity, H/R = 0.5
 model: fluctuating
-lattice: {R_over_d: 40, stencil: 16}
+lattice: {R_over_d: 40, stencil: 32}
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
 sampling: {replicas: 8, bands: 500, burn_in: 100, seed: 1}
 cases:

@@ -58,7 +58,7 @@ class Case:
     P: float | None = None
     lam: float | None = None
     R_over_d: int = 40
-    stencil: int = 16
+    stencil: int = 32
     move_cost: str = "grains"
     margin: int = 0
     distribution: str = "uniform"
