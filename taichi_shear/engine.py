@@ -183,8 +183,10 @@ def _kernels(fp, want_occurrence, want_omega):
         """Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
         split node's value is final: nodes dearer than the band cannot lie on it, so they
         stay queued for a later step instead of being settled now (the pruning)."""
+        n_settled = 0
         while hsize[b] > 0 and hkey[b, 0] < T[b, i_split, 0]:
             x = heap_pop(b, hkey, hnode, hpos, hsize)
+            n_settled += 1
             xi = x // n_h
             xj = x % n_h
             Tx = T[b, xi, xj]
@@ -198,12 +200,13 @@ def _kernels(fp, want_occurrence, want_omega):
                             T[b, yi, yj] = cand
                             succ[b, yi, yj] = m
                             heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
+        return n_settled
 
     @ti.kernel
     def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
-                      mnc: nd(), seed: ti.u32,
+                      mnc: nd(), work: nd(), seed: ti.u32,
                       i_split: ti.i32, j_top: ti.i32):
         """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -221,8 +224,8 @@ def _kernels(fp, want_occurrence, want_omega):
                 if is_target(i, j, j_top):
                     T[b, i, j] = ti.cast(0.0, fp)
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r, n_h, i_split,
-                  j_top)
+            work[b, 0] += solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r,
+                                n_h, i_split, j_top)
 
     @ti.kernel
     def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
@@ -230,7 +233,7 @@ def _kernels(fp, want_occurrence, want_omega):
                 w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
                 offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
-                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(),
+                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(), work: nd(),
                 seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32):
         """n_steps bands for every replica; bands past the burn-in are recorded."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -240,8 +243,8 @@ def _kernels(fp, want_occurrence, want_omega):
             for _s in range(n_steps):
                 step = steps_done[b]
                 # 1. relax from the nodes the previous refresh queued
-                solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r, n_h, i_split,
-                  j_top)
+                work[b, 0] += solve(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize, n_r,
+                                n_h, i_split, j_top)
                 # 2. trace the band from the split node: every grain its moves pay for, in
                 #    order (a move's first grain is the previous move's last)
                 i, j = i_split, 0
@@ -375,6 +378,7 @@ def _kernels(fp, want_occurrence, want_omega):
                                     stack[b, top, 0] = yi
                                     stack[b, top, 1] = yj
                                     top += 1
+                work[b, 1] += top
                 for q in range(top):
                     xi, xj = stack[b, q, 0], stack[b, q, 1]
                     if not is_target(xi, xj, j_top):
@@ -436,8 +440,8 @@ def refresh_offsets(xi: float):
     return [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1) if a * a + b * b <= xi * xi]
 
 
-_TI_DTYPES = {"f32": ti.f32, "f64": ti.f64, "i32": ti.i32, "i8": ti.i8}
-_BYTES = {"f32": 4, "f64": 8, "i32": 4, "i8": 1}
+_TI_DTYPES = {"f32": ti.f32, "f64": ti.f64, "i32": ti.i32, "i8": ti.i8, "i64": ti.i64}
+_BYTES = {"f32": 4, "f64": 8, "i32": 4, "i8": 1, "i64": 8}
 
 
 def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str = "f64",
@@ -462,6 +466,8 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         # at most max_cells - 1 grains
         "path": ("i32", (B, (n - 1) * (lattice.max_cells - 1) + 1, 2)), "path_len": ("i32", (B,)),
         "steps_done": ("i32", (B,)), "err": ("i32", (B,)),
+        # work done per replica: [nodes settled by the relaxation, nodes reset by a refresh]
+        "work": ("i64", (B, 2)),
         "occurrence": ("i32", grid if want_occurrence else (1, 1, 1)),
         "omega": ("i32", grid if want_omega else (1, 1, 1)),
         "scratch": ("i8", grid if want_omega else (1, 1, 1)),
@@ -532,14 +538,14 @@ class BandEngine:
         self.mcw.from_numpy(weight)
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
-        for arr in (self.occurrence, self.omega, self.steps_done, self.err):
+        for arr in (self.occurrence, self.omega, self.steps_done, self.err, self.work):
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
         self.offsets = self._upload_int(refresh_offsets(xi))
         self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
                         self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mcell,
-                        self.mcw, self.mnc,
+                        self.mcw, self.mnc, self.work,
                         self.seed, lattice.i_split, lattice.j_top)
         self.steps = 0
 
@@ -569,7 +575,7 @@ class BandEngine:
                            self.mstep, self.mcell, self.mcw, self.mnc, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
-                           self.rec_cost, self.steps_done, self.err, self.seed, n_steps,
+                           self.rec_cost, self.steps_done, self.err, self.work, self.seed, n_steps,
                            self.burn_in, lat.i_split, lat.j_top)
         self.steps += n_steps
         return n_steps
@@ -593,6 +599,10 @@ class BandEngine:
             "records_kind": self.rec_kind.to_numpy()[:, :n],
             "records_end": self.rec_end.to_numpy()[:, :n],
             "records_cost": self.rec_cost.to_numpy()[:, :n].astype(np.float64),
+            # the engine's work, summed over replicas (burn-in included): a speed measure
+            # that does not depend on the machine
+            "nodes_settled": int(self.work.to_numpy()[:, 0].sum()),
+            "nodes_reset": int(self.work.to_numpy()[:, 1].sum()),
         }
         if self.want_occurrence:
             out["occurrence"] = self.occurrence.to_numpy()
@@ -604,7 +614,7 @@ class BandEngine:
     #: Every array a later step reads. The per-step scratch (flag, scratch, stack) is back to
     #: zero between steps and is not part of the state.
     STATE_ARRAYS = ("mu", "c", "T", "succ", "hkey", "hnode", "hpos", "hsize", "steps_done",
-                    "err", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
+                    "err", "work", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
                     "path_len")
 
     def get_state(self) -> dict:
