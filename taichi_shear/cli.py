@@ -3,20 +3,36 @@
 Every bad argument ends in one line on stderr naming what was wrong and what is allowed,
 and exit status 2, before any work is done. Heavy imports (taichi, matplotlib) happen inside
 the subcommand that needs them, so `taichi-shear narrow` never compiles a kernel.
+
+Exit status: 0 done; 1 a failure at run time (one line; `--debug` shows the traceback);
+2 refused before any work (bad input, a run directory holding another run); 3 the results are
+written but a figure failed to draw; 130 interrupted (what is done is kept: run again to resume).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
-__all__ = ["main", "UsageError"]
+__all__ = ["main", "UsageError", "EXIT_FAILED", "EXIT_REFUSED", "EXIT_RENDER_FAILED",
+           "EXIT_INTERRUPTED"]
+
+EXIT_FAILED, EXIT_REFUSED, EXIT_RENDER_FAILED, EXIT_INTERRUPTED = 1, 2, 3, 130
 
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
+
+
+class _Failed(Exception):
+    """A failure after the checks (one line, exit status `code`)."""
+
+    def __init__(self, message, code=EXIT_FAILED):
+        super().__init__(message)
+        self.code = code
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,6 +65,15 @@ def _positive_int(name):
     return _number(name, int, lambda v: v >= 1, "an integer >= 1")
 
 
+def _layer_height(name):
+    # The layer heights every solver accepts (the scenario schema's H_over_R).
+    return _number(name, float, lambda v: 0 < v <= 10, "a number in (0, 10]")
+
+
+def _nonneg_float(name):
+    return _number(name, float, lambda v: 0 <= v < math.inf, "a finite number >= 0")
+
+
 def _cmd_narrow(args):
     from .narrow import narrow_band
 
@@ -61,40 +86,78 @@ def _cmd_narrow(args):
 
 
 
-def _load(args):
+def _load(args, check=True):
+    """The scenario, validated: the schema, then (check) the figures, arch and memory."""
     from .scenario import ScenarioError, load_scenario
 
     try:
-        return load_scenario(args.scenario, args.set or ())
+        sc = load_scenario(args.scenario, args.set or ())
+        if not check:
+            return sc, None
+        from .preflight import check_scenario
+
+        return sc, check_scenario(sc)
     except ScenarioError as err:
         raise UsageError(str(err)) from None
 
 
+def _size(n):
+    from .preflight import _size as size
+
+    return size(n)
+
+
 def _cmd_validate(args):
-    sc = _load(args)
+    sc, found = _load(args)
     cases = sc.cases()
-    print(f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.settings['model']}, "
-          f"{len(cases)} cases, renders {', '.join(sc.settings['renders'])}")
+    renders = ", ".join(sc.settings["renders"]) or "none (numbers only)"
+    text = (f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.settings['model']}, "
+            f"{len(cases)} cases, renders {renders}")
+    big = found["largest_case"]
+    if big is not None:
+        text += f", largest case {big['case']} needs ~{_size(2 * big['bytes'])}"
+        if found["available_bytes"] is not None:
+            text += f" of {_size(found['available_bytes'])} available"
+    print(text)
     return 0
 
 
 def _cmd_run(args):
     from pathlib import Path
 
+    from .checkpoint import RunDirError
     from .run import run_scenario
+    from .scenario import ScenarioError
 
-    sc = _load(args)
+    sc, _ = _load(args, check=False)       # run_scenario makes the other checks itself
     out = Path(args.out) if args.out else Path("renders") / sc.name
     t0 = time.perf_counter()
-    summary = run_scenario(sc, out, show_progress=not args.quiet)
-    print(f"wrote {out}/summary.json ({len(summary['cases'])} cases) and {out}/renders/ "
-          f"in {time.perf_counter() - t0:.1f} s")
+    try:
+        report = run_scenario(sc, out, show_progress=not args.quiet, overwrite=args.overwrite,
+                              checkpoint_seconds=args.checkpoint_seconds)
+    except (ScenarioError, RunDirError) as err:
+        raise UsageError(str(err)) from None
+    summary = report.summary
+    if report.status == "complete":
+        print(f"{out}: already holds the complete results of scenario {sc.name!r} "
+              f"({len(summary['cases'])} cases); nothing to run (redraw: taichi-shear render "
+              f"{out}; recompute: --overwrite)")
+        return 0
+    drew = "" if not sc.settings["renders"] else f" and {out}/renders/"
+    print(f"wrote {out}/summary.json ({len(summary['cases'])} cases){drew} "
+          f"in {time.perf_counter() - t0:.1f} s"
+          + (f" ({len(report.kept)} cases kept from the interrupted run)" if report.kept else ""))
     for entry in summary["cases"][:20]:
         r = entry["R_H_over_R"]
         rh = "closed" if r is None else f"R_H/R = {r['value']:.3f}" + (
             f" ± {r['stderr']:.3f}" if r["stderr"] is not None else "")
         print(f"  H/R={entry['H_over_R']:g} lam={entry['lam']}: {rh}, "
               f"open {entry['fraction_open']:.3g}")
+    if report.figure_errors:
+        failed = "; ".join(f"{k}: {v}" for k, v in report.figure_errors.items())
+        raise _Failed(f"the results are written to {out}, but {len(report.figure_errors)} "
+                      f"figure(s) failed to draw ({failed}); redraw with taichi-shear render "
+                      f"{out}", EXIT_RENDER_FAILED)
     return 0
 
 
@@ -178,8 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="taichi-shear", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of a failure (also: TAICHI_SHEAR_DEBUG=1)")
     p = sub.add_parser("narrow", help="fluctuation-free band of the continuum model (no kernels)")
-    p.add_argument("--H-over-R", dest="H_over_R", type=_positive_float("--H-over-R"), required=True)
+    p.add_argument("--H-over-R", dest="H_over_R", type=_layer_height("--H-over-R"), required=True)
     p.add_argument("--lam", type=_nonneg_float_or_inf("--lam"), required=True,
                    help="g~/P~ in [0, inf]; 'inf' is a free surface, 0 a weightless layer under a lid")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -194,6 +259,13 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "run":
             p.add_argument("--out", help="run directory (default renders/<name>/)")
             p.add_argument("--quiet", action="store_true", help="no progress bar")
+            p.add_argument("--overwrite", action="store_true",
+                           help="replace the results of another scenario in the run directory "
+                                "(kept until this run has completed) or recompute this one's")
+            p.add_argument("--checkpoint-seconds", type=_nonneg_float("--checkpoint-seconds"),
+                           default=None, metavar="S",
+                           help="seconds of compute between checkpoints of the running case "
+                                "(default 30; 0: after every chunk)")
         p.set_defaults(func=_cmd_run if name == "run" else _cmd_validate)
 
     p = sub.add_parser("render", help="redraw the images of a run from its saved results")
@@ -217,17 +289,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(err) -> str:
+    lines = str(err).strip().splitlines()
+    return lines[0] if lines else type(err).__name__
+
+
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --debug anywhere on the line (before or after the subcommand)
+    debug = "--debug" in argv or os.environ.get("TAICHI_SHEAR_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
+
+    def say(message):
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        print(message, file=sys.stderr)
+
     try:
         args = build_parser().parse_args(argv)
+        if getattr(args, "checkpoint_seconds", None) is None and hasattr(args, "checkpoint_seconds"):
+            from .checkpoint import CHECKPOINT_SECONDS
+
+            args.checkpoint_seconds = CHECKPOINT_SECONDS
         return args.func(args)
     except UsageError as err:
-        print(str(err).splitlines()[0], file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        # run_scenario has already removed its staging folder: nothing half-written remains.
-        print("taichi-shear: interrupted; no results were written", file=sys.stderr)
-        return 130
+        say(_one_line(err))
+        return EXIT_REFUSED
+    except _Failed as err:
+        say(f"taichi-shear: {_one_line(err)}")
+        return err.code
+    except KeyboardInterrupt as err:
+        # A run keeps what it finished and a checkpoint of the running case (RunInterrupted
+        # says where); any other command has nothing to keep.
+        say(f"taichi-shear: {getattr(err, 'message', 'interrupted')}")
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        say("taichi-shear: out of memory (lower lattice.R_over_d or sampling.replicas; "
+            "`taichi-shear validate` estimates each case's memory)")
+        return EXIT_FAILED
+    except OSError as err:
+        where = f"{err.filename}: " if getattr(err, "filename", None) else ""
+        say(f"taichi-shear: {where}{err.strerror or _one_line(err)}")
+        return EXIT_FAILED
+    except Exception as err:   # noqa: BLE001 - one line, never a traceback, unless --debug
+        say(f"taichi-shear: failed: {type(err).__name__}: {_one_line(err)} "
+            "(--debug shows the traceback)")
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

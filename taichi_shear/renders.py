@@ -37,7 +37,7 @@ from matplotlib import patheffects  # noqa: E402
 from .narrow import narrow_band  # noqa: E402
 from .results import load_case, read_summary  # noqa: E402
 
-__all__ = ["FIGURES", "FIT_FIGURES", "render_run", "render_fits"]
+__all__ = ["FIGURES", "FIT_FIGURES", "render_run", "render_fits", "check_figures"]
 
 FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation")
 FIT_FIGURES = ("fig4c_collapse", "fig4d_collapse", "fig4f_collapse")
@@ -617,6 +617,22 @@ def _check_names(names, allowed, what="figure"):
     if bad:
         raise ValueError(f"unknown {what} name(s) {', '.join(map(repr, bad))}; "
                          f"allowed: {', '.join(allowed)}")
+
+
+def check_figures(names, cases, summary):
+    """Run each figure's case selection only, drawing nothing (what validation checks).
+
+    Args:
+        names: figure names.
+        cases: [(stem, arrays)] as `_load_cases` gives them; the selections read only each
+            case's "meta" and which arrays it has, so stand-ins with those keys suffice.
+        summary: the summary dict (the selections read the controls of its cases).
+    Raises:
+        ValueError: an unknown name, or the first figure whose cases are missing (which ones).
+    """
+    _check_names(names, FIGURES)
+    for name in names:
+        _FIGS[name][0](cases, summary)
 
 
 def render_run(run_dir, out_dir=None, figures=None) -> list:

@@ -6,20 +6,21 @@
     DIR/cases/NNN.npz     per case: maps, profiles, per-band records (see `save_case`)
     DIR/renders/*.png     figures, redrawn by `taichi-shear render DIR`
 
-Everything is first written into DIR/.partial-<pid>/ and moved into place at the end, so an
-interrupted or refused run leaves no half-written results behind.
+Every file is written atomically (a temporary file, flushed to disk, then renamed over the
+name), so a reader or a killed run never sees half a file. How a run stages, checkpoints,
+resumes and moves its files into DIR is checkpoint.py's job.
 """
 from __future__ import annotations
 
 import json
 import math
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["save_case", "load_case", "write_json", "read_summary", "RunWriter", "case_arrays"]
+__all__ = ["save_case", "load_case", "write_json", "read_json", "read_summary", "case_arrays",
+           "atomic_write", "save_npz"]
 
 
 def _est_arrays(estimates):
@@ -61,10 +62,46 @@ def case_arrays(result) -> dict:
     return out
 
 
+def _fsync_dir(path: Path):
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path, write):
+    """Write a file atomically: `write(f)` fills a temporary binary file next to `path`, which
+    is flushed to disk and renamed over `path` (then the folder entry is synced too)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def save_npz(path, arrays: dict, compress: bool = True):
+    """np.savez(_compressed) of `arrays`, atomically."""
+    saver = np.savez_compressed if compress else np.savez
+    atomic_write(path, lambda f: saver(f, **arrays))
+
+
 def save_case(path: Path, result, meta: dict):
-    """Write one case's arrays and its metadata (JSON string under key 'meta')."""
+    """Write one case's arrays and its metadata (JSON string under key 'meta'), atomically."""
     arrays = case_arrays(result)
-    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+    save_npz(path, dict(meta=np.array(json.dumps(meta)), **arrays))
 
 
 def load_case(path: Path) -> dict:
@@ -88,46 +125,15 @@ def _no_nan(obj):
 
 
 def write_json(path: Path, obj):
+    """JSON file, atomically; refuses NaN and infinity."""
     _no_nan(obj)
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def read_json(path):
+    return json.loads(Path(path).read_text())
 
 
 def read_summary(run_dir) -> dict:
-    return json.loads((Path(run_dir) / "summary.json").read_text())
-
-
-class RunWriter:
-    """Stages a run's files in a hidden directory inside `out_dir`; `commit()` moves them in.
-
-    The final directory holds either the previous complete run or the new complete one,
-    never a mixture or a half-written file.
-    """
-
-    def __init__(self, out_dir):
-        self.out_dir = Path(out_dir)
-        self.created = not self.out_dir.exists()
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.stage = self.out_dir / f".partial-{os.getpid()}"
-        if self.stage.exists():
-            shutil.rmtree(self.stage)
-        (self.stage / "cases").mkdir(parents=True)
-        (self.stage / "renders").mkdir()
-
-    def path(self, name) -> Path:
-        return self.stage / name
-
-    def commit(self):
-        for name in ("cases", "renders"):
-            target = self.out_dir / name
-            if target.exists():
-                shutil.rmtree(target)
-        for item in self.stage.iterdir():
-            os.replace(item, self.out_dir / item.name)
-        self.stage.rmdir()
-
-    def abort(self):
-        shutil.rmtree(self.stage, ignore_errors=True)
-        if self.created and not any(self.out_dir.iterdir()):
-            self.out_dir.rmdir()        # a folder this run made and filled with nothing
+    return read_json(Path(run_dir) / "summary.json")

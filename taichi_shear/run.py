@@ -1,23 +1,61 @@
 """Scenario runner: scenario -> cases -> (engine | continuum) -> results on disk -> renders.
 
-`run_case` runs one case anywhere (it needs only the Case); `run_scenario` sequences the cases
-of a scenario, shows a progress bar, and writes the run directory atomically (results.py).
+`run_case` runs one case anywhere (it needs only the Case); `run_scenario` checks everything
+first (preflight.py), then sequences the cases of a scenario with a progress bar, keeping each
+finished case and checkpointing the running one in the run directory's stage (checkpoint.py),
+so that running it again after a kill resumes where it stopped. Renders come last; a failing
+figure is reported, and the numbers are written all the same.
 """
 from __future__ import annotations
 
+import contextlib
 import platform
+import signal
 import sys
+import threading
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from . import __version__
 from .case import Case
+from .checkpoint import CHECKPOINT_SECONDS, RunDir, notice
 from .physics import format_lam
-from .results import RunWriter, save_case, write_json
+from .results import read_summary, save_case
 from .scenario import Scenario, figures_for
 
-__all__ = ["run_case", "run_scenario", "narrow_summary"]
+__all__ = ["run_case", "run_scenario", "narrow_summary", "RunReport", "RunInterrupted"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a run: what is done is kept; `message` says how to resume."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+@dataclass
+class RunReport:
+    """What `run_scenario` did.
+
+    Attributes:
+        status: "new" (ran from the start), "resumed" (continued an interrupted run) or
+            "complete" (out_dir already held this scenario's complete results: nothing ran).
+        out_dir: the run directory.
+        summary: the summary dict (as in out_dir/summary.json).
+        kept: indices of cases kept from an interrupted run; computed: cases computed now.
+        figure_errors: {figure: one-line reason} of figures that failed to draw (the numbers
+            are written all the same).
+    """
+    status: str
+    out_dir: Path
+    summary: dict
+    kept: list = field(default_factory=list)
+    computed: list = field(default_factory=list)
+    figure_errors: dict = field(default_factory=dict)
 
 
 def narrow_summary(case: Case) -> dict:
@@ -43,19 +81,21 @@ def narrow_summary(case: Case) -> dict:
     }
 
 
-def run_case(case: Case, keep_bands: int = 0, progress=None, threads=None):
+def run_case(case: Case, keep_bands: int = 0, progress=None, threads=None, checkpoint=None):
     """Run one lattice case (fluctuating or deterministic); returns a simulate.Result."""
     from .simulate import simulate
 
-    return simulate(case, progress=progress, threads=threads, keep_bands=keep_bands)
+    return simulate(case, progress=progress, threads=threads, keep_bands=keep_bands,
+                    checkpoint=checkpoint)
 
 
-def _provenance(scenario: Scenario, timings, arch):
+def _provenance(scenario: Scenario, timings, arch, fingerprint):
     import scipy
 
     prov = {"package": "taichi_shear", "version": __version__, "python": sys.version.split()[0],
             "platform": platform.platform(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "scenario_file": scenario.source, "seed": scenario.settings["sampling"]["seed"],
+            "scenario_file": scenario.source, "scenario_fingerprint": fingerprint,
+            "seed": scenario.settings["sampling"]["seed"],
             "model": scenario.settings["model"], "arch": arch, "timings": timings}
     if scenario.settings["model"] != "narrow":
         import taichi
@@ -64,60 +104,160 @@ def _provenance(scenario: Scenario, timings, arch):
     return prov
 
 
-def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render: bool = True) -> dict:
-    """Run every case of a validated scenario and write the run directory.
+@contextlib.contextmanager
+def _deferred_stop(stop: dict):
+    """During the compute, Ctrl-C and SIGTERM ask for a stop instead of raising at once: the
+    running case finishes its chunk and saves a checkpoint first. A second one stops at once."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
 
+    def handler(signum, frame):
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _interrupted(rundir: RunDir) -> RunInterrupted:
+    done = rundir.n_done()
+    text = f"interrupted; {done} of {rundir.n_cases} cases are kept in {rundir.stage}"
+    info = rundir.checkpoint_info()
+    if info is not None and not rundir.done(info["case"]):
+        text += (f", case {info['case']} from its checkpoint at band {info['steps']} of "
+                 f"{info['total_steps']}")
+    return RunInterrupted(text + "; run the same command again to resume")
+
+
+def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render: bool = True,
+                 overwrite: bool = False, checkpoint_seconds: float = CHECKPOINT_SECONDS,
+                 check: bool = True) -> RunReport:
+    """Run every case of a validated scenario into `out_dir`, resuming an interrupted run.
+
+    Args:
+        scenario: from load_scenario.
+        out_dir: the run directory.
+        show_progress: a progress bar on stderr.
+        render: draw the scenario's figures at the end.
+        overwrite: replace the results of another scenario in out_dir once this run has
+            completed (without it they are refused), and recompute this scenario's.
+        checkpoint_seconds: seconds of compute between two checkpoints of the running case.
+        check: run preflight.check_scenario first (figures, arch, memory).
     Returns:
-        the summary dict (also written to out_dir/summary.json).
+        RunReport.
+    Raises:
+        ScenarioError: a preflight check failed (nothing was written).
+        RunDirError: out_dir holds another scenario's results or interrupted run.
+        RunInterrupted: Ctrl-C / SIGTERM; the finished cases and a checkpoint are kept.
     """
+    if check:
+        from .preflight import check_scenario
+
+        check_scenario(scenario)
+    rundir = RunDir(out_dir, scenario, overwrite=overwrite)
+    try:
+        status = rundir.open()
+        if status == "complete":
+            return RunReport("complete", Path(out_dir), read_summary(out_dir))
+        return _run(scenario, rundir, status, show_progress, render, checkpoint_seconds)
+    finally:
+        rundir.close()
+
+
+def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds) -> RunReport:
     from tqdm import tqdm
 
     settings = scenario.settings
     cases = scenario.cases()
-    writer = RunWriter(out_dir)
-    timings, entries, arch = [], [], "none"
     model = settings["model"]
     threads = settings["numerics"]["threads"]
     anim = settings["animation"]
-    total = sum(c.replicas * (c.bands + c.burn_in) for c in cases) if model != "narrow" else len(cases)
-    bar = tqdm(total=total, unit="band", disable=not show_progress, file=sys.stderr,
-               dynamic_ncols=True, desc=scenario.name)
+    kept = [k for k in range(len(cases)) if rundir.done(k)]
+    if status == "resume":
+        info = rundir.checkpoint_info()
+        more = ""
+        if info is not None and not rundir.done(info["case"]):
+            more = (f"; case {info['case']} continues from band {info['steps']} of "
+                    f"{info['total_steps']}")
+        notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done{more}")
+
+    def weight(case):
+        return case.replicas * (case.bands + case.burn_in) if model != "narrow" else 1
+
+    bar = tqdm(total=sum(weight(c) for c in cases), unit="band", disable=not show_progress,
+               file=sys.stderr, dynamic_ncols=True, desc=scenario.name)
+    bar.update(sum(weight(cases[k]) for k in kept))
+    stop = {"requested": False}
+    computed = []
     try:
-        for k, case in enumerate(cases):
-            bar.set_postfix_str(f"case {k + 1}/{len(cases)}: {case.label()}")
-            if model == "narrow":
-                entry = narrow_summary(case)
-                bar.update(1)
-                timings.append({"case": k, "seconds": entry["seconds"]})
-            else:
-                done = [0]
+        with _deferred_stop(stop):
+            for k, case in enumerate(cases):
+                if rundir.done(k):
+                    continue
+                if stop["requested"]:
+                    raise KeyboardInterrupt
+                bar.set_postfix_str(f"case {k + 1}/{len(cases)}: {case.label()}")
+                if model == "narrow":
+                    entry = narrow_summary(case)
+                    bar.update(1)
+                    record = {"entry": entry, "arch": "none",
+                              "timing": {"case": k, "seconds": entry["seconds"]}}
+                else:
+                    done = [0]
 
-                def progress(steps, case=case, done=done):
-                    bar.update(case.replicas * (steps - done[0]))
-                    done[0] = steps
+                    def progress(steps, case=case, done=done):
+                        bar.update(case.replicas * (steps - done[0]))
+                        done[0] = steps
 
-                keep = anim["bands"] if anim is not None and anim["case"] == k else 0
-                result = run_case(case, keep_bands=keep, progress=progress, threads=threads)
-                arch = result.arch
-                entry = result.summary()
-                save_case(writer.path(f"cases/{k:03d}.npz"), result, meta=case.to_json())
-                timings.append({"case": k, "seconds": result.seconds,
-                                "setup_seconds": result.compile_seconds,
-                                "bands_per_s": result.bands_per_s})
-            entries.append(entry)
+                    keep = anim["bands"] if anim is not None and anim["case"] == k else 0
+                    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop)
+                    result = run_case(case, keep_bands=keep, progress=progress, threads=threads,
+                                      checkpoint=cp)
+                    save_case(rundir.case_path(k), result, meta=case.to_json())
+                    record = {"entry": result.summary(), "arch": result.arch,
+                              "timing": {"case": k, "seconds": result.seconds,
+                                         "setup_seconds": result.compile_seconds,
+                                         "bands_per_s": result.bands_per_s}}
+                rundir.finish_case(k, record)
+                computed.append(k)
+    except KeyboardInterrupt:
         bar.close()
-        summary = {"scenario": scenario.name, "model": model, "cases": entries}
-        write_json(writer.path("summary.json"), summary)
-        writer.path("scenario.yaml").write_text(scenario.resolved_yaml())
-        write_json(writer.path("provenance.json"), _provenance(scenario, timings, arch))
-        figures = figures_for(settings)
-        if render and figures:
-            from .renders import render_run
+        raise _interrupted(rundir) from None
+    bar.close()
+    try:
+        return _finish(scenario, rundir, status, render, kept, computed)
+    except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
+        raise _interrupted(rundir) from None
 
-            render_run(writer.stage, out_dir=writer.stage / "renders", figures=figures)
-        writer.commit()
-    except BaseException:
-        bar.close()
-        writer.abort()
-        raise
-    return summary
+
+def _finish(scenario, rundir, status, render, kept, computed) -> RunReport:
+    settings = scenario.settings
+    model = settings["model"]
+    records = [rundir.record(k) for k in range(rundir.n_cases)]
+    summary = {"scenario": scenario.name, "model": model, "cases": [r["entry"] for r in records]}
+    archs = [r["arch"] for r in records if r["arch"] != "none"]
+    rundir.write("summary.json", summary)
+    rundir.write("provenance.json", _provenance(scenario, [r["timing"] for r in records],
+                                                archs[-1] if archs else "none",
+                                                rundir.fingerprint))
+    figure_errors = {}
+    figures = figures_for(settings) if render else []
+    if figures:
+        from .renders import render_run
+
+        (rundir.stage / "renders").mkdir(exist_ok=True)
+        for name in figures:     # one at a time: a failing figure does not stop the others
+            try:
+                render_run(rundir.stage, out_dir=rundir.stage / "renders", figures=[name])
+            except Exception as err:
+                lines = str(err).splitlines()
+                figure_errors[name] = f"{type(err).__name__}: {lines[0] if lines else ''}"
+    rundir.commit()
+    return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
+                     kept=kept, computed=computed, figure_errors=figure_errors)

@@ -8,9 +8,10 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 import warnings
 
-__all__ = ["init_taichi", "active_arch"]
+__all__ = ["init_taichi", "active_arch", "import_taichi", "cuda_available"]
 
 _STATE = {"arch": None, "threads": None}
 
@@ -34,11 +35,7 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
             return _STATE["arch"]
         raise RuntimeError(f"Taichi is already initialised with arch={_STATE['arch']}, "
                            f"threads={_STATE['threads']}; use one setting per process")
-    # No network on these machines: never let ti.init wait on the version server. Keep
-    # Taichi's banner off stdout, which belongs to --json output.
-    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
-    import taichi as ti
+    ti = import_taichi()
 
     kwargs = dict(
         # One replica per thread needs both of these (see engine.py).
@@ -65,6 +62,51 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     used = "cuda" if ti.lang.impl.current_cfg().arch == ti.cuda else "cpu"
     _STATE.update(arch=used, threads=threads)
     return used
+
+
+def import_taichi():
+    """`import taichi` with the environment this package relies on: no version check (no
+    network here) and no banner on stdout (stdout belongs to --json output)."""
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
+    import taichi as ti
+
+    return ti
+
+
+@contextlib.contextmanager
+def _quiet_stderr_fd():
+    """Silence file descriptor 2 (Taichi's C++ logger writes there, bypassing sys.stderr)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def cuda_available() -> bool:
+    """Whether Taichi can run on CUDA here (a CUDA build and a loadable driver), without
+    initialising Taichi; the probe's "libcuda.so not found" log line is kept off stderr."""
+    if _STATE["arch"] is not None:
+        return _STATE["arch"] == "cuda" or _probe_cuda()
+    return _probe_cuda()
+
+
+def _probe_cuda() -> bool:
+    ti = import_taichi()
+    with _quiet_stderr_fd():
+        try:
+            return bool(ti.lang.misc.is_arch_supported(ti.cuda))
+        except Exception:       # any failure of the probe means: not usable here
+            return False
 
 
 def active_arch():

@@ -17,16 +17,17 @@ import copy
 import itertools
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from .case import Case
-from .lattice import STENCILS
+from .lattice import MOVE_COSTS, STENCILS
 from .strengths import DISTRIBUTIONS
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "MODELS", "FIGURE_NAMES"]
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_path", "MODELS",
+           "FIGURE_NAMES"]
 
 MODELS = ("narrow", "deterministic", "fluctuating")
 FIGURE_NAMES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation")
@@ -48,7 +49,9 @@ SCHEMA = {
     "model": {"kind": "enum", "values": MODELS, "default": "fluctuating"},
     "lattice": {"kind": "section", "keys": {
         "R_over_d": dict(_num(4, 2000, integer=True), default=40),
-        "stencil": {"kind": "enum", "values": STENCILS, "default": 16},
+        # 32: the stencil the fluctuating zone has converged at (benchmarks/convergence.md)
+        "stencil": {"kind": "enum", "values": STENCILS, "default": 32},
+        "move_cost": {"kind": "enum", "values": MOVE_COSTS, "default": "grains"},
         "margin": dict(_num(0, 10000, integer=True), default=0),
     }},
     "fluctuations": {"kind": "section", "keys": {
@@ -70,7 +73,8 @@ SCHEMA = {
     }},
     "cases": {"kind": "cases", "default": []},
     "grid": {"kind": "grid", "default": None},
-    "renders": {"kind": "enumlist", "values": FIGURE_NAMES, "default": ["cases"]},
+    # renders: [] is a numbers-only run (summary and arrays, no images).
+    "renders": {"kind": "enumlist", "values": FIGURE_NAMES, "default": ["cases"], "allow_empty": True},
     "animation": {"kind": "section", "keys": {
         "case": dict(_num(0, 10**6, integer=True), default=0),
         "bands": dict(_num(1, 10000, integer=True), default=60),
@@ -87,7 +91,38 @@ CASE_KEYS = {
 }
 
 
-# --- YAML with line numbers ------------------------------------------------------------------
+# --- YAML with line numbers, duplicate keys refused ----------------------------------------
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key, line, first_line):
+        super().__init__(f"duplicate key {key!r} (first given at line {first_line})")
+        self.key, self.line, self.first_line = key, line, first_line
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping (plain YAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue            # '<<' merges are overridden by design
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in seen:
+                        raise _DuplicateKey(key, line, seen[key])
+                    seen[key] = line
+                except TypeError:       # an unhashable key: the base class refuses it
+                    pass
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_load(text):
+    """yaml.safe_load that refuses duplicate keys (raises _DuplicateKey, a YAMLError)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)
+
+
 def _lines(node, prefix=(), out=None):
     """Map key paths (tuples) to 1-based line numbers from a composed YAML node tree."""
     out = {} if out is None else out
@@ -178,8 +213,9 @@ def _check(ctx, path, v, spec, base_dir):
             ctx.fail(path, f"file not found: {p}")
         return str(p)
     if kind == "enumlist":
-        if not isinstance(v, list) or not v:
-            ctx.fail(path, f"must be a non-empty list of {', '.join(spec['values'])} (got {v!r})")
+        if not isinstance(v, list) or not (v or spec.get("allow_empty")):
+            what = "a list" if spec.get("allow_empty") else "a non-empty list"
+            ctx.fail(path, f"must be {what} of {', '.join(spec['values'])} (got {v!r})")
         for i, item in enumerate(v):
             if item not in spec["values"]:
                 ctx.fail(path + [i], f"must be one of {', '.join(spec['values'])} (got {item!r})")
@@ -267,7 +303,9 @@ def _apply_set(raw, assignment, ctx):
     key, text = assignment.split("=", 1)
     parts = key.strip().split(".")
     try:
-        value = yaml.safe_load(text)
+        value = _yaml_load(text)
+    except _DuplicateKey as err:
+        raise ScenarioError(f"--set {key}: {err}") from None
     except yaml.YAMLError:
         raise ScenarioError(f"--set {key}: value {text!r} is not valid YAML") from None
     node = raw
@@ -287,9 +325,11 @@ def _apply_set(raw, assignment, ctx):
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: `settings` holds every key with defaults filled in."""
+    """A validated scenario: `settings` holds every key with defaults filled in; `lines` maps
+    key paths of the file to their line numbers (for messages about a key)."""
     settings: dict
     source: str
+    lines: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def name(self) -> str:
@@ -310,6 +350,7 @@ class Scenario:
         s = self.settings
         lat, fl, sa, nu = s["lattice"], s["fluctuations"], s["sampling"], s["numerics"]
         common = dict(R_over_d=lat["R_over_d"], stencil=lat["stencil"], margin=lat["margin"],
+                      move_cost=lat["move_cost"],
                       distribution=fl["distribution"], width=fl["width"], radius=fl["radius"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
                       seed=sa["seed"], precision=nu["precision"], arch=nu["arch"])
@@ -332,6 +373,17 @@ class Scenario:
         if d["grid"] and "lam" in d["grid"]:
             d["grid"]["lam"] = ["inf" if math.isinf(x) else x for x in d["grid"]["lam"]]
         return yaml.safe_dump(d, sort_keys=False)
+
+
+def case_path(scenario: Scenario, k: int) -> list:
+    """Key path of case k in the file: ["cases", k] for a listed case, ["grid"] for the grid's."""
+    n_listed = len(scenario.settings["cases"])
+    return ["cases", k] if k < n_listed else ["grid"]
+
+
+def fail_at(scenario: Scenario, path, message):
+    """Raise the one-line ScenarioError "FILE:LINE: KEY: message" for a key of a loaded scenario."""
+    _Ctx(scenario.source, scenario.lines).fail(list(path), message)
 
 
 def figures_for(settings) -> list:
@@ -363,7 +415,9 @@ def load_scenario(path, overrides=()) -> Scenario:
     text = path.read_text()
     try:
         node = yaml.compose(text)
-        raw = yaml.safe_load(text)
+        raw = _yaml_load(text)
+    except _DuplicateKey as err:
+        raise ScenarioError(f"{path}:{err.line}: {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f":{mark.line + 1}" if mark else ""
@@ -402,7 +456,7 @@ def load_scenario(path, overrides=()) -> Scenario:
         ctx.fail(["fluctuations", "table"], "required when distribution is table (a file of values)")
     if settings["fluctuations"]["distribution"] == "uniform" and settings["fluctuations"]["width"] >= 1:
         ctx.fail(["fluctuations", "width"], "must be in (0, 1) for a uniform distribution")
-    sc = Scenario(settings, str(path))
+    sc = Scenario(settings, str(path), ctx.lines)
     if not sc.case_controls():
         ctx.fail(["cases"], "no cases: give a list under 'cases' or a 'grid'")
     try:

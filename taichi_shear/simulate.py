@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -139,7 +140,8 @@ class Result:
         }
 
 
-def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: int = 0) -> Result:
+def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: int = 0,
+             checkpoint=None) -> Result:
     """Run a case on its arch and return its Result.
 
     Args:
@@ -148,6 +150,9 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
         threads: CPU threads (first call in a process only; default all cores).
         keep_bands: keep the paths of replica 0's first `keep_bands` recorded bands (for an
             animation) in result.extra["bands_sample"]; costs one kernel launch per kept band.
+        checkpoint: optional checkpoint.CaseCheckpoint (or anything with `load()` and
+            `after_chunk(state_fn)`): the case continues from its saved state, if any, and is
+            saved between chunks; the numbers are those of an uninterrupted run.
     Returns:
         Result.
     """
@@ -161,8 +166,23 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
                         case.radius, case.seed, case.precision,
                         want_occurrence="occurrence" in case.accumulate,
                         want_omega="omega" in case.accumulate)
+    sample, before = [], 0.0
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is not None:
+        try:
+            engine.set_state(saved["engine"])
+            sample, before = [np.asarray(p) for p in saved["sample"]], saved["seconds"]
+        except ValueError as err:     # another engine layout: start over (same numbers, later)
+            print(f"taichi-shear: checkpoint not used ({err}); the case starts over",
+                  file=sys.stderr)
+        if progress is not None:
+            progress(engine.steps)
     t1 = time.perf_counter()
-    sample = []
+
+    def state():
+        return {"engine": engine.get_state(), "sample": sample,
+                "seconds": before + time.perf_counter() - t1}
+
     while engine.steps < engine.total_steps:
         if len(sample) < keep_bands and engine.steps >= case.burn_in:
             engine.advance(1)
@@ -173,9 +193,12 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
             engine.advance(CHUNK)
         if progress is not None:
             progress(engine.steps)
+        if checkpoint is not None:
+            checkpoint.after_chunk(state)
     out = engine.export()
     t2 = time.perf_counter()
     return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
                   records_cost=out["records_cost"], occurrence=out.get("occurrence"),
-                  omega_halves=out.get("omega_halves"), seconds=t2 - t1, compile_seconds=t1 - t0,
+                  omega_halves=out.get("omega_halves"), seconds=before + t2 - t1,
+                  compile_seconds=t1 - t0,
                   arch=arch, extra={"bands_sample": sample} if sample else {})

@@ -69,7 +69,7 @@ def test_run_writes_every_output(tiny_run):
     for p in pngs:
         img = iio.imread(p)
         assert img.shape[0] > 300 and img.shape[1] > 300 and img.std() > 5
-    assert not list(out.glob(".partial-*"))
+    assert not list(out.glob(".partial*"))
 
 
 def test_render_redraws_the_same_images(tiny_run):
@@ -149,7 +149,9 @@ def test_fit_command_refuses_a_directory_without_results(tmp_path, capsys):
     assert "no summary.json" in capsys.readouterr().err
 
 
-def test_interrupted_run_leaves_nothing_half_written(tmp_path, monkeypatch, capsys):
+def test_interrupted_run_keeps_finished_cases_and_writes_no_results(tmp_path, monkeypatch, capsys):
+    """Nothing half-written in DIR; the finished case is kept in DIR/.partial for a resume
+    (tests/test_reliability.py checks the resume itself)."""
     import taichi_shear.run as run_module
 
     real = run_module.run_case
@@ -166,5 +168,7 @@ def test_interrupted_run_leaves_nothing_half_written(tmp_path, monkeypatch, caps
     path.write_text(TINY.format(model="fluctuating", renders="[cases]", extra=""))
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 130
-    assert "interrupted" in capsys.readouterr().err
-    assert not out.exists()
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "resume" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == [".partial"]
+    assert (out / ".partial" / "entries" / "000.json").exists()
