@@ -169,6 +169,8 @@ def main(argv=None):
     ap.add_argument("--stencil", type=int, default=32)
     ap.add_argument("--R-over-d", type=int, default=100, help="grain size R/d (physics)")
     ap.add_argument("--move-cost", choices=("grains", "endpoints"), default="grains")
+    ap.add_argument("--bands", type=int, default=800, help="bands per replica (default 800)")
+    ap.add_argument("--replicas", type=int, default=8)
     args = ap.parse_args(argv)
     from taichi_shear.runtime import init_taichi
 
@@ -177,7 +179,7 @@ def main(argv=None):
         bands, burn_in, replicas = 200, 50, 4
         stage1 = STAGE1[1:3] + STAGE1[5:6]
     else:
-        bands, burn_in, replicas = 800, 200, 8
+        bands, burn_in, replicas = args.bands, 200, args.replicas
         stage1 = STAGE1
     Rd, st, mc = args.R_over_d, args.stencil, args.move_cost
 
@@ -204,6 +206,7 @@ def main(argv=None):
     configs.append(narrow_reference())
     out = {"command": "python benchmarks/strength_study.py" + (" --quick" if args.quick else "")
            + f" --stencil {st} --R-over-d {Rd} --move-cost {mc}"
+           + ("" if args.quick else f" --bands {bands} --replicas {replicas}")
            + (f" --out {args.out}" if args.out else ""),
            "date": datetime.datetime.now().isoformat(timespec="seconds"),
            "platform": platform.platform(), "python": sys.version.split()[0],

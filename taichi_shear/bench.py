@@ -1,9 +1,14 @@
 """`taichi-shear bench engine`: bands per second of the Taichi engine against scipy.
 
-Both sides do the same steps on the same lattice (R/d = 100, H/R = 0.7, lam = 1, 16-neighbour
-stencil, xi = 0, uniform strengths): find the minimal band, redraw the strengths on it,
-repeat. scipy gets a prebuilt CSR graph and only rewrites its edge weights per step. Both are
+Both sides do the same steps on the same lattice (R/d = 100, H/R = 0.7, lam = 1) with the same
+move costs: find the minimal band, redraw the strengths within xi of it, repeat. scipy gets a
+prebuilt CSR graph and only rewrites its edge weights per step (one sparse product). Both are
 measured in one process, on this machine, after warm-up (Taichi's compile is excluded).
+
+The headline is what a Case runs by default (32 neighbours, chain-of-grains move costs,
+uniform strengths of half-width 0.1 refreshed within xi = 1); `others` repeats the
+measurement for the older benchmark setting (16 neighbours, xi = 0, half-width 0.5) with both
+move-cost conventions, so the price of the grain costs is on record too.
 """
 from __future__ import annotations
 
@@ -14,7 +19,12 @@ import numpy as np
 
 __all__ = ["bench_engine"]
 
-SETTINGS = dict(H_over_R=0.7, R_over_d=100, stencil=16, lam=1.0, xi=0.0, width=0.5)
+LATTICE = dict(H_over_R=0.7, R_over_d=100, lam=1.0)
+#: (name, stencil, move_cost, half-width, xi) of the other settings measured.
+OTHERS = (
+    ("16 neighbours, xi 0, width 0.5, grains", 16, "grains", 0.5, 0.0),
+    ("16 neighbours, xi 0, width 0.5, endpoints", 16, "endpoints", 0.5, 0.0),
+)
 
 
 def _scipy_bands_per_s(lattice, width, xi, seconds, seed=0):
@@ -60,37 +70,46 @@ def _taichi_bands_per_s(lattice, width, xi, replicas, seconds, maps):
     return replicas * n_bands / (time.perf_counter() - t0)
 
 
+def _pair(lattice, width, xi, replicas, seconds, maps=False):
+    scipy_rate = _scipy_bands_per_s(lattice, width, xi, seconds)
+    rate = _taichi_bands_per_s(lattice, width, xi, replicas, seconds, maps=maps)
+    return rate, scipy_rate
+
+
 def bench_engine(seconds: float = 5.0, replicas: int | None = None, threads: int | None = None):
-    """Measure both engines; returns a dict with bands_per_s, scipy_bands_per_s and ratio."""
+    """Measure both engines; returns a dict with bands_per_s, scipy_bands_per_s and ratio
+    (the Case defaults), the same with maps, and `others` (older settings)."""
+    from .case import Case
     from .lattice import Lattice
     from .runtime import init_taichi
 
     init_taichi("cpu", threads)
     threads = threads or os.cpu_count()
     replicas = replicas or 4 * threads
-    s = SETTINGS
-    lattice = Lattice(s["H_over_R"], s["R_over_d"], s["stencil"], s["lam"])
-    scipy_rate = _scipy_bands_per_s(lattice, s["width"], s["xi"], seconds)
-    rate = _taichi_bands_per_s(lattice, s["width"], s["xi"], replicas, seconds, maps=False)
-    rate_maps = _taichi_bands_per_s(lattice, s["width"], s["xi"], replicas, seconds, maps=True)
-    # The same lattice with the default P(mu_eff) of a Case (uniform 0.1, xi = 1), both sides.
-    from .case import Case
-
-    default = Case(H_over_R=s["H_over_R"], lam=s["lam"])
-    d_scipy = _scipy_bands_per_s(lattice, default.width, default.radius, seconds)
-    d_rate = _taichi_bands_per_s(lattice, default.width, default.radius, replicas, seconds,
-                                 maps=False)
+    d = Case(H_over_R=LATTICE["H_over_R"], lam=LATTICE["lam"])
+    lattice = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], d.stencil, LATTICE["lam"],
+                      move_cost=d.move_cost)
+    rate, scipy_rate = _pair(lattice, d.width, d.radius, replicas, seconds)
+    rate_maps = _taichi_bands_per_s(lattice, d.width, d.radius, replicas, seconds, maps=True)
+    others = []
+    for name, stencil, move_cost, width, xi in OTHERS:
+        lat = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], stencil, LATTICE["lam"],
+                      move_cost=move_cost)
+        r, sr = _pair(lat, width, xi, replicas, seconds)
+        others.append({"name": name, "stencil": stencil, "move_cost": move_cost,
+                       "width": width, "xi": xi, "bands_per_s": r, "scipy_bands_per_s": sr,
+                       "ratio": r / sr})
     return {
         "bands_per_s": rate,
         "scipy_bands_per_s": scipy_rate,
         "ratio": rate / scipy_rate,
         "bands_per_s_with_maps": rate_maps,
         "ratio_with_maps": rate_maps / scipy_rate,
-        "default_strengths": {"width": default.width, "xi": default.radius,
-                              "bands_per_s": d_rate, "scipy_bands_per_s": d_scipy,
-                              "ratio": d_rate / d_scipy},
+        "strengths": {"distribution": d.distribution, "width": d.width, "xi": d.radius},
+        "others": others,
         "replicas": replicas,
         "threads": threads,
-        "lattice": {"R_over_d": s["R_over_d"], "H_over_R": s["H_over_R"], "lam": s["lam"],
-                    "stencil": s["stencil"], "n_r": lattice.n_r, "n_h": lattice.n_h},
+        "lattice": {"R_over_d": LATTICE["R_over_d"], "H_over_R": LATTICE["H_over_R"],
+                    "lam": LATTICE["lam"], "stencil": d.stencil, "move_cost": d.move_cost,
+                    "n_r": lattice.n_r, "n_h": lattice.n_h},
     }

@@ -227,13 +227,16 @@ def _cmd_bench(args):
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"Taichi engine: {out['bands_per_s']:.0f} bands/s ({out['replicas']} replicas, "
+        lat, st = out["lattice"], out["strengths"]
+        print(f"Case defaults ({lat['stencil']} neighbours, {lat['move_cost']} move costs, "
+              f"{st['distribution']} {st['width']}, xi = {st['xi']}):")
+        print(f"  Taichi engine: {out['bands_per_s']:.0f} bands/s ({out['replicas']} replicas, "
               f"{out['threads']} threads; {out['bands_per_s_with_maps']:.0f} with maps)")
-        print(f"scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
-        print(f"ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
-        d = out["default_strengths"]
-        print(f"default P(mu) (uniform {d['width']}, xi = {d['xi']}): {d['bands_per_s']:.0f} vs "
-              f"{d['scipy_bands_per_s']:.0f} bands/s, ratio {d['ratio']:.1f}x")
+        print(f"  scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
+        print(f"  ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
+        for o in out["others"]:
+            print(f"{o['name']}: {o['bands_per_s']:.0f} vs {o['scipy_bands_per_s']:.0f} bands/s, "
+                  f"ratio {o['ratio']:.1f}x")
     return 0
 
 
