@@ -12,11 +12,14 @@ from .lattice import MOVE_COSTS, STENCILS, Lattice
 from .physics import format_lam, lam_from
 from .strengths import DISTRIBUTIONS, Strengths
 
-__all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS"]
+__all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS", "TARGET_OBSERVABLES"]
 
 ACCUMULATORS = ("occurrence", "omega")
 PRECISIONS = ("f32", "f64")
 ARCHS = ("cpu", "cuda", "auto")
+#: Observables a case can be sampled to a target stderr on (names as in summary.json, less
+#: the "_over_R" suffix): R_H/R, W_H/R, Omega_H(0)/Omega, the open fraction, h_axis/R.
+TARGET_OBSERVABLES = ("R_H", "W_H", "Omega_H0", "fraction_open", "h_axis")
 
 
 def _check(cond, key, allowed, value):
@@ -46,7 +49,12 @@ class Case:
         table: samples of P(mu_eff) for distribution "table".
     Sampling:
         replicas: independent replicas (error bars come from their spread; >= 2 for errors).
-        bands: bands recorded per replica; burn_in: bands discarded first.
+        bands: bands recorded per replica (the cap, when sampling to a target); burn_in:
+            bands discarded first.
+        target_stderr: {observable: stderr} (any of TARGET_OBSERVABLES): record bands chunk
+            by chunk until every named observable's jackknife stderr is at or below its
+            target, or `bands` is reached. An observable the case does not have (R_H of a
+            closed zone) does not hold it back; one without an error estimate yet does.
         seed: reproduces the run exactly on the same machine, precision and arch.
     Numerics:
         precision: "f64" (default) or "f32"; arch: "cpu", "cuda" or "auto".
@@ -71,6 +79,7 @@ class Case:
     bands: int = 500
     burn_in: int = 100
     seed: int = 1
+    target_stderr: tuple = ()
     precision: str = "f64"
     arch: str = "cpu"
     accumulate: tuple = ACCUMULATORS
@@ -117,6 +126,17 @@ class Case:
                self.accumulate)
         object.__setattr__(self, "accumulate", acc)
         object.__setattr__(self, "table", tuple(self.table))
+        targets = self.target_stderr
+        items = targets.items() if isinstance(targets, dict) else targets
+        try:
+            items = tuple(sorted((str(k), v) for k, v in items))
+        except (TypeError, ValueError):
+            _check(False, "target_stderr", "a mapping of observable to stderr", targets)
+        for k, v in items:
+            _check(k in TARGET_OBSERVABLES, "target_stderr", f"keyed by {TARGET_OBSERVABLES}", k)
+            _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   and v > 0, f"target_stderr.{k}", "a finite number > 0", v)
+        object.__setattr__(self, "target_stderr", tuple((k, float(v)) for k, v in items))
         self.strengths()   # validates width / table for the family
 
     def strengths(self) -> Strengths:
@@ -137,6 +157,7 @@ class Case:
         d["lam"] = format_lam(self.lam)
         d["accumulate"] = list(self.accumulate)
         d["table"] = list(self.table)
+        d["target_stderr"] = dict(self.target_stderr)
         return d
 
     def label(self) -> str:

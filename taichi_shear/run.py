@@ -220,6 +220,13 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds) ->
                     result = run_case(case, keep_bands=keep, progress=progress, threads=threads,
                                       checkpoint=cp)
                     save_case(rundir.case_path(k), result, meta=case.to_json())
+                    if case.target_stderr:
+                        # a case stopped by its target: say so, and count its unused bands
+                        # as done so the bar's total stays right
+                        bar.update(case.replicas * (case.burn_in + case.bands - done[0]))
+                        met = "met" if result.target_met() else "not met (cap reached)"
+                        bar.write(f"case {k + 1}/{len(cases)}: {result.n_bands} of {case.bands} "
+                                  f"bands per replica, target {met}", file=sys.stderr)
                     record = {"entry": result.summary(), "arch": result.arch,
                               "timing": {"case": k, "seconds": result.seconds,
                                          "setup_seconds": result.compile_seconds,

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from .case import Case
+from .case import TARGET_OBSERVABLES, Case
 from .lattice import MOVE_COSTS, STENCILS
 from .strengths import DISTRIBUTIONS
 
@@ -65,6 +65,10 @@ SCHEMA = {
         "bands": dict(_num(1, 10**8, integer=True), default=500),
         "burn_in": dict(_num(0, 10**8, integer=True), default=100),
         "seed": dict(_num(0, 2**32 - 1, integer=True), default=1),
+        # sample each case until these jackknife stderrs are met (bands is then the cap)
+        "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
+            name: dict(_num(0, lo_open=True), default=None, nullable=True)
+            for name in TARGET_OBSERVABLES}},
     }},
     "numerics": {"kind": "section", "keys": {
         "precision": {"kind": "enum", "values": ("f64", "f32"), "default": "f64"},
@@ -353,7 +357,9 @@ class Scenario:
                       move_cost=lat["move_cost"],
                       distribution=fl["distribution"], width=fl["width"], radius=fl["radius"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
-                      seed=sa["seed"], precision=nu["precision"], arch=nu["arch"])
+                      seed=sa["seed"], precision=nu["precision"], arch=nu["arch"],
+                      target_stderr={k: v for k, v in (sa["target_stderr"] or {}).items()
+                                     if v is not None})
         if fl["table"]:
             common["table"] = tuple(_read_table(fl["table"]))
         if s["model"] == "deterministic":

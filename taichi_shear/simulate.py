@@ -88,14 +88,41 @@ class Result:
         return {"h": np.arange(self.lattice.n_h) / self.R_over_d,
                 "R_h": [r for r, _ in rows], "W_h": [w for _, w in rows]}
 
+    @cached_property
+    def _top(self):
+        """(R_H, W_H) from the top row alone (what a target check needs, cheaply)."""
+        if self.omega_halves is None:
+            return None, None
+        return band_center_width(self.omega_halves, self.n_bands, self.R_over_d,
+                                 self.lattice.j_top)
+
     @property
     def R_H(self) -> Estimate | None:
         """R_H/R at the top surface; None when no band reaches it."""
-        return None if self.profiles is None else self.profiles["R_h"][-1]
+        return self._top[0]
 
     @property
     def W_H(self) -> Estimate | None:
-        return None if self.profiles is None else self.profiles["W_h"][-1]
+        return self._top[1]
+
+    def estimate(self, name: str) -> Estimate | None:
+        """An observable by its target_stderr name (case.TARGET_OBSERVABLES)."""
+        if name == "fraction_open":
+            return self.fractions["open"]
+        return {"R_H": lambda: self.R_H, "W_H": lambda: self.W_H,
+                "Omega_H0": lambda: self.Omega_H0, "h_axis": lambda: self.h_axis}[name]()
+
+    def target_met(self) -> bool | None:
+        """Whether every target of case.target_stderr is met (None: the case has none). An
+        observable the case does not have does not hold it back; one with no error estimate
+        (a single replica) does."""
+        if not self.case.target_stderr:
+            return None
+        for name, target in self.case.target_stderr:
+            e = self.estimate(name)
+            if e is not None and (e.stderr is None or e.stderr > target):
+                return False
+        return True
 
     @cached_property
     def Omega_H0(self) -> Estimate | None:
@@ -131,6 +158,11 @@ class Result:
             "lam": c.to_json()["lam"], "R_over_d": c.R_over_d, "stencil": c.stencil,
             "move_cost": c.move_cost,
             "bands": c.bands, "replicas": c.replicas,
+            # bands recorded per replica (fewer than `bands` when a target stopped it early)
+            "bands_used": self.n_bands, "target_met": self.target_met(),
+            # the engine's work (nodes settled by the relaxation, burn-in included): a cost
+            # that does not depend on the machine
+            "nodes_settled": self.extra.get("nodes_settled"),
             "R_H_over_R": ej(self.R_H), "W_H_over_R": ej(self.W_H), "Omega_H0": ej(self.Omega_H0),
             "fraction_open": self.fractions["open"].value,
             "fraction_closed": self.fractions["closed"].value,
@@ -193,12 +225,23 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
             engine.advance(CHUNK)
         if progress is not None:
             progress(engine.steps)
+        # The target is checked before the checkpoint: a saved state never has its target
+        # met, so a resumed case stops after the same chunk as an uninterrupted one.
+        if case.target_stderr and engine.steps > case.burn_in and _result(
+                case, engine.export(), 0.0, 0.0, arch, sample).target_met():
+            break
         if checkpoint is not None:
             checkpoint.after_chunk(state)
     out = engine.export()
     t2 = time.perf_counter()
+    return _result(case, out, before + t2 - t1, t1 - t0, arch, sample)
+
+
+def _result(case, out, seconds, compile_seconds, arch, sample) -> Result:
+    extra = {"nodes_settled": out["nodes_settled"], "nodes_reset": out["nodes_reset"]}
+    if sample:
+        extra["bands_sample"] = sample
     return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
                   records_cost=out["records_cost"], occurrence=out.get("occurrence"),
-                  omega_halves=out.get("omega_halves"), seconds=before + t2 - t1,
-                  compile_seconds=t1 - t0,
-                  arch=arch, extra={"bands_sample": sample} if sample else {})
+                  omega_halves=out.get("omega_halves"), seconds=seconds,
+                  compile_seconds=compile_seconds, arch=arch, extra=extra)
