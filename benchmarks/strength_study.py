@@ -161,6 +161,43 @@ def table(configs):
     return "\n".join(lines)
 
 
+def compare(args, run, t0):
+    """Each configuration at every seed; mean score and its seed-to-seed spread."""
+    configs, ranking = [], []
+    for spec in args.compare:
+        d, w, xi = spec.split(":")
+        runs = [run(d, float(w), float(xi), seed=seed) for seed in args.seeds]
+        configs += runs
+        scores = np.array([r["score"] for r in runs])
+        mean = {k: float(np.mean([r[k] for r in runs])) for k in ("f", "p", "beta", "rms_rel")}
+        ranking.append({"distribution": d, "width": float(w), "radius": float(xi),
+                        "seeds": args.seeds, "score_mean": float(scores.mean()),
+                        "score_sd": float(scores.std(ddof=1)) if len(scores) > 1 else None,
+                        **{k + "_mean": v for k, v in mean.items()}})
+    ranking.sort(key=lambda r: r["score_mean"])
+    lines = ["| family | width | xi | mean f | mean free exponent | mean beta | mean RMS rel. dev. "
+             "| score mean ± sd (seeds) |", "|---|---|---|---|---|---|---|---|"]
+    for r in ranking:
+        lines.append(f"| {r['distribution']} | {r['width']:g} | {r['radius']:g} | {r['f_mean']:.3f} | "
+                     f"{r['p_mean']:.2f} | {r['beta_mean']:.3f} | {r['rms_rel_mean']:.3f} | "
+                     f"{r['score_mean']:.3f} ± {r['score_sd']:.3f} ({len(r['seeds'])}) |")
+    print(table(configs))
+    print()
+    print("\n".join(lines))
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump({"command": "python benchmarks/strength_study.py --compare "
+                       + " ".join(args.compare) + " --seeds " + " ".join(map(str, args.seeds))
+                       + f" --stencil {args.stencil} --R-over-d {args.R_over_d} --move-cost "
+                       f"{args.move_cost} --bands {args.bands} --replicas {args.replicas} "
+                       f"--out {args.out}",
+                       "date": datetime.datetime.now().isoformat(timespec="seconds"),
+                       "platform": platform.platform(), "python": sys.version.split()[0],
+                       "heights": HEIGHTS, "total_seconds": time.perf_counter() - t0,
+                       "best": ranking[0], "ranking": ranking, "configs": configs}, fh, indent=1)
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smoke test: fewer bands and configs")
@@ -171,6 +208,11 @@ def main(argv=None):
     ap.add_argument("--move-cost", choices=("grains", "endpoints"), default="grains")
     ap.add_argument("--bands", type=int, default=800, help="bands per replica (default 800)")
     ap.add_argument("--replicas", type=int, default=8)
+    ap.add_argument("--compare", nargs="+", metavar="FAMILY:WIDTH:XI",
+                    help="instead of the staged search: run these configurations at every "
+                         "--seeds and rank them by their mean score (the search's single-seed "
+                         "ranking is noisy)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[5, 6, 7])
     args = ap.parse_args(argv)
     from taichi_shear.runtime import init_taichi
 
@@ -187,6 +229,8 @@ def main(argv=None):
         return run_config(d, w, xi, Rd, bands, burn_in, replicas, seed, st, move_cost)
 
     t0 = time.perf_counter()
+    if args.compare:
+        return compare(args, run, t0)
     configs = [run(d, w, 0) for d, w in stage1]
     best = sorted(configs, key=lambda c: c["score"])[:2]
     if not args.quick:

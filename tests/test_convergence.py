@@ -20,6 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
@@ -146,3 +147,25 @@ def test_script_full_table_claims(tmp_path):
         assert 0 < r["dissipation_rel_error"] < 0.005
         if r["continuum"]["kind"] == "open":
             assert abs(r["end_error"]) < 0.003
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_fluctuating_zone_converges_in_the_stencil_with_grain_costs():
+    """Issue 12 at the paper's R/d = 100 (free surface, H/R = 0.3, default P(mu_eff)): with
+    chain-of-grains costs R_H agrees within 0.003 between 32 and 48 neighbours, while 16 is
+    still 0.01 off; with endpoint costs 32 neighbours sit 0.015 below the grain value (the
+    long moves skipped the grains between their ends). benchmarks/convergence.md has the
+    64 000-band numbers."""
+    from taichi_shear import Case, simulate
+
+    def R_H(stencil, move_cost="grains"):
+        r = simulate(Case(H_over_R=0.3, lam=float("inf"), R_over_d=100, stencil=stencil,
+                          move_cost=move_cost, replicas=8, bands=400, burn_in=200, seed=3,
+                          accumulate=("omega",))).R_H
+        return r.value, r.stderr
+
+    (v32, e32), (v48, e48), (v16, e16) = R_H(32), R_H(48), R_H(16)
+    (v32_end, e32_end) = R_H(32, "endpoints")
+    assert abs(v48 - v32) < 0.003
+    assert abs(v16 - v32) > 0.005 + 3 * np.hypot(e16, e32)
+    assert v32 - v32_end > 0.01 + 3 * np.hypot(e32, e32_end)
