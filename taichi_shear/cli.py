@@ -132,11 +132,23 @@ def _cmd_run(args):
     sc, _ = _load(args, check=False)       # run_scenario makes the other checks itself
     out = Path(args.out) if args.out else Path("renders") / sc.name
     t0 = time.perf_counter()
+    from .cluster import ClusterError, client_for
+
+    if args.threads_per_worker is not None and args.workers is None and args.scheduler is None:
+        raise UsageError("run: --threads-per-worker needs --workers or --scheduler")
     try:
-        report = run_scenario(sc, out, show_progress=not args.quiet, overwrite=args.overwrite,
-                              checkpoint_seconds=args.checkpoint_seconds)
+        # --workers / --scheduler: the cases on a Dask cluster, this process writes `out`
+        with client_for(sc, args.workers, args.scheduler, args.threads_per_worker) as (
+                client, worker_threads):
+            report = run_scenario(sc, out, show_progress=not args.quiet,
+                                  overwrite=args.overwrite,
+                                  checkpoint_seconds=args.checkpoint_seconds,
+                                  check=client is None, client=client,
+                                  worker_threads=worker_threads)
     except (ScenarioError, RunDirError) as err:
         raise UsageError(str(err)) from None
+    except ClusterError as err:
+        raise _Failed(str(err)) from None
     summary = report.summary
     if report.status == "complete":
         print(f"{out}: already holds the complete results of scenario {sc.name!r} "
@@ -269,6 +281,18 @@ def build_parser() -> argparse.ArgumentParser:
                            default=None, metavar="S",
                            help="seconds of compute between checkpoints of the running case "
                                 "(default 30; 0: after every chunk)")
+            where = p.add_mutually_exclusive_group()
+            where.add_argument("--workers", type=_positive_int("--workers"), default=None,
+                               metavar="N", help="run the cases on a Dask LocalCluster of N "
+                               "worker processes on this machine")
+            where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                               help="run the cases on the running Dask cluster at ADDRESS "
+                               "(e.g. tcp://10.0.0.5:8786); this process writes the results")
+            p.add_argument("--threads-per-worker", type=_positive_int("--threads-per-worker"),
+                           default=None, metavar="T",
+                           help="Taichi threads of each worker process (default: the cores "
+                                "divided among --workers; all of a worker's machine with "
+                                "--scheduler)")
         p.set_defaults(func=_cmd_run if name == "run" else _cmd_validate)
 
     p = sub.add_parser("render", help="redraw the images of a run from its saved results")

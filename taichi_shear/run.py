@@ -137,7 +137,7 @@ def _interrupted(rundir: RunDir) -> RunInterrupted:
 
 def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render: bool = True,
                  overwrite: bool = False, checkpoint_seconds: float = CHECKPOINT_SECONDS,
-                 check: bool = True) -> RunReport:
+                 check: bool = True, client=None, worker_threads: int | None = None) -> RunReport:
     """Run every case of a validated scenario into `out_dir`, resuming an interrupted run.
 
     Args:
@@ -149,6 +149,10 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render
             completed (without it they are refused), and recompute this scenario's.
         checkpoint_seconds: seconds of compute between two checkpoints of the running case.
         check: run preflight.check_scenario first (figures, arch, memory).
+        client: a distributed.Client: the cases run on its cluster (cluster.py), this process
+            writes the run directory (same files, same numbers; resumable case by case).
+        worker_threads: with a client, Taichi CPU threads of each worker process (default:
+            numerics.threads, else all the cores of the worker's machine).
     Returns:
         RunReport.
     Raises:
@@ -165,12 +169,14 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render
         status = rundir.open()
         if status == "complete":
             return RunReport("complete", Path(out_dir), read_summary(out_dir))
-        return _run(scenario, rundir, status, show_progress, render, checkpoint_seconds)
+        return _run(scenario, rundir, status, show_progress, render, checkpoint_seconds,
+                    client, worker_threads)
     finally:
         rundir.close()
 
 
-def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds) -> RunReport:
+def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, client=None,
+         worker_threads=None) -> RunReport:
     from tqdm import tqdm
 
     settings = scenario.settings
@@ -197,6 +203,10 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds) ->
     computed = []
     try:
         with _deferred_stop(stop):
+            if client is not None:       # on a Dask cluster; this process writes each case
+                from .cluster import run_cases
+
+                computed += run_cases(client, scenario, rundir, bar, stop, worker_threads)
             for k, case in enumerate(cases):
                 if rundir.done(k):
                     continue
