@@ -48,8 +48,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 FIG3 = ROOT / "scenarios" / "fig3.yaml"
 FAST = ["--set", "preset=fast", "--set", "renders=[]"]
-SAMPLE = ["--set", "renders=[]", "--set", "grid.H_over_R=[0.1, 0.3, 0.5, 0.7, 0.9, 1.2]",
-          "--set", "grid.g=[0.01, 1, 100]"]
+SAMPLE = ["--set", "renders=[]",
+          "--set", "grid={H_over_R: [0.1, 0.3, 0.5, 0.7, 0.9, 1.2], g: [0.01, 1, 100], P: [1]}"]
 CONFIGS = {"serial": [], "workers2_t1": ["--workers", "2", "--threads-per-worker", "1"],
            "workers1_t2": ["--workers", "1", "--threads-per-worker", "2"]}
 
@@ -220,6 +220,10 @@ def refined_cases():
     return [(h, l) for h in H for l in lam], (3000 + 400) / (1500 + 400)
 
 
+def _dur(seconds):
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
+
+
 def stage_project(args, doc):
     sample = doc["sample"]["cases"]
     an = doc["sample"]["analysis"]
@@ -259,9 +263,9 @@ def stage_project(args, doc):
         cells = []
         for C in ("16", "64", "256"):
             b = row["cores"][C]
-            cells.append(f"{b['makespan_s'] / 60:.1f} min ({b['workers']} x {b['threads_per_worker']}"
+            cells.append(f"{_dur(b['makespan_s'])} ({b['workers']} x {b['threads_per_worker']}"
                          f", eff. {b['efficiency']:.2f})")
-        print(f"| {name} | {row['cases']} | {row['this_machine_serial_s'] / 60:.1f} min | "
+        print(f"| {name} | {row['cases']} | {_dur(row['this_machine_serial_s'])} | "
               + " | ".join(cells) + " |")
 
 

@@ -29,6 +29,7 @@ the tail of a sweep on many workers; the order does not change any number.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import datetime
 import json
@@ -214,7 +215,7 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
         while pending:
             try:
                 done, pending = wait(pending, timeout=WORKER_POLL_S, return_when="FIRST_COMPLETED")
-            except TimeoutError:
+            except (TimeoutError, asyncio.TimeoutError):
                 done = set()
             while True:
                 try:
@@ -224,13 +225,19 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
                 k = msg.get("case") if isinstance(msg, dict) else None
                 if k in shown and not rundir.done(k):
                     show(k, cases[k].replicas * int(msg.get("steps", 0)))
-            for fut in done:
+            failed = None
+            for fut in sorted(done, key=futures.get):
                 k = futures.pop(fut)
                 try:
                     out = fut.result()
                 except KilledWorker as err:
-                    raise ClusterError(f"case {k} [{cases[k].label()}] was running on each of "
-                                       f"the workers that died ({err}); out of memory?") from None
+                    failed = failed or ClusterError(
+                        f"case {k} [{cases[k].label()}] was running on each of the workers "
+                        f"that died ({err}); out of memory?")
+                    continue
+                except Exception as err:         # the case's own error, raised on its worker
+                    failed = failed or err
+                    continue
                 fut.release()
                 if rundir.done(k) or out["case"] != k:   # never twice, never another's
                     continue
@@ -246,6 +253,8 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
                     bar.write(f"case {k + 1}/{len(cases)}: {entry.get('bands_used')} of "
                               f"{cases[k].bands} bands per replica, target {met}",
                               file=sys.stderr)
+            if failed is not None:      # the cases that finished with it are written first
+                raise failed
             text = f"{len(cases) - len(todo) + len(computed)}/{len(cases)} cases done on the cluster"
             if bar is not None and text != said[0]:
                 bar.set_postfix_str(text)
@@ -314,14 +323,14 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
 
     try:
         client = Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError) as err:
+    except (OSError, TimeoutError, asyncio.TimeoutError) as err:
         raise ClusterError(f"no Dask scheduler answers at {scheduler} within {timeout:g} s "
                            f"({type(err).__name__}); start one with `dask scheduler` and "
                            "workers with `dask worker ADDRESS --nthreads 1`") from None
     try:
         try:
             client.wait_for_workers(1, timeout=timeout)
-        except (OSError, TimeoutError):
+        except (OSError, TimeoutError, asyncio.TimeoutError):
             raise ClusterError(f"the Dask scheduler at {scheduler} has no worker after "
                                f"{timeout:g} s; start some with `dask worker {scheduler} "
                                "--nthreads 1`") from None

@@ -244,3 +244,20 @@ def test_cluster_options_are_checked_before_any_work(scenario_file, tmp_path, ca
     assert main(["run", str(scenario_file), "--out", str(out), "--workers", "0"]) == 2
     assert "--workers must be an integer >= 1" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_simulate_many_on_a_cluster_equals_simulate_here(scheduler):
+    from distributed import Client
+
+    from taichi_shear import Case, simulate
+    from taichi_shear.cluster import simulate_many
+
+    cases = [Case(H_over_R=h, lam=lam, R_over_d=16, stencil=16, replicas=2, bands=40, burn_in=5,
+                  seed=3) for h, lam in ((0.4, 1.0), (0.7, float("inf")))]
+    with Client(scheduler, timeout=WAIT_S) as client:
+        remote = simulate_many(cases, client=client, threads=1)
+    for here, there in zip((simulate(c) for c in cases), remote):
+        assert there.case == here.case
+        for key in ("records_kind", "records_end", "records_cost", "omega_halves", "occurrence"):
+            assert np.array_equal(getattr(here, key), getattr(there, key)), key
+        assert there.summary() | {"seconds": 0} == here.summary() | {"seconds": 0}
