@@ -3,10 +3,14 @@
 name: fig2
 description: Gravity turns closed shear zones into open ones (paper Fig. 2)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 32}
+accuracy: paper                  # stencil, replicas, bands, burn-in: the measured 'paper' level
+lattice: {R_over_d: 100}         # the paper's grain size
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 2000, burn_in: 500, seed: 2}
+sampling: {seed: 2}
 grid: {H_over_R: [0.48, 0.55, 0.77, 0.88, 1.10], g: [0.01, 1, 100], P: [1]}
 renders: [fig2, cases]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# For the same physics at a lower cost use --set accuracy=draft.
 presets:
   fast: {lattice: {R_over_d: 40}, sampling: {bands: 600, burn_in: 150}}

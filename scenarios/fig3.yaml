@@ -3,14 +3,18 @@
 name: fig3
 description: Phase diagrams in the (g, H) plane under the lid P~ = 1 (paper Fig. 3)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 32}
+accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
+lattice: {R_over_d: 100}         # the paper's grain size
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 3}
+sampling: {seed: 3}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0, 1.1, 1.2]
   g: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 30, 100]
   P: [1]
 renders: [fig3]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# For the same physics at a lower cost use --set accuracy=draft.
 presets:
   fast:
     lattice: {R_over_d: 30}

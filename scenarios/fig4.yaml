@@ -3,14 +3,18 @@
 name: fig4
 description: Universal characteristics of shear zones (paper Fig. 4a, b, d, e)
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 32}
+accuracy: paper                  # stencil, replicas, bands, burn-in: the measured 'paper' level
+lattice: {R_over_d: 100}         # the paper's grain size
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 4}
+sampling: {seed: 4}
 grid:
   H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
   g: [0.01, 0.1, 1, 10, 100]
   P: [1, 4]
 renders: [fig4]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# For the same physics at a lower cost use --set accuracy=draft.
 presets:
   fast:
     lattice: {R_over_d: 30}

@@ -12,5 +12,9 @@ cases:
   - {H_over_R: 0.55, g: 0.5, P: 1}
   - {H_over_R: 0.55, g: 1, P: 0}
 renders: [fig5b, cases]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# Its sampling (16 x 4000 bands, for smooth R_h(h) profiles) is set here, so --set
+# accuracy=draft changes only what this file leaves out.
 presets:
   fast: {lattice: {R_over_d: 40}, sampling: {replicas: 8, bands: 800, burn_in: 200}}

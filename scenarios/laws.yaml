@@ -3,13 +3,17 @@
 name: laws
 description: Heights x lam grid for the position, width and axial-velocity laws
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 32}
+accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
+lattice: {R_over_d: 100}         # the paper's grain size
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 6}
+sampling: {seed: 6}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]
   lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]
 renders: [fig4]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# For the same physics at a lower cost use --set accuracy=draft.
 presets:
   fast:
     lattice: {R_over_d: 30}

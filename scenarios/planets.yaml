@@ -4,13 +4,17 @@
 name: planets
 description: Shear zone of a lidded layer from Earth to a small asteroid
 model: fluctuating
-lattice: {R_over_d: 100, stencil: 32}
+accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
+lattice: {R_over_d: 100}         # the paper's grain size
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 1500, burn_in: 400, seed: 7}
+sampling: {seed: 7}
 grid:
   H_over_R: [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
   g: [1.0, 0.38, 0.165, 0.029, 6.0e-6]   # Earth, Mars, Moon, Ceres, Bennu
   P: [1]
 renders: [fig3, fig4]
+# The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
+# size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
+# For the same physics at a lower cost use --set accuracy=draft.
 presets:
   fast: {lattice: {R_over_d: 40}, sampling: {bands: 400, burn_in: 100}}

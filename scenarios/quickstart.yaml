@@ -3,9 +3,9 @@
 name: quickstart
 description: Free surface vs a lid at Earth gravity, H/R = 0.5
 model: fluctuating
-lattice: {R_over_d: 40, stencil: 32}
+lattice: {R_over_d: 40}          # coarse grains: a quick look, not the paper's R/d = 100
 fluctuations: {distribution: uniform, width: 0.1, radius: 1}
-sampling: {replicas: 8, bands: 500, burn_in: 100, seed: 1}
+sampling: {seed: 1}              # replicas, bands, burn-in: accuracy 'standard' (the default)
 cases:
   - {H_over_R: 0.5, g: 1, P: 0}     # free surface (lam = inf)
   - {H_over_R: 0.5, g: 1, P: 1}     # under a lid of the reference pressure (lam = 1)

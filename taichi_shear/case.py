@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, replace
 
+from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, KNOBS, LEVELS
 from .lattice import MOVE_COSTS, STENCILS, Lattice
 from .physics import format_lam, lam_from
 from .strengths import DISTRIBUTIONS, Strengths
@@ -39,7 +40,7 @@ class Case:
     Lattice:
         R_over_d: disk radius in grain diameters (lattice units); the paper uses 100.
         stencil: 4, 8, 16, 32 or 48 neighbours (the lattice's accuracy knob; R_over_d is the
-            grain size, i.e. physics).
+            grain size, i.e. physics). Default: the accuracy level's.
         move_cost: "grains" (default: a move pays, and its band refreshes, every grain it
             crosses) or "endpoints" (the older convention: only its two end grains).
         margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d).
@@ -57,7 +58,10 @@ class Case:
             closed zone) does not hold it back; one without an error estimate yet does.
         seed: reproduces the run exactly on the same machine, precision and arch.
     Numerics:
-        precision: "f64" (default) or "f32"; arch: "cpu", "cuda" or "auto".
+        accuracy: "draft", "standard" (default) or "paper": the setting of stencil, replicas,
+            bands, burn_in and precision that the speed/accuracy front chose for a stated
+            error (accuracy.py); any of those given explicitly overrides the level.
+        precision: "f64" or "f32"; arch: "cpu", "cuda" or "auto".
         accumulate: which maps to accumulate: "occurrence" (P(r, h), for Fig. 2) and/or
             "omega" (rotating side, needed for R_h, W_h and Omega_H(0)).
     """
@@ -66,7 +70,7 @@ class Case:
     P: float | None = None
     lam: float | None = None
     R_over_d: int = 40
-    stencil: int = 32
+    stencil: int | None = None
     move_cost: str = "grains"
     margin: int = 0
     distribution: str = "uniform"
@@ -75,16 +79,23 @@ class Case:
     width: float = 0.1
     radius: float = 1.0
     table: tuple = field(default=(), repr=False)
-    replicas: int = 8
-    bands: int = 500
-    burn_in: int = 100
+    replicas: int | None = None
+    bands: int | None = None
+    burn_in: int | None = None
     seed: int = 1
     target_stderr: tuple = ()
-    precision: str = "f64"
+    precision: str | None = None
+    accuracy: str = DEFAULT_LEVEL
     arch: str = "cpu"
     accumulate: tuple = ACCUMULATORS
 
     def __post_init__(self):
+        # the numerical knobs left out take the accuracy level's values
+        _check(self.accuracy in ACCURACY_LEVELS, "accuracy", f"one of {ACCURACY_LEVELS}",
+               self.accuracy)
+        for knob in KNOBS:
+            if getattr(self, knob) is None:
+                object.__setattr__(self, knob, LEVELS[self.accuracy][knob])
         _check(isinstance(self.H_over_R, (int, float)) and 0 < self.H_over_R <= 10,
                "H_over_R", "a number in (0, 10]", self.H_over_R)
         if self.lam is None:
@@ -147,7 +158,12 @@ class Case:
                        self.move_cost)
 
     def with_(self, **changes) -> "Case":
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again). A new `accuracy` moves every
+        knob that followed the old level (and is not changed here) to the new level's value."""
+        if "accuracy" in changes:
+            for knob in KNOBS:
+                if knob not in changes and getattr(self, knob) == LEVELS[self.accuracy][knob]:
+                    changes[knob] = None
         if ("g" in changes or "P" in changes) and "lam" not in changes:
             changes["lam"] = None
         return replace(self, **changes)

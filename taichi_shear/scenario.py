@@ -22,6 +22,7 @@ from pathlib import Path
 
 import yaml
 
+from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, LEVELS
 from .case import TARGET_OBSERVABLES, Case
 from .lattice import MOVE_COSTS, STENCILS
 from .strengths import DISTRIBUTIONS
@@ -47,10 +48,12 @@ SCHEMA = {
     "name": {"kind": "name", "required": True},
     "description": {"kind": "str", "default": ""},
     "model": {"kind": "enum", "values": MODELS, "default": "fluctuating"},
+    # the numerical knobs a scenario leaves out come from this level (accuracy.py)
+    "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL},
     "lattice": {"kind": "section", "keys": {
         "R_over_d": dict(_num(4, 2000, integer=True), default=40),
-        # 32: the stencil the fluctuating zone has converged at (benchmarks/convergence.md)
-        "stencil": {"kind": "enum", "values": STENCILS, "default": 32},
+        # default (null): the accuracy level's (32 at standard: converged, convergence.md)
+        "stencil": {"kind": "enum", "values": STENCILS, "default": None, "nullable": True},
         "move_cost": {"kind": "enum", "values": MOVE_COSTS, "default": "grains"},
         "margin": dict(_num(0, 10000, integer=True), default=0),
     }},
@@ -61,9 +64,10 @@ SCHEMA = {
         "table": {"kind": "path", "default": None},
     }},
     "sampling": {"kind": "section", "keys": {
-        "replicas": dict(_num(1, 100000, integer=True), default=8),
-        "bands": dict(_num(1, 10**8, integer=True), default=500),
-        "burn_in": dict(_num(0, 10**8, integer=True), default=100),
+        # default (null): the accuracy level's
+        "replicas": dict(_num(1, 100000, integer=True), default=None, nullable=True),
+        "bands": dict(_num(1, 10**8, integer=True), default=None, nullable=True),
+        "burn_in": dict(_num(0, 10**8, integer=True), default=None, nullable=True),
         "seed": dict(_num(0, 2**32 - 1, integer=True), default=1),
         # sample each case until these jackknife stderrs are met (bands is then the cap)
         "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
@@ -71,7 +75,8 @@ SCHEMA = {
             for name in TARGET_OBSERVABLES}},
     }},
     "numerics": {"kind": "section", "keys": {
-        "precision": {"kind": "enum", "values": ("f64", "f32"), "default": "f64"},
+        "precision": {"kind": "enum", "values": ("f64", "f32"), "default": None,
+                      "nullable": True},
         "arch": {"kind": "enum", "values": ("cpu", "cuda", "auto"), "default": "cpu"},
         "threads": dict(_num(1, 1024, integer=True), default=None, nullable=True),
     }},
@@ -86,6 +91,10 @@ SCHEMA = {
     "preset": {"kind": "str", "default": None, "nullable": True},
     "presets": {"kind": "presets", "default": {}},
 }
+
+#: Where each numerical knob of an accuracy level lives in a scenario.
+_KNOB_SECTIONS = {"stencil": "lattice", "replicas": "sampling", "bands": "sampling",
+                  "burn_in": "sampling", "precision": "numerics"}
 
 CASE_KEYS = {
     "H_over_R": dict(_num(0, 10, lo_open=True)),
@@ -358,6 +367,7 @@ class Scenario:
                       distribution=fl["distribution"], width=fl["width"], radius=fl["radius"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
                       seed=sa["seed"], precision=nu["precision"], arch=nu["arch"],
+                      accuracy=s["accuracy"],
                       target_stderr={k: v for k, v in (sa["target_stderr"] or {}).items()
                                      if v is not None})
         if fl["table"]:
@@ -458,6 +468,9 @@ def load_scenario(path, overrides=()) -> Scenario:
             settings[k] = _check(ctx, [k], {}, spec, path.parent) \
                 if spec["kind"] == "section" and "default" not in spec \
                 else copy.deepcopy(spec.get("default"))
+    for knob, section in _KNOB_SECTIONS.items():
+        if settings[section][knob] is None:
+            settings[section][knob] = LEVELS[settings["accuracy"]][knob]
     if settings["fluctuations"]["distribution"] == "table" and not settings["fluctuations"]["table"]:
         ctx.fail(["fluctuations", "table"], "required when distribution is table (a file of values)")
     if settings["fluctuations"]["distribution"] == "uniform" and settings["fluctuations"]["width"] >= 1:
