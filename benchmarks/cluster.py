@@ -19,14 +19,16 @@ starting on a worker), the gap on a worker between one case finishing and its ne
 relaxation: Taichi's import and init in a fresh worker, the export, the arrays), and the tail
 (last case finished to the command's end: summary, provenance, the move into place).
 
-sample: 18 cases of fig3 at its full resolution (R/d 100, 32 neighbours, 8 replicas x (1500 +
-400) bands; H/R in {0.1, 0.3, 0.5, 0.7, 0.9, 1.2} x g~ in {0.01, 1, 100}, P~ = 1, so lam = g~)
-on `--workers 2 --threads-per-worker 1`: each case's relaxation on one thread, from its
-provenance. These are the per-case times the projection starts from.
+sample: 18 cases of fig3 at the paper's grain size and the 'paper' accuracy level (R/d 100, 32
+neighbours, 8 replicas x (2000 + 200) bands, pinned on the command line; H/R in {0.1, 0.3, 0.5,
+0.7, 0.9, 1.2} x g~ in {0.01, 1, 100}, P~ = 1, so lam = g~) on `--workers 2
+--threads-per-worker 1`: each case's relaxation on one thread, from its provenance. These are
+the per-case times the projection starts from.
 
-project: the laws scenario (171 cases: 19 heights x 9 lam, the sample's resolution) and a
-refined laws run (810 cases: H/R 0.1..1.2 in steps of 0.025 x 17 lam from 0.01 to 100 in
-quarter decades and lam = inf, 3000 + 400 bands) on C = 16, 64, 256 cores; see ASSUMPTIONS.
+project: on C = 16, 64, 256 cores (see ASSUMPTIONS): the laws scenario as it is (171 cases:
+19 heights x 9 lam, accuracy 'standard': 8 x (500 + 200) bands), the same at accuracy 'paper'
+(8 x (2000 + 200)), and a refined laws run at 'paper' (810 cases: H/R 0.1..1.2 in steps of
+0.025 x 17 lam from 0.01 to 100 in quarter decades and lam = inf).
 """
 from __future__ import annotations
 
@@ -48,7 +50,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 FIG3 = ROOT / "scenarios" / "fig3.yaml"
 FAST = ["--set", "preset=fast", "--set", "renders=[]"]
-SAMPLE = ["--set", "renders=[]",
+# the knobs pinned to the values measured (whatever accuracy level the scenario file names)
+SAMPLE = ["--set", "renders=[]", "--set", "lattice.stencil=32", "--set", "sampling.replicas=8",
+          "--set", "sampling.bands=2000", "--set", "sampling.burn_in=200",
           "--set", "grid={H_over_R: [0.1, 0.3, 0.5, 0.7, 0.9, 1.2], g: [0.01, 1, 100], P: [1]}"]
 CONFIGS = {"serial": [], "workers2_t1": ["--workers", "2", "--threads-per-worker", "1"],
            "workers1_t2": ["--workers", "1", "--threads-per-worker", "2"]}
@@ -57,8 +61,9 @@ ASSUMPTIONS = [
     "per-case relaxation time on one thread as measured in `sample` on this machine (2 shared "
     "cores, other work running: an upper bound for a quiet core); a laws case (H, lam) takes the "
     "time of the sample at the nearest lam (log scale; lam = inf takes lam = 100, the largest "
-    "measured) interpolated linearly in H/R (the sample spans 0.1..1.2); the refined run scales "
-    "it by its bands, (3000 + 400)/(1500 + 400)",
+    "measured) interpolated linearly in H/R (the sample spans 0.1..1.2), scaled by bands per "
+    "replica: (500 + 200)/(2000 + 200) for the 'standard' level (the relaxation's work, "
+    "nodes_settled, scales so within 5 %: 196864 vs 597172 nodes at H/R 0.1, lam 100)",
     "a worker process runs one case at a time on T Taichi threads (T <= 8 = replicas: the engine "
     "runs one replica per thread); speed-up of T threads s(T) = T * 0.95**log2(T) (measured here: "
     "s(2) = 1.9, README 'Speed'); C cores = W workers x T threads, the best T in 1, 2, 4, 8",
@@ -207,17 +212,28 @@ def _makespan(times, workers, per_case):
     return max(free)
 
 
-def laws_cases():
+SAMPLED_BANDS = 2000 + 200         # bands per replica of the sample, burn-in included
+
+
+def _laws_grid():
     H = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9,
          1.0, 1.1, 1.2]
     lam = [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, "inf"]
-    return [(h, l) for h in H for l in lam], 1.0
+    return [(h, l) for h in H for l in lam]
+
+
+def laws_cases():
+    return _laws_grid(), (500 + 200) / SAMPLED_BANDS          # accuracy: standard
+
+
+def laws_paper_cases():
+    return _laws_grid(), 1.0                                   # accuracy: paper
 
 
 def refined_cases():
     H = [round(0.1 + 0.025 * i, 3) for i in range(45)]
     lam = [10 ** (-2 + k / 4) for k in range(17)] + ["inf"]
-    return [(h, l) for h in H for l in lam], (3000 + 400) / (1500 + 400)
+    return [(h, l) for h in H for l in lam], 1.0               # accuracy: paper
 
 
 def _dur(seconds):
@@ -236,7 +252,8 @@ def stage_project(args, doc):
     write = doc["sample"]["client_write_s"]["mean"]
     out = {"assumptions": ASSUMPTIONS, "per_case_overhead_s": per_case,
            "first_case_extra_s": first_extra, "client_write_s": write, "runs": {}}
-    for name, make in (("laws", laws_cases), ("refined_laws", refined_cases)):
+    for name, make in (("laws", laws_cases), ("laws_paper", laws_paper_cases),
+                       ("refined_laws", refined_cases)):
         cases, scale = make()
         t1 = [_case_time(sample, h, l) * scale for h, l in cases]
         row = {"cases": len(cases), "one_thread_total_s": sum(t1),
