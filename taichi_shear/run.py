@@ -244,9 +244,9 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
                 rundir.finish_case(k, record)
                 computed.append(k)
     except KeyboardInterrupt:
-        bar.close()
         raise _interrupted(rundir) from None
-    bar.close()
+    finally:
+        bar.close()        # before any message: the bar's line is not left half drawn
     try:
         return _finish(scenario, rundir, status, render, kept, computed)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
