@@ -12,3 +12,21 @@ def taichi_cpu():
     from taichi_shear.runtime import init_taichi
 
     return init_taichi("cpu")
+
+
+def interrupt_case(monkeypatch, n):
+    """Make the runner's n-th case (1-based) raise KeyboardInterrupt, as Ctrl-C would;
+    returns the list of cases the runner was given."""
+    import taichi_shear.run as run_module
+
+    real = run_module.run_case
+    calls = []
+
+    def run_case(case, **kw):
+        calls.append(case)
+        if len(calls) == n:
+            raise KeyboardInterrupt
+        return real(case, **kw)
+
+    monkeypatch.setattr(run_module, "run_case", run_case)
+    return calls

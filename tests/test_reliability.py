@@ -17,6 +17,7 @@ import pytest
 
 from taichi_shear.cli import main
 from taichi_shear.results import load_case
+from conftest import interrupt_case
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
@@ -239,18 +240,7 @@ def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_pat
     assert main(["run", str(tiny(tmp_path)), "--out", str(out), "--quiet"]) == 0
     (out / "fits.json").write_text("{}")                  # a later step's output of that run
     before = snapshot(out)
-    import taichi_shear.run as run_module
-
-    real = run_module.run_case
-    calls = []
-
-    def interrupt_second(case, **kw):
-        calls.append(case)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(case, **kw)
-
-    monkeypatch.setattr(run_module, "run_case", interrupt_second)
+    interrupt_case(monkeypatch, 2)
     other = tiny(tmp_path, name="other", renders="[]", file="other.yaml")
     assert main(["run", str(other), "--out", str(out), "--quiet", "--overwrite"]) == 130
     assert snapshot(out) == before                        # the old run is untouched
@@ -259,7 +249,7 @@ def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_pat
     third = tiny(tmp_path, name="third", file="third.yaml")
     assert main(["run", str(third), "--out", str(out), "--quiet"]) == 2
     assert "interrupted run (1 of 2 cases done) of scenario 'other'" in one_line(capsys.readouterr().err)
-    monkeypatch.setattr(run_module, "run_case", real)
+    monkeypatch.undo()                                    # the runner runs every case again
     assert main(["run", str(other), "--out", str(out), "--quiet", "--overwrite"]) == 0
     assert json.loads((out / "summary.json").read_text())["scenario"] == "other"
     assert not (out / "fits.json").exists() and not (out / "renders").exists()

@@ -8,6 +8,7 @@ import pytest
 
 from taichi_shear.cli import main
 from taichi_shear.results import load_case
+from conftest import interrupt_case
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
@@ -152,18 +153,7 @@ def test_fit_command_refuses_a_directory_without_results(tmp_path, capsys):
 def test_interrupted_run_keeps_finished_cases_and_writes_no_results(tmp_path, monkeypatch, capsys):
     """Nothing half-written in DIR; the finished case is kept in DIR/.partial for a resume
     (tests/test_reliability.py checks the resume itself)."""
-    import taichi_shear.run as run_module
-
-    real = run_module.run_case
-    calls = []
-
-    def interrupt_second(case, **kw):
-        calls.append(case)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(case, **kw)
-
-    monkeypatch.setattr(run_module, "run_case", interrupt_second)
+    interrupt_case(monkeypatch, 2)
     path = tmp_path / "tiny.yaml"
     path.write_text(TINY.format(model="fluctuating", renders="[cases]", extra=""))
     out = tmp_path / "out"
