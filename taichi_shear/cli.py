@@ -92,6 +92,8 @@ def _load(args, check=True):
 
     try:
         sc = load_scenario(args.scenario, args.set or ())
+        for note in sc.notes:
+            print(f"taichi-shear: {note}", file=sys.stderr)
         if not check:
             return sc, None
         from .preflight import check_scenario

@@ -343,6 +343,8 @@ class Scenario:
     settings: dict
     source: str
     lines: dict = field(default_factory=dict, compare=False, repr=False)
+    #: one-line remarks for the user (e.g. a preset that changes the grain size)
+    notes: list = field(default_factory=list, compare=False, repr=False)
 
     @property
     def name(self) -> str:
@@ -453,6 +455,8 @@ def load_scenario(path, overrides=()) -> Scenario:
         if preset not in presets and preset != "paper":
             ctx.fail(["preset"], f"must be one of {', '.join(['paper', *presets])} (got {preset!r})")
         if preset in presets:
+            lattice = raw.get("lattice")
+            grains_before = lattice.get("R_over_d") if isinstance(lattice, dict) else None
             raw = _deep_merge(raw, presets[preset])
             for assignment in overrides:    # explicit --set wins over the preset
                 if not assignment.startswith("preset="):
@@ -476,6 +480,14 @@ def load_scenario(path, overrides=()) -> Scenario:
     if settings["fluctuations"]["distribution"] == "uniform" and settings["fluctuations"]["width"] >= 1:
         ctx.fail(["fluctuations", "width"], "must be in (0, 1) for a uniform distribution")
     sc = Scenario(settings, str(path), ctx.lines)
+    if preset in presets:
+        # R/d is the grain size: a preset that changes it answers another physical question
+        file_Rd = grains_before or SCHEMA["lattice"]["keys"]["R_over_d"]["default"]
+        Rd = settings["lattice"]["R_over_d"]
+        if Rd != file_Rd:
+            sc.notes.append(f"preset {preset!r} sets lattice.R_over_d = {Rd} (the file: "
+                            f"{file_Rd}): other grains, i.e. another granular layer, not the "
+                            "same answer for less; for that use --set accuracy=draft")
     if not sc.case_controls():
         ctx.fail(["cases"], "no cases: give a list under 'cases' or a 'grid'")
     try:

@@ -66,3 +66,15 @@ def test_scenario_accuracy_key_and_set(tmp_path):
     assert "accuracy: draft" in load_scenario(scen, ["accuracy=draft"]).resolved_yaml()
     with pytest.raises(ScenarioError, match="accuracy: must be one of draft, standard, paper"):
         load_scenario(scen, ["accuracy=best"])
+
+
+def test_a_preset_that_changes_the_grain_size_says_so(capsys):
+    from taichi_shear.cli import main
+
+    fig2 = str(Path(__file__).resolve().parents[1] / "scenarios" / "fig2.yaml")
+    sc = load_scenario(fig2, ["preset=fast"])
+    assert len(sc.notes) == 1 and "R_over_d = 40 (the file: 100)" in sc.notes[0]
+    assert "another granular layer" in sc.notes[0] and "accuracy=draft" in sc.notes[0]
+    assert load_scenario(fig2).notes == []
+    assert main(["validate", fig2, "--set", "preset=fast"]) == 0
+    assert "another granular layer" in capsys.readouterr().err
