@@ -21,8 +21,8 @@ import numpy as np
 
 from .physics import pressure
 
-__all__ = ["STENCILS", "MOVE_COSTS", "stencil_moves", "move_cells", "Lattice", "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM",
-           "KIND_NAMES"]
+__all__ = ["STENCILS", "MOVE_COSTS", "stencil_moves", "move_cells", "Lattice", "KIND_OPEN",
+           "KIND_CLOSED", "KIND_BOTTOM", "KIND_NAMES"]
 
 STENCILS = (4, 8, 16, 32, 48)
 MOVE_COSTS = ("grains", "endpoints")
@@ -157,24 +157,25 @@ class Lattice:
         """The most grains one move touches (2 with "endpoints")."""
         return max(len(c) for c in self.cells)
 
+    def _steps(self, nodes: np.ndarray):
+        """(start node, grains it pays for) of each move of a chain of move endpoints."""
+        index = {(a, b): m for m, (a, b, _) in enumerate(self.moves)}
+        for u, v in zip(nodes[:-1], nodes[1:]):
+            u = (int(u[0]), int(u[1]))
+            yield u, self.cells[index[(int(v[0]) - u[0], int(v[1]) - u[1])]]
+
     def expand(self, nodes: np.ndarray) -> np.ndarray:
         """The band of a chain of move endpoints: every grain its moves pay for, in order
         (each move's first grain is the previous move's last, listed once)."""
-        index = {(a, b): m for m, (a, b, _) in enumerate(self.moves)}
         out = [tuple(nodes[0])]
-        for u, v in zip(nodes[:-1], nodes[1:]):
-            m = index[(int(v[0] - u[0]), int(v[1] - u[1]))]
-            out.extend((int(u[0]) + di, int(u[1]) + dj) for di, dj, _ in self.cells[m][1:])
+        for (i, j), cells in self._steps(nodes):
+            out.extend((i + di, j + dj) for di, dj, _ in cells[1:])
         return np.array(out, dtype=np.int64)
 
     def path_cost(self, c: np.ndarray, nodes: np.ndarray) -> float:
         """Cost of a chain of move endpoints under node weights c (n_r, n_h)."""
-        index = {(a, b): m for m, (a, b, _) in enumerate(self.moves)}
-        total = 0.0
-        for u, v in zip(nodes[:-1], nodes[1:]):
-            m = index[(int(v[0] - u[0]), int(v[1] - u[1]))]
-            total += sum(w * c[u[0] + di, u[1] + dj] for di, dj, w in self.cells[m])
-        return float(total)
+        return float(sum(w * c[i + di, j + dj] for (i, j), cells in self._steps(nodes)
+                         for di, dj, w in cells))
 
     @cached_property
     def radial_weight(self) -> np.ndarray:

@@ -109,8 +109,7 @@ class Result:
         """An observable by its target_stderr name (case.TARGET_OBSERVABLES)."""
         if name == "fraction_open":
             return self.fractions["open"]
-        return {"R_H": lambda: self.R_H, "W_H": lambda: self.W_H,
-                "Omega_H0": lambda: self.Omega_H0, "h_axis": lambda: self.h_axis}[name]()
+        return getattr(self, name)          # R_H, W_H, Omega_H0, h_axis: the same names
 
     def target_met(self) -> bool | None:
         """Whether every target of case.target_stderr is met (None: the case has none). An
