@@ -234,6 +234,123 @@ def _describe_fits(fits):
     return "\n".join(lines)
 
 
+#: The scenario `taichi-shear threshold` uses without a scenario file: the paper's grain size
+#: and the package's defaults for everything else (--set changes any of it).
+_THRESHOLD_DEFAULT = """name: threshold
+lattice: {R_over_d: 100}
+grid: {H_over_R: [0.5], lam: [inf]}
+transitions: {}
+renders: []
+"""
+
+
+def _cmd_threshold(args):
+    from pathlib import Path
+
+    from .scenario import ScenarioError, load_scenario
+
+    sets = list(args.set or ())
+    if args.lam:
+        sets.append("transitions.lam=[" + ", ".join(
+            "inf" if math.isinf(v) else repr(v) for v in args.lam) + "]")
+    try:
+        if args.scenario:
+            sc = load_scenario(args.scenario, sets)
+        else:
+            sc = load_scenario("threshold (built in)", sets, text=_THRESHOLD_DEFAULT)
+        if sc.settings["transitions"] is None:
+            raise UsageError(f"threshold: {args.scenario}: has no 'transitions' section; "
+                             "give --lam or --set transitions.lam=[...]")
+        settings = sc.finder_settings()
+    except ScenarioError as err:
+        raise UsageError(str(err)) from None
+    except ValueError as err:          # FinderSettings' own check
+        raise UsageError(f"threshold: {_one_line(err)}") from None
+    for note in sc.notes:
+        print(f"taichi-shear: {note}", file=sys.stderr)
+    out = Path(args.out) if args.out else Path("renders") / f"{sc.name}-threshold"
+    result = _threshold_into(sc, settings, out, args)
+    print(json.dumps(result, indent=2) if args.json else _describe_transitions(result, out))
+    return 0
+
+
+def _threshold_into(sc, settings, out, args):
+    """Run (or replay) the finder into `out`: row cases cached in out/.rows, the result in
+    out/transitions.json; a folder holding another setting's result is refused."""
+    import hashlib
+
+    from .results import read_json, write_json
+    from .transition import RowCache, find_transitions
+
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"threshold: --out {out}: exists and is not a folder")
+    base = sc.cases()[0]
+    lams = sc.transition_lams()
+    ident = {"base": {k: v for k, v in base.to_json().items()
+                      if k not in ("H_over_R", "g", "P", "lam")},
+             "lams": [str(x) for x in lams], "settings": settings.__dict__}
+    fp = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
+    target = out / "transitions.json"
+    if target.is_file() and not args.overwrite:
+        try:
+            old = read_json(target).get("fingerprint")
+        except ValueError:
+            old = None
+        if old != fp:
+            raise UsageError(f"threshold: {target} holds the transitions of other settings; "
+                             "choose another --out, or --overwrite to replace it")
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, unit="case", disable=args.quiet, file=sys.stderr,
+               dynamic_ncols=True, desc="transitions")
+
+    def on_case(case, counts):
+        bar.set_postfix_str(f"lam={case.to_json()['lam']}, H/R={case.H_over_R:.3g}: "
+                            f"{sum(counts['k'])}/{sum(counts['n'])} open")
+        bar.update(1)
+
+    try:
+        result = find_transitions(base, lams, settings, cache=RowCache(out / ".rows"),
+                                  on_case=on_case)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"interrupted; the finished row cases are kept in "
+                                f"{out / '.rows'}: run the same command again to resume") from None
+    finally:
+        bar.close()
+    result["fingerprint"] = fp
+    result["scenario"] = sc.name
+    write_json(target, result)
+    return result
+
+
+def _describe_transitions(result, out):
+    lines = []
+    for t in result["lams"]:
+        star, dec, cost, uni = t["H_star"], t["decay"], t["cost"], t["uniform_grid"]
+        head = f"lam={t['lam']}: "
+        if star is None:
+            head += "no crossing of 1/2 found"
+        else:
+            lo, hi = star["interval"]
+            head += f"H*/R = {star['value']:.4f} [{lo:.4f}, {hi:.4f}]"
+        ends = [dec["H_plateau"], dec["H_floor"]]
+        if all(e is not None for e in ends):
+            head += (f"; decay {dec['plateau']:g} -> {dec['floor']:g} over H/R "
+                     f"{ends[0]['value']:.4f} .. {'<= ' if ends[1]['how'] == 'at_most' else ''}"
+                     f"{ends[1]['value']:.4f}")
+        lines.append(head)
+        lines.append(f"  {cost['rows']} rows, {cost['cases']} cases, {cost['bands_computed']} "
+                     f"bands (a uniform one-row grid over the same {uni['rows']} rows: "
+                     f"{uni['cases']} cases, {uni['bands_computed']} bands)")
+        lines.append("    H/R      open / bands      fraction   95 % interval")
+        for r in t["rows"]:
+            iv = r["jackknife_interval"] or r["binomial_interval"]
+            lines.append(f"  {r['H_over_R']:7.4f} {r['n_open']:8d} / {r['n_bands']:<8d} "
+                         f"{r['fraction_open']:10.4g}   [{iv[0]:.3g}, {iv[1]:.3g}]")
+    lines.append(f"written to {out / 'transitions.json'}")
+    return "\n".join(lines)
+
+
 def _cmd_bench(args):
     from .bench import bench_engine
 
@@ -306,6 +423,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="run directory")
     p.add_argument("--json", action="store_true", help="print fits.json")
     p.set_defaults(func=_cmd_fit)
+
+    p = sub.add_parser("threshold", help="the open -> closed transition of each lam, "
+                       "resolved to one lattice row, with its tail sampled")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="scenario YAML file (default: the package's defaults at R/d = 100)")
+    p.add_argument("--lam", type=_nonneg_float_or_inf("--lam"), action="append",
+                   help="a lam to locate (repeat for several); default: the scenario's")
+    p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                   help="override a scenario key, e.g. --set lattice.R_over_d=60 or "
+                        "--set transitions.floor=1e-4")
+    p.add_argument("--out", help="folder for transitions.json and the row cases "
+                   "(default renders/<name>-threshold/)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a transitions.json of other settings in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print transitions.json")
+    p.set_defaults(func=_cmd_threshold)
 
     p = sub.add_parser("bench", help="speed against the scipy baseline, measured in one run")
     p.add_argument("target", choices=["engine"], help="what to benchmark")

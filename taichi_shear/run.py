@@ -243,21 +243,59 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
                                          "bands_per_s": result.bands_per_s}}
                 rundir.finish_case(k, record)
                 computed.append(k)
+            bar.close()
+            transitions = None
+            if settings["transitions"] is not None:
+                transitions = _refine_transitions(scenario, rundir, stop, threads, show_progress)
     except KeyboardInterrupt:
         raise _interrupted(rundir) from None
     finally:
         bar.close()        # before any message: the bar's line is not left half drawn
     try:
-        return _finish(scenario, rundir, status, render, kept, computed)
+        return _finish(scenario, rundir, status, render, kept, computed, transitions)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
 
 
-def _finish(scenario, rundir, status, render, kept, computed) -> RunReport:
+def _refine_transitions(scenario, rundir, stop, threads, show_progress) -> dict:
+    """The scenario's `transitions` section: each lam's crossover resolved to one row
+    (transition.py). Each row case is kept in the stage as it finishes, so a rerun after a
+    kill replays them and continues where it stopped."""
+    from tqdm import tqdm
+
+    from .transition import RowCache, find_transitions
+
+    lams = scenario.transition_lams()
+    bar = tqdm(total=None, unit="case", disable=not show_progress, file=sys.stderr,
+               dynamic_ncols=True, desc=f"{scenario.name}: transitions")
+
+    def on_case(case, counts):
+        bar.set_postfix_str(f"lam={format_lam(case.lam)}, H/R={case.H_over_R:.3g}: "
+                            f"{sum(counts['k'])}/{sum(counts['n'])} open")
+        bar.update(1)
+
+    try:
+        return find_transitions(scenario.cases()[0], lams, scenario.finder_settings(),
+                                runner=lambda case: _row_counts(case, threads),
+                                cache=RowCache(rundir.stage / "transitions"),
+                                on_case=on_case, stop=lambda: stop["requested"])
+    finally:
+        bar.close()
+
+
+def _row_counts(case, threads):
+    from .transition import _simulate_counts
+
+    return _simulate_counts(case, threads)
+
+
+def _finish(scenario, rundir, status, render, kept, computed, transitions=None) -> RunReport:
     settings = scenario.settings
     model = settings["model"]
     records = [rundir.record(k) for k in range(rundir.n_cases)]
     summary = {"scenario": scenario.name, "model": model, "cases": [r["entry"] for r in records]}
+    if transitions is not None:
+        summary["transitions"] = transitions
     archs = [r["arch"] for r in records if r["arch"] != "none"]
     rundir.write("summary.json", summary)
     rundir.write("provenance.json", _provenance(scenario, [r["timing"] for r in records],

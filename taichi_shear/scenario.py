@@ -88,6 +88,16 @@ SCHEMA = {
         "case": dict(_num(0, 10**6, integer=True), default=0),
         "bands": dict(_num(1, 10000, integer=True), default=60),
     }, "default": None},
+    # refine the open -> closed transition of each lam to one lattice row (transition.py);
+    # the run's summary.json then holds the curves under "transitions"
+    "transitions": {"kind": "section", "default": None, "nullable": True, "keys": {
+        # default (null): every lam of the scenario's cases
+        "lam": {"kind": "lams", "default": None, "nullable": True},
+        "plateau": dict(_num(0.5, 0.999999, lo_open=True), default=0.99),
+        "floor": dict(_num(0, 0.5, lo_open=True), default=1e-3),
+        "min_open_bands": dict(_num(1, 10**6, integer=True), default=20),
+        "max_bands": dict(_num(1, 10**9, integer=True), default=100_000),
+    }},
     "preset": {"kind": "str", "default": None, "nullable": True},
     "presets": {"kind": "presets", "default": {}},
 }
@@ -261,6 +271,10 @@ def _check(ctx, path, v, spec, base_dir):
             out[k] = [_check_num(ctx, path + [k, i], x, CASE_KEYS[k]) for i, x in enumerate(vals)]
         _check_controls(ctx, path, out)
         return out
+    if kind == "lams":
+        if not isinstance(v, list) or not v:
+            ctx.fail(path, f"must be a non-empty list of lam values (numbers >= 0 or inf) (got {v!r})")
+        return [_check_num(ctx, path + [i], x, CASE_KEYS["lam"]) for i, x in enumerate(v)]
     if kind == "presets":
         if not isinstance(v, dict):
             ctx.fail(path, f"must map preset names to partial scenarios (got {v!r})")
@@ -383,8 +397,31 @@ class Scenario:
         common["accumulate"] = ("occurrence", "omega") if maps else ("omega",)
         return [Case(**ctrl, **common) for ctrl in self.case_controls()]
 
+    def transition_lams(self) -> list:
+        """The lam values whose transitions a run refines: transitions.lam, else every distinct
+        lam of the cases (in increasing order)."""
+        tr = self.settings["transitions"]
+        if tr is None:
+            return []
+        if tr["lam"] is not None:
+            return list(tr["lam"])
+        return sorted({c.lam for c in self.cases()})
+
+    def finder_settings(self):
+        """transition.FinderSettings of the `transitions` section (None without one)."""
+        from .transition import FinderSettings
+
+        tr = self.settings["transitions"]
+        if tr is None:
+            return None
+        return FinderSettings(plateau=tr["plateau"], floor=tr["floor"],
+                              min_open_bands=tr["min_open_bands"], max_bands=tr["max_bands"])
+
     def resolved_yaml(self) -> str:
         d = copy.deepcopy(self.settings)
+        if d.get("transitions") and d["transitions"]["lam"]:
+            d["transitions"]["lam"] = ["inf" if math.isinf(x) else x
+                                       for x in d["transitions"]["lam"]]
         for c in d["cases"]:
             if "lam" in c and math.isinf(c["lam"]):
                 c["lam"] = "inf"
@@ -421,16 +458,22 @@ def _read_table(path):
     return vals
 
 
-def load_scenario(path, overrides=()) -> Scenario:
+def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
     """Read, merge the selected preset, apply --set overrides, and validate every key.
 
+    Args:
+        path: the scenario file (with `text`: only the name messages use, and the folder
+            relative paths are taken from).
+        overrides: "KEY.PATH=VALUE" assignments (--set).
+        text: the scenario's YAML itself, instead of reading `path`.
     Raises:
         ScenarioError: missing file, YAML syntax, unknown key, wrong type or value out of range.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
-    text = path.read_text()
+    if text is None:
+        if not path.is_file():
+            raise ScenarioError(f"{path}: scenario file not found")
+        text = path.read_text()
     try:
         node = yaml.compose(text)
         raw = _yaml_load(text)
@@ -499,6 +542,9 @@ def load_scenario(path, overrides=()) -> Scenario:
         ctx.fail(["animation", "case"], f"must be a case index in [0, {len(cases) - 1}] (got {anim['case']})")
     if "animation" in settings["renders"] and anim is None:
         ctx.fail(["renders"], "'animation' needs an 'animation:' section ({case: 0, bands: 60})")
+    if settings["model"] == "narrow" and settings["transitions"] is not None:
+        ctx.fail(["transitions"], "needs a lattice model (fluctuating or deterministic); the "
+                 "narrow model's threshold is `taichi-shear narrow` / open_threshold(lam)")
     if settings["model"] == "narrow" and set(settings["renders"]) - {"cases", "fig4", "fig3"}:
         ctx.fail(["renders"], "the narrow model has no maps; allowed renders: cases, fig3, fig4")
     return sc
