@@ -11,6 +11,9 @@ grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]
   lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]
 renders: [fig4]
+# Each lam's open -> closed crossover resolved to one lattice row (one grain), its tail sampled
+# to >= 20 open bands or a bound below 1e-3 (taichi_shear/transition.py): the axial law's data.
+transitions: {min_open_bands: 20, floor: 1.0e-3}
 # The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
 # size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).
 # For the same physics at a lower cost use --set accuracy=draft.
@@ -21,3 +24,4 @@ presets:
     grid:
       H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2]
       lam: [0.01, 0.1, 1, 10, inf]
+    transitions: {lam: [0.01, 1, inf]}

@@ -263,7 +263,7 @@ class _Sampler:
 def _crossing(rows, level, key=lambda r: r["fraction_open"]):
     """H where the curve first crosses `level` going down, or None if it never does.
 
-    Returns (H, how): "interpolated" linearly in logit(fraction) between the two bracketing
+    Returns (H, how, (row_a, row_b)): "interpolated" linearly in logit(fraction) between the two bracketing
     rows; "between_rows" (the midpoint) when one of them is exactly 0 or 1, where a logit does
     not exist (the deterministic model's step, or a tail row without an open band).
     """
@@ -274,9 +274,9 @@ def _crossing(rows, level, key=lambda r: r["fraction_open"]):
         pa, pb = key(a), key(b)
         if pa >= level > pb:
             if pb <= 0 or pa >= 1:
-                return 0.5 * (a["H_over_R"] + b["H_over_R"]), "between_rows"
+                return 0.5 * (a["H_over_R"] + b["H_over_R"]), "between_rows", (a, b)
             t = (logit(pa) - logit(level)) / (logit(pa) - logit(pb))
-            return a["H_over_R"] + t * (b["H_over_R"] - a["H_over_R"]), "interpolated"
+            return a["H_over_R"] + t * (b["H_over_R"] - a["H_over_R"]), "interpolated", (a, b)
     return None
 
 
@@ -336,14 +336,20 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
         return key
 
     star = _crossing(rows, 0.5)
-    star_lo = _crossing(rows, 0.5, bound(0))      # the lower curve crosses 1/2 first
-    star_hi = _crossing(rows, 0.5, bound(1))
     H_star = None
     if star is not None:
-        lo_h = star_lo[0] if star_lo is not None else rows[0]["H_over_R"]
-        hi_h = star_hi[0] if star_hi is not None else rows[-1]["H_over_R"]
-        H_star = {"value": star[0], "how": star[1],
-                  "interval": [min(lo_h, star[0]), max(hi_h, star[0])]}
+        a, b = star[2]
+        if sp.exact:        # no statistics: the step is somewhere between the two rows
+            interval = [a["H_over_R"], b["H_over_R"]]
+        else:
+            star_lo = _crossing(rows, 0.5, bound(0))      # the lower curve crosses 1/2 first
+            star_hi = _crossing(rows, 0.5, bound(1))
+            lo_h = star_lo[0] if star_lo is not None else rows[0]["H_over_R"]
+            hi_h = star_hi[0] if star_hi is not None else rows[-1]["H_over_R"]
+            interval = [min(lo_h, star[0]), max(hi_h, star[0])]
+            if star[1] == "between_rows":
+                interval = [min(interval[0], a["H_over_R"]), max(interval[1], b["H_over_R"])]
+        H_star = {"value": star[0], "how": star[1], "interval": interval}
     d99 = _crossing(rows, settings.plateau)
     dfl = _crossing(rows, settings.floor)
     bands = [r["n_bands"] for r in rows]
