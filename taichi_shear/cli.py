@@ -198,7 +198,7 @@ def _cmd_render(args):
 def _cmd_fit(args):
     from pathlib import Path
 
-    from .fits import FitError, fit_dir
+    from .laws import FitError, fit_dir
 
     run_dir = Path(args.dir)
     if not (run_dir / "summary.json").is_file():
@@ -208,7 +208,7 @@ def _cmd_fit(args):
     except FitError as err:
         raise UsageError(f"fit: {str(err).splitlines()[0]}") from None
     try:
-        from .renders import render_fits
+        from .law_renders import render_fits
 
         render_fits(run_dir, fits)
     except ImportError:

@@ -18,7 +18,8 @@ Figures (the paper's numbering):
     fig4       R_H/R vs g~ and vs lam, W_H/R and Omega_H(0)/Omega vs H/R.
     fig5b      R_h(h) in the bulk for H/R = 0.55 at lam = 0.25, 0.5, inf.
     animation  GIF: each instantaneous band over the occurrence map accumulated so far.
-`render_fits` draws the collapse plots of the three fitted laws (Fig. 4c, 4d inset, 4f).
+    laws       the fitted laws, Fig. 4c-f (law_renders.py), fitted from summary.json.
+The figures of the fitted laws (Fig. 4c-f) are law_renders.py's.
 """
 from __future__ import annotations
 
@@ -31,16 +32,15 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib import colors, ticker  # noqa: E402
+from matplotlib import colors  # noqa: E402
 from matplotlib import patheffects  # noqa: E402
 
 from .narrow import narrow_band  # noqa: E402
 from .results import load_case, read_summary  # noqa: E402
 
-__all__ = ["FIGURES", "FIT_FIGURES", "render_run", "render_fits", "check_figures"]
+__all__ = ["FIGURES", "render_run", "check_figures"]
 
-FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation")
-FIT_FIGURES = ("fig4c_collapse", "fig4d_collapse", "fig4f_collapse")
+FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
 
 #: Matching tolerance for the controls a figure asks for (H/R, g~, P~, lam).
 TOL = 1e-9
@@ -417,7 +417,7 @@ def _groups(rows, key):
 
 
 def _errline(ax, x, rows, obs, **kw):
-    from .fits import MIN_OPEN_FRACTION
+    from .laws import MIN_OPEN_FRACTION
 
     v, e = zip(*[_estimate(c.get(obs)) for c in rows]) if rows else ((), ())
     x, v, e = np.array(x, float), np.array(v, float), np.array(e, float)
@@ -594,7 +594,16 @@ def _fig_animation(hit, out_dir: Path) -> list:
 # name -> (select: picks the cases or raises ValueError saying what is missing, draw)
 _FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
          "fig3": (_select_fig3, _fig3), "fig4": (_select_fig4, _fig4),
-         "fig5b": (_select_fig5b, _fig5b), "animation": (_select_animation, _fig_animation)}
+         "fig5b": (_select_fig5b, _fig5b), "animation": (_select_animation, _fig_animation),
+         "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out))}
+
+
+def _fig_laws(summary, out_dir: Path) -> list:
+    # fitted here from the summary (a run also writes them to fits.json: the same numbers)
+    from .law_renders import draw_fits
+    from .laws import fit_laws
+
+    return draw_fits(summary, fit_laws(summary), out_dir)
 
 
 def _figures_from_scenario(run_dir: Path):
@@ -663,196 +672,4 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     paths = []
     for name, sel in selected:
         paths += _FIGS[name][1](sel, out_dir)
-    return paths
-
-
-# --------------------------------------------------------------------------------------------
-# Collapse plots of the fitted laws
-# --------------------------------------------------------------------------------------------
-
-def _key_lookup(d: dict, lam: float):
-    """Value of a dict keyed by str(lam) ("inf", "0.25", "1", ...) at lam; None if absent."""
-    for k, v in d.items():
-        try:
-            if _close(_lam_value(k if k in ("inf",) else float(k)), lam):
-                return v
-        except (TypeError, ValueError):
-            continue
-    return None
-
-
-def _plain_log_ticks(ax):
-    """Decimal tick labels (0.5, not 5x10^-1); minor ones only on ranges under a decade."""
-    for axis, lim in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
-        axis.set_major_formatter(ticker.FormatStrFormatter("%g"))
-        short = lim[0] > 0 and lim[1] / lim[0] < 10.0
-        axis.set_minor_formatter(ticker.FormatStrFormatter("%g") if short
-                                 else ticker.NullFormatter())
-
-
-def _lam_colours(lams):
-    ls = sorted(set(lams))
-    return {l: plt.get_cmap("plasma")(0.85 * i / max(1, len(ls) - 1)) for i, l in enumerate(ls)}
-
-
-def _open_rows(rows, obs):
-    from .fits import MIN_OPEN_FRACTION
-
-    out = []
-    for c in rows:
-        v, e = _estimate(c.get(obs))
-        fo = c.get("fraction_open")
-        if math.isfinite(v) and (fo is None or fo >= MIN_OPEN_FRACTION):
-            out.append((c, v, e))
-    return out
-
-
-def _draw_scaled_by_f(ax, data, position, scale):
-    """Each open case's observable scaled by f(lam) (y = scale(value, f)) against H/R, one
-    colour per lam, errors scaled by 1/f. Returns (lams of the points, colour per lam)."""
-    from .fits import logistic_f
-
-    lams = [_lam_value(c["lam"]) for c, _, _ in data]
-    col = _lam_colours(lams)
-    for l in sorted(set(lams)):
-        sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
-        f = logistic_f(l, position["a"], position["b"], position["c"])
-        H = np.array([c["H_over_R"] for c, _, _ in sel])
-        y = scale(np.array([v for _, v, _ in sel]), f)
-        e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
-        ok = y > 0
-        ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}")
-    return lams, col
-
-
-def _fit_fig4c(rows, fits, out_dir):
-    from .fits import logistic_f
-
-    p = fits["position"]["params"]
-    a, b, c_ = p["a"], p["b"], p["c"]
-    data = _open_rows(rows, "R_H_over_R")
-    fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
-    lams, col = _draw_scaled_by_f(ax, data, p, lambda v, f: (1.0 - v) / f)
-    Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
-    xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
-    ax.plot(xx, xx ** 2.5, "k--", label=r"$(H/R)^{5/2}$")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("H/R")
-    ax.set_ylabel(r"$(1 - R_H/R)\,/\,f(\lambda)$")
-    ax.set_title(f"Fig. 4c: position law collapse; f(λ) = a + b/(1 + exp(−(ln λ + c))),\n"
-                 f"a = {a:.3g}, b = {b:.3g}, c = {c_:.3g}")
-    ax.grid(alpha=0.3, which="both")
-    _plain_log_ticks(ax)
-    ax.legend(loc="upper left", fontsize=9)
-    # Inset: f(lam) vs ln lam, free per-lam values (if any) and the fitted logistic.
-    # Data of a collapse lie along the diagonal: the lower-right corner is free for the inset.
-    ins = ax.inset_axes([0.6, 0.08, 0.37, 0.33])
-    free = fits["position"].get("extra", {}).get("f_free_per_lambda", {})
-    finite = sorted(l for l in set(lams) if 0 < l < math.inf) or [1.0]
-    lo, hi = math.log(finite[0]) - 2.0, math.log(finite[-1]) + 2.0
-    x_inf = hi + 1.5
-    ll = np.linspace(lo, hi, 200)
-    ins.plot(ll, logistic_f(np.exp(ll), a, b, c_), "k-", lw=1.2)
-    for l in sorted(set(lams)):
-        fv = _key_lookup(free, l)
-        x = x_inf if math.isinf(l) else (lo if l == 0 else math.log(l))
-        if fv is not None:
-            ins.errorbar([x], [fv["value"]], yerr=[fv.get("stderr") or 0.0], fmt="o", ms=4,
-                         color=col[l], capsize=2)
-        else:
-            ins.plot([x], [logistic_f(l, a, b, c_)], "o", ms=4, color=col[l])
-    if any(math.isinf(l) for l in lams):
-        ins.axhline(a + b, color="0.5", lw=0.8, ls=":")
-        ticks = [t for t in ins.get_xticks() if lo <= t <= hi]
-        ins.set_xticks(ticks + [x_inf], [f"{t:g}" for t in ticks] + ["∞"])
-    ins.set_xlabel("ln λ", fontsize=9)
-    ins.set_ylabel("f(λ)", fontsize=9)
-    ins.tick_params(labelsize=8)
-    return _png(fig, out_dir / "fig4c_collapse.png")
-
-
-def _fit_fig4d(rows, fits, out_dir):
-    p = fits["position"]["params"]
-    k, beta = fits["width"]["params"]["k"], fits["width"]["params"]["beta"]
-    data = _open_rows(rows, "W_H_over_R")
-    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
-    _draw_scaled_by_f(ax, data, p, lambda v, f: v / f)
-    Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
-    xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
-    ax.plot(xx, k * xx ** beta, "k--", label=rf"{k:.3g} $(H/R)^{{{beta:.3g}}}$ (fit)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("H/R")
-    ax.set_ylabel(r"$W_H\,/\,(R\,f(\lambda))$")
-    ax.set_title(r"Fig. 4d inset: width law collapse, $W_H/R = k\,f(\lambda)\,(H/R)^\beta$"
-                 f"\nk = {k:.3g}, β = {beta:.3g} (paper: β = 2/3)")
-    ax.grid(alpha=0.3, which="both")
-    _plain_log_ticks(ax)
-    ax.legend(loc="upper left", fontsize=9)
-    return _png(fig, out_dir / "fig4d_collapse.png")
-
-
-def _fit_fig4f(rows, fits, out_dir):
-    from .fits import logistic_f
-
-    p = fits["position"]["params"]
-    ax_p = fits["axial"]["params"]
-    alpha, sigma, Hc = ax_p["alpha"], ax_p["sigma"], ax_p["H_c"]
-    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
-    pts = []
-    for c in rows:
-        v, e = _estimate(c.get("Omega_H0"))
-        l = _lam_value(c["lam"])
-        hc = _key_lookup(Hc, l)
-        if math.isfinite(v) and hc is not None:
-            f = logistic_f(l, p["a"], p["b"], p["c"])
-            pts.append((l, f * (c["H_over_R"] - hc), v, e))
-    col = _lam_colours([q[0] for q in pts])
-    for l in sorted({q[0] for q in pts}):
-        sel = np.array([q[1:] for q in pts if q[0] == l], float)
-        ax.errorbar(sel[:, 0], sel[:, 1], yerr=np.nan_to_num(sel[:, 2]), fmt="o", ms=5,
-                    capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}, $H_c/R$ = {_key_lookup(Hc, l):.3g}")
-    hx = np.array([q[1] for q in pts] or [0.0, 1.0])
-    xx = np.linspace(min(hx.min(), 0.0), max(hx.max(), sigma) * 1.1, 300)
-    ax.plot(xx, np.exp(-(np.maximum(xx, 0.0) / sigma) ** alpha), "k--",
-            label=rf"$\exp[-(\tilde H/\sigma)^\alpha]$, α = {alpha:.3g}, σ = {sigma:.3g}")
-    ax.set_xlabel(r"$\tilde H = f(\lambda)\,(H - H_c)/R$")
-    ax.set_ylabel(r"$\Omega_H(0)/\Omega$")
-    ax.set_title(r"Fig. 4f: axial angular velocity collapse (paper: α ≈ 2.8)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=9)
-    return _png(fig, out_dir / "fig4f_collapse.png")
-
-
-def render_fits(run_dir, fits: dict, out_dir=None) -> list:
-    """Collapse plots of the fitted laws (Fig. 4c with its f(lam) inset, 4d inset, 4f).
-
-    Args:
-        run_dir: directory with summary.json.
-        fits: dict as returned by fits.fit_laws (or read from fits.json).
-        out_dir: where the PNGs go (default run_dir/renders).
-    Returns:
-        paths of the PNGs written; a law whose fit entry is missing or has "error" is skipped
-        (and so is every plot that needs f(lam) when the position fit failed).
-    """
-    run_dir = Path(run_dir)
-    rows = _summary_cases(read_summary(run_dir))
-    out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-
-    def ok(name):
-        entry = fits.get(name)
-        return isinstance(entry, dict) and "error" not in entry and "params" in entry
-
-    paths = []
-    if not ok("position"):
-        return paths
-    paths.append(_fit_fig4c(rows, fits, out_dir))
-    if ok("width"):
-        paths.append(_fit_fig4d(rows, fits, out_dir))
-    if ok("axial"):
-        paths.append(_fit_fig4f(rows, fits, out_dir))
     return paths

@@ -132,6 +132,9 @@ def _interrupted(rundir: RunDir) -> RunInterrupted:
     if info is not None and not rundir.done(info["case"]):
         text += (f", case {info['case']} from its checkpoint at band {info['steps']} of "
                  f"{info['total_steps']}")
+    rows = rundir.stage / "transitions"
+    if rows.is_dir():
+        text += f", and {len(list(rows.glob('*.json')))} row cases of the transitions"
     return RunInterrupted(text + "; run the same command again to resume")
 
 
@@ -257,6 +260,11 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
         raise _interrupted(rundir) from None
 
 
+def _first_line(err) -> str:
+    lines = str(err).splitlines()
+    return lines[0] if lines else ""
+
+
 def _refine_transitions(scenario, rundir, stop, threads, show_progress) -> dict:
     """The scenario's `transitions` section: each lam's crossover resolved to one row
     (transition.py). Each row case is kept in the stage as it finishes, so a rerun after a
@@ -307,6 +315,15 @@ def _finish(scenario, rundir, status, render, kept, computed, transitions=None) 
         from .renders import render_run
 
         (rundir.stage / "renders").mkdir(exist_ok=True)
+        if "laws" in figures:
+            # the fits are results, not only a figure: fits.json is written with the run
+            from .laws import fit_dir
+
+            try:
+                fit_dir(rundir.stage)
+            except Exception as err:       # noqa: BLE001 - the numbers are kept regardless
+                figure_errors["laws"] = f"{type(err).__name__}: {_first_line(err)}"
+                figures = [f for f in figures if f != "laws"]
         for name in figures:     # one at a time: a failing figure does not stop the others
             try:
                 render_run(rundir.stage, out_dir=rundir.stage / "renders", figures=[name])

@@ -31,7 +31,7 @@ __all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_pa
            "FIGURE_NAMES"]
 
 MODELS = ("narrow", "deterministic", "fluctuating")
-FIGURE_NAMES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation")
+FIGURE_NAMES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
 
 
 class ScenarioError(ValueError):

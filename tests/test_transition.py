@@ -184,3 +184,51 @@ def test_find_transitions_totals():
     assert out["cost"]["cases"] == sum(t["cost"]["cases"] for t in out["lams"])
     assert [t["lam"] for t in out["lams"]] == [1.0, 3.0]
     json.dumps(out, allow_nan=False)
+
+
+LAWS_TINY = """\
+name: tiny_laws
+lattice: {R_over_d: 12}
+sampling: {replicas: 2, bands: 40, burn_in: 10, seed: 3}
+grid: {H_over_R: [0.25, 0.5], lam: [inf]}
+transitions: {max_bands: 400}
+renders: []
+"""
+
+
+def _curve(summary):
+    return [(t["lam"], t["H_star"], [(r["row"], r["n_open"], r["n_bands"]) for r in t["rows"]])
+            for t in summary["transitions"]["lams"]]
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkeypatch, capsys):
+    import taichi_shear.run as run_module
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(LAWS_TINY)
+    assert main(["run", str(path), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    whole = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert len(whole["cases"]) == 2 and whole["transitions"]["lams"][0]["lam"] == "inf"
+    # killed during the transitions: exit 130, the finished row cases are kept ...
+    real, calls = run_module._row_counts, []
+
+    def dying(case, threads):
+        calls.append(case)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(case, threads)
+
+    monkeypatch.setattr(run_module, "_row_counts", dying)
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 130
+    assert len(list((tmp_path / "b" / ".partial" / "transitions").glob("*.json"))) == 2
+    # ... and the rerun computes only the rest, and gets the same curve
+    monkeypatch.undo()
+    again = []
+    monkeypatch.setattr(run_module, "_row_counts",
+                        lambda case, threads: again.append(case) or real(case, threads))
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    resumed = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert _curve(resumed) == _curve(whole)
+    assert len(again) == whole["transitions"]["cost"]["cases"] - 2
+    assert not (tmp_path / "b" / ".partial").exists()
