@@ -1,0 +1,390 @@
+"""Law 3, the axial angular velocity at the top: Omega_H(0)/Omega = exp[-(H~/sigma)^alpha].
+
+H~ = f(lam) (H - H_c(lam))/R for H > H_c(lam), and Omega_H(0)/Omega = 1 below; f is the
+position law's logistic (its Cov(a, b, c) is propagated by the delta method), alpha and sigma
+are shared, H_c is one per lam. The paper's data "extend over several orders of magnitude", so
+the law lives on a log axis and its tail must count in the fit:
+
+* In this model Omega_H(0)/Omega is exactly the fraction of open bands (a band passes the top
+  of the axis on its rotating side iff it is open). The data are therefore counts: per lam,
+  points (H, k open bands, N bands counted). They come from ``summary["transitions"]`` where it
+  has the lam (its refined rows: n_open, n_bands) and otherwise from the grid cases
+  (k = round(fraction_open N), N = bands_used x replicas, ``bands`` where bands_used is null).
+* The fit maximises the binomial likelihood: it minimises the deviance
+  2 sum [k ln(k/(N p)) + (N - k) ln((N - k)/(N (1 - p)))] as least squares on signed deviance
+  residuals, with p clipped to [1e-300, 1 - 1e-15] (1 - p from expm1, accurate near 1) so no
+  count gives -inf. A point at p = 1e-3 is then weighed by its counts, not by its tiny
+  distance from 0 on a linear axis.
+* Bands of one replica are correlated (an open band tends to stay open), so the binomial
+  variance understates the scatter (quasi-binomial): phi = max(1, X^2/(n - p)), X^2 the Pearson
+  chi^2 sum (k - N p)^2 / max(N p (1 - p), 1) (the variance is floored at one count: a row
+  expecting less than one band would otherwise let a single band set phi), and the covariance
+  is phi times the inverse expected Fisher information. Intervals: Student t, n - p dof.
+* Rows that enter, per lam (sorted by H): from the last one with observed k/N >= 0.99 (the
+  plateau edge, included) upward; lower plateau rows only say "1" and are left out. A lam
+  with no row below 0.99 above that edge has no decay: it is left out and its largest H is a
+  lower bound of H_c.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common import (CONFIDENCE, FitError, FitResult, _case_h_lam, _case_list,
+                     _check_confidence, _finish, _finite_number, _fraction_open, _json_key,
+                     _lam_key, _lsq, _need, _positive_f, _raw_covariance, _transitions)
+
+__all__ = ["PLATEAU_EDGE", "fit_axial"]
+
+#: Observed open fraction at or above which a row is on the plateau (see the row rule).
+PLATEAU_EDGE = 0.99
+# A row of the fitted branch counts as "decaying" while DECAY_LOW < k/N < PLATEAU_EDGE.
+DECAY_LOW = 1e-4
+# Bounds on the stretched exponent: it must stay positive; 50 is already a step function,
+# a fit that runs into either bound is reported as a failure instead of a number.
+_ALPHA_BOUNDS = (0.05, 50.0)
+_P_MIN, _Q_MIN = 1e-300, 1e-15
+ROW_RULE = (f"per lam, rows sorted by H enter from the last one with observed k/N >= "
+            f"{PLATEAU_EDGE:g} (the plateau edge, included) upward; lower plateau rows are left "
+            f"out; a lam with no row below {PLATEAU_EDGE:g} above that edge has no decay, is left "
+            f"out, and its largest H is a lower bound of H_c")
+
+
+# --------------------------------------------------------------------------------------------
+# f(lam) from the position fit, and the propagation of its uncertainty
+# --------------------------------------------------------------------------------------------
+
+def _position_abc(position: FitResult, what: str):
+    if not isinstance(position, FitResult) or position.law != "position":
+        raise FitError(f"{what}: needs the FitResult of fit_position")
+    try:
+        a, b, c = (float(position.params[k]) for k in ("a", "b", "c"))
+    except KeyError as exc:
+        raise FitError(f"{what}: position result lacks parameter {exc}") from None
+    if not all(map(math.isfinite, (a, b, c))):
+        raise FitError(f"{what}: position parameters are not finite")
+    cov = None
+    if position.covariance is not None and list(position.param_names) == ["a", "b", "c"]:
+        cov = np.asarray(position.covariance, float)
+        if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+            cov = None
+    return np.array([a, b, c]), cov
+
+
+def _propagate(refit, abc, cov_abc, x_best):
+    """Delta-method covariance of the refit parameters from the covariance of (a, b, c).
+
+    refit(abc) -> parameter vector, started from the best fit. Steps are 0.1 standard errors:
+    small enough to stay linear, large enough to be above the optimiser's tolerance.
+    """
+    if cov_abc is None:
+        return None
+    sd = np.sqrt(np.clip(np.diag(cov_abc), 0.0, None))
+    S = np.zeros((x_best.size, 3))
+    for j in range(3):
+        if not sd[j] > 0:
+            continue
+        h = 0.1 * sd[j]
+        up, dn = abc.copy(), abc.copy()
+        up[j] += h
+        dn[j] -= h
+        try:
+            S[:, j] = (refit(up) - refit(dn)) / (2.0 * h)
+        except FitError:
+            # f(lam) turned non-positive within 0.1 sigma: the propagation is not linear there.
+            raise FitError("the position law's f(lam) is too uncertain to propagate "
+                           "(f <= 0 within 0.1 standard error)") from None
+    extra = S @ cov_abc @ S.T
+    if not np.all(np.isfinite(extra)):
+        raise FitError("non-finite propagated covariance from the position fit")
+    return extra
+
+
+# --------------------------------------------------------------------------------------------
+# The counts and the likelihood
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class _Lam:
+    key: object          # lam as given (canonical)
+    lv: float            # lam as float
+    source: str          # "transitions" or "grid"
+    H: np.ndarray        # H/R, sorted
+    k: np.ndarray        # open bands
+    N: np.ndarray        # bands counted
+
+
+def _grid_counts(case: dict, i: int):
+    """(k, N) of a grid case, or None where its fraction_open is null."""
+    fo = _fraction_open(case, i)
+    if math.isnan(fo):
+        return None
+    if not 0.0 <= fo <= 1.0:
+        raise FitError(f"case {i}: fraction_open must be in [0, 1] (got {fo!r})")
+    nb = case.get("bands_used")
+    nb = case.get("bands") if nb is None else nb
+    nb = _finite_number(nb, f"case {i}: bands_used (or bands)")
+    reps = _finite_number(case.get("replicas"), f"case {i}: replicas")
+    if not (nb > 0 and reps > 0):
+        raise FitError(f"case {i}: bands_used and replicas must be > 0 to count bands")
+    n = nb * reps
+    return float(round(fo * n)), n
+
+
+def _read(case_list, tmap):
+    """One _Lam per lam of the cases (transitions rows where there are some), and the
+    transitions lams that match no case."""
+    grid, keys = {}, {}
+    for i, case in enumerate(case_list):
+        h, lv = _case_h_lam(case, i)
+        keys.setdefault(lv, _lam_key(lv, case["lam"]))
+        kn = _grid_counts(case, i)
+        grid.setdefault(lv, [])
+        if kn is not None:
+            grid[lv].append((h,) + kn)
+    out = []
+    for lv in sorted(grid):
+        rows, source = grid[lv], "grid"
+        if lv in tmap and tmap[lv]["rows"]:
+            rows, source = tmap[lv]["rows"], "transitions"
+        if not rows:
+            continue
+        arr = np.array(sorted(rows, key=lambda r: r[0]), float)
+        out.append(_Lam(keys[lv], lv, source, arr[:, 0], arr[:, 1], arr[:, 2]))
+    unmatched = [_json_key(tmap[lv]["lam"]) for lv in tmap if lv not in grid]
+    return out, unmatched
+
+
+def _branch(d: _Lam):
+    """Index of the first fitted row (the plateau edge), or None when there is no decay."""
+    q = d.k / d.N
+    edge = np.flatnonzero(q >= PLATEAU_EDGE)
+    start = int(edge[-1]) if edge.size else 0
+    return start if np.any(q[start:] < PLATEAU_EDGE) else None
+
+
+def _h(t):
+    """(1 + t) ln(1 + t) - t >= 0, accurate for small |t| (series) and exact at t = -1."""
+    t = np.asarray(t, float)
+    out = np.empty_like(t)
+    small = np.abs(t) < 1e-3
+    ts = t[small]
+    out[small] = ts**2 * (0.5 - ts / 6.0 + ts**2 / 12.0 - ts**3 / 20.0)
+    tl = t[~small]
+    onep = 1.0 + tl
+    # (1 + t) ln(1 + t) -> 0 at t = -1 (no open band, or none closed): no 0 * -inf
+    out[~small] = onep * np.log1p(np.where(onep > 0, tl, 0.0)) - tl
+    return np.maximum(out, 0.0)
+
+
+class _Model:
+    """Counts and the law for one f(lam); x = (alpha, sigma, H_c per fitted lam)."""
+
+    def __init__(self, H, k, N, f, gidx, m):
+        self.H, self.k, self.N, self.f, self.gidx, self.m = H, k, N, f, gidx, m
+
+    def eval(self, x):
+        alpha, sigma = x[0], x[1]
+        z = self.f * np.maximum(self.H - x[2:][self.gidx], 0.0) / sigma
+        za = z**alpha
+        p, q = np.exp(-za), -np.expm1(-za)
+        clipped = (p < _P_MIN) | (q < _Q_MIN)
+        return z, za, np.clip(p, _P_MIN, 1.0), np.clip(q, _Q_MIN, 1.0), clipped
+
+    def dlnp(self, x, z, za):
+        """Columns d ln p / d(alpha, sigma, H_c...) (0 on the plateau z = 0)."""
+        alpha, sigma = x[0], x[1]
+        pos = z > 0
+        lz = np.log(np.where(pos, z, 1.0))
+        G = np.zeros((z.size, 2 + self.m))
+        G[:, 0] = -za * lz
+        G[:, 1] = alpha * za / sigma
+        zam1 = np.where(pos, za / np.where(pos, z, 1.0), 0.0)
+        G[np.arange(z.size), 2 + self.gidx] = alpha * zam1 * self.f / sigma
+        return G
+
+    def resid(self, x):
+        _, _, p, q, _ = self.eval(x)
+        Np, Nq = self.N * p, self.N * q
+        u = self.k - Np
+        d = Np * _h(u / Np) + Nq * _h(-u / Nq)          # unit deviance, exact near k = N p
+        return np.sign(u) * np.sqrt(2.0 * d)
+
+    def jac(self, x):
+        z, za, p, q, clipped = self.eval(x)
+        r = self.resid(x)
+        u = self.k - self.N * p
+        # dr/dp = -|u| / (p q |r|), -> -sqrt(N / (p q)) as r -> 0; dp = p d ln p
+        ratio = np.where(np.abs(r) > 0, np.abs(u) / np.where(r != 0, np.abs(r), 1.0),
+                         np.sqrt(self.N * p * q))
+        scale = np.where(clipped, 0.0, -ratio / q)
+        return scale[:, None] * self.dlnp(x, z, za)
+
+    def fisher_rows(self, x):
+        """Rows J with J^T J = expected Fisher information sum N/(p q) dp dp^T."""
+        z, za, p, q, _ = self.eval(x)
+        w = np.where(z > 0, np.sqrt(self.N * p / q), 0.0)
+        return w[:, None] * self.dlnp(x, z, za)
+
+    def pearson(self, x):
+        _, _, p, q, _ = self.eval(x)
+        return (self.k - self.N * p) / np.sqrt(np.maximum(self.N * p * q, 1.0))
+
+
+def _starts(mod: _Model, hc0, steps):
+    """alpha from ln(-ln(k/N)) vs ln H~ and from {1.5, 2.8, 5}; sigma the median of
+    H~ / (-ln(k/N))^(1/alpha) (robust to a few points near 1 or 0); H_c at the plateau edge
+    and half a row step below it."""
+    q_obs = mod.k / mod.N
+    out = []
+    for shift in (0.0, 0.5):
+        hc = hc0 - shift * steps
+        ht = mod.f * np.maximum(mod.H - hc[mod.gidx], 0.0)
+        dec = (ht > 0) & (q_obs > 0) & (q_obs < PLATEAU_EDGE)
+        alphas = [1.5, 2.8, 5.0]
+        if np.count_nonzero(dec) >= 2 and np.unique(ht[dec]).size >= 2:
+            slope = np.polyfit(np.log(ht[dec]), np.log(-np.log(q_obs[dec])), 1)[0]
+            if _ALPHA_BOUNDS[0] < slope < _ALPHA_BOUNDS[1]:
+                alphas.insert(0, float(slope))
+        for a0 in alphas:
+            if np.any(dec):
+                s0 = float(np.median(ht[dec] / (-np.log(q_obs[dec])) ** (1.0 / a0)))
+            else:
+                s0 = float(np.median(ht[ht > 0])) if np.any(ht > 0) else 0.1
+            a0 = min(max(a0, 1.001 * _ALPHA_BOUNDS[0]), 0.999 * _ALPHA_BOUNDS[1])
+            out.append(np.concatenate([[a0, max(s0, 1e-9)], hc]))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The fit
+# --------------------------------------------------------------------------------------------
+
+def fit_axial(cases, position: FitResult, *, transitions=None,
+              confidence: float = CONFIDENCE) -> FitResult:
+    """Fit Omega_H(0)/Omega = exp(-(H~/sigma)^alpha), H~ = f(lam)(H - H_c(lam))/R, to counts.
+
+    Maximum binomial likelihood with quasi-binomial intervals (see the module docstring for
+    the data, the row rule and the dispersion). Several starts; the lowest deviance wins.
+
+    Args:
+        cases: the list of cases of summary.json, or the summary dict itself (its
+            "transitions", if any, then supply the refined rows).
+        position: FitResult of fit_position (f(lam) and its uncertainty).
+        transitions: the "transitions" record of summary.json (overrides the summary's).
+        confidence: two-sided level of the intervals.
+    Returns:
+        FitResult with params alpha, sigma and H_c (dict lam-as-given -> H_c/R); intervals
+        and stderr nest the same way. extra: phi, deviance, the row rule, per lam (source,
+        rows, fitted rows, n_decaying, decades), H_c_lower_bound, n_decaying.
+    Raises:
+        FitError: too few rows (fewer than 2 + number of lam + 1); no decay anywhere; alpha or
+            sigma running to a bound; an H_c at or above every H of its lam; a case with a
+            fraction_open but no band count; malformed or non-finite input.
+    """
+    what = "axial fit"
+    _check_confidence(confidence)
+    abc, cov_abc = _position_abc(position, what)
+    tmap = _transitions(transitions if transitions is not None else
+                        (cases if isinstance(cases, dict) else None))
+    lams, unmatched = _read(_case_list(cases), tmap)
+    if not lams:
+        raise FitError(f"{what}: no case has a fraction_open to count")
+    fitted, lower, hc0, steps = [], {}, [], []
+    for d in lams:
+        start = _branch(d)
+        if start is None:
+            lower[d.key] = float(d.H.max())
+            continue
+        H = d.H[start:]
+        step = float(np.median(np.diff(H))) if H.size > 1 else 0.1 * float(H[0])
+        # H_c starts at the plateau edge; without a plateau row a step below the first row.
+        hc0.append(float(H[0]) if d.k[start] / d.N[start] >= PLATEAU_EDGE else float(H[0]) - step)
+        steps.append(step)
+        fitted.append((d, start))
+    if not fitted:
+        raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} (at any "
+                       f"lam); there is no decay to fit")
+    m = len(fitted)
+    H = np.concatenate([d.H[s:] for d, s in fitted])
+    k = np.concatenate([d.k[s:] for d, s in fitted])
+    N = np.concatenate([d.N[s:] for d, s in fitted])
+    lam = np.concatenate([np.full(d.H.size - s, d.lv) for d, s in fitted])
+    gidx = np.concatenate([np.full(d.H.size - s, g) for g, (d, s) in enumerate(fitted)])
+    keys = [fitted[g][0].key for g in gidx]
+    names = ["alpha", "sigma"] + [f"H_c[{_json_key(d.key)}]" for d, _ in fitted]
+    _need(H.size, len(names), what)
+    lo = np.array([_ALPHA_BOUNDS[0], 1e-12] + [-np.inf] * m)
+    hi = np.array([_ALPHA_BOUNDS[1], np.inf] + [np.inf] * m)
+
+    def fit(abc_now, x0=None):
+        mod = _Model(H, k, N, _positive_f(lam, keys, abc_now, what, "f(lam)"), gidx, m)
+        starts = [x0] if x0 is not None else _starts(mod, np.array(hc0), np.array(steps))
+        best = None
+        for s in starts:
+            r = _lsq(mod.resid, s, jac=mod.jac, bounds=(lo, hi))
+            if np.all(np.isfinite(r.x)) and (best is None or r.cost < best.cost):
+                best = r
+        if best is None:
+            raise FitError(f"{what}: the optimiser did not converge")
+        return best, mod
+
+    res, mod = fit(abc)
+    if np.any(res.active_mask[:2] != 0):
+        raise FitError(f"{what}: alpha or sigma ran to its bound (alpha = {res.x[0]:.4g}, "
+                       f"sigma = {res.x[1]:.4g}); the data do not fix the law")
+    for g, (d, _) in enumerate(fitted):
+        if not res.x[2 + g] < d.H.max():
+            raise FitError(f"{what}: H_c at lam = {_json_key(d.key)} is at or above every H of "
+                           f"that lam; it is not constrained")
+    cov = _raw_covariance(mod.fisher_rows(res.x), names, what)
+    extra_cov = _propagate(lambda p: fit(p, res.x)[0].x, abc, cov_abc, res.x)
+    z, za, p, _, _ = mod.eval(res.x)
+    q_obs = k / N
+    out = _finish("axial", names, res.x, cov, mod.pearson(res.x), q_obs - p,
+                  confidence=confidence, extra_cov=extra_cov)
+    branch = (z > 0) & (k > 0)
+    # log10 of the model from -z^alpha directly: exact also where p underflows
+    dev_log = np.log10(q_obs[branch]) + za[branch] / math.log(10.0)
+    collapse = float(np.sqrt(np.mean(dev_log**2))) if branch.any() else 0.0
+
+    per = {}
+    for g, (d, s) in enumerate(fitted):
+        sel = gidx == g
+        qd = q_obs[sel]
+        dec = (qd > DECAY_LOW) & (qd < PLATEAU_EDGE)
+        per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": int(sel.sum()),
+                      "plateau_edge_H": float(d.H[s]) if d.k[s] / d.N[s] >= PLATEAU_EDGE else None,
+                      "n_decaying": int(dec.sum()),
+                      "decades": (float(math.log10(qd[dec].max() / qd[dec].min()))
+                                  if dec.any() else None)}
+    for d in lams:
+        if d.key in lower:
+            per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": 0,
+                          "n_decaying": 0, "decades": None}
+    phi = max(1.0, out["reduced_chi2"])
+
+    def nest(v):
+        flat = {nm: v[nm] for nm in ("alpha", "sigma")}
+        flat["H_c"] = {d.key: v[nm] for (d, _), nm in zip(fitted, names[2:])}
+        return flat
+
+    return FitResult(
+        law="axial", params=nest(out["params"]), intervals=nest(out["intervals"]),
+        confidence=confidence, reduced_chi2=out["reduced_chi2"],
+        rms_residual=out["rms_residual"], collapse_rms=collapse, n_points=out["n_points"],
+        dof=out["dof"], stderr=nest(out["stderr"]), param_names=names, covariance=out["cov"],
+        method=(f"maximum binomial likelihood on the open-band counts (k of N; summary "
+                f"transitions rows where present, else grid cases), alpha, sigma shared, H_c "
+                f"per lam (units of R), f(lam) from the position fit; rows: {ROW_RULE}; "
+                f"intervals: quasi-binomial, phi = max(1, Pearson chi2/dof) = {phi:.3g} times "
+                f"the inverse expected Fisher information, plus delta-method propagation of "
+                f"Cov(a, b, c), Student t with {out['dof']} dof; collapse_rms: RMS of log10(k/N)"
+                f" - log10(model) over rows with k > 0 and H > H_c"),
+        extra={"phi": phi, "deviance": float(np.sum(res.fun**2)), "row_rule": ROW_RULE,
+               "per_lambda": per, "H_c_lower_bound": lower,
+               "n_decaying": int(sum(v["n_decaying"] for v in per.values())),
+               "unmatched_transitions": unmatched,
+               "propagated_position_uncertainty": extra_cov is not None})

@@ -1,0 +1,108 @@
+"""Law 1, the shear band's position at the top: 1 - R_H/R = f(lam) (H/R)^(5/2).
+
+f(lam) = a + b / (1 + exp(-(ln lam + c))) is the paper's logistic in ln lam (paper: a ~ 2.7,
+b ~ -1.7, c ~ 1.5); at a free surface (lam = inf) f = a + b ~ 1 is the Fenistein-van Hecke law.
+This f is also the scale of the axial law's H~ (``taichi_shear.laws.axial``), which is why the
+position fit keeps its covariance: the axial fit propagates it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .common import (CONFIDENCE, MIN_OPEN_FRACTION, STDERR_FLOOR, FitError, FitResult,
+                     _c_grid, _check_confidence, _collect, _dlogistic, _finish, _json_key,
+                     _lam_list, _logistic_s, _lsq, _need, _positive_f, _raw_covariance,
+                     logistic_f)
+
+__all__ = ["fit_position"]
+
+
+def fit_position(cases, *, floor: float = STDERR_FLOOR,
+                 min_open_fraction: float = MIN_OPEN_FRACTION,
+                 confidence: float = CONFIDENCE) -> FitResult:
+    """Fit 1 - R_H/R = f(lam) (H/R)^(5/2) with the logistic f: parameters a, b, c.
+
+    Only open cases (fraction_open >= min_open_fraction, or fraction_open null) whose R_H is
+    not null enter. The model is linear in (a, b) for fixed c, so c is first located on a grid
+    (solving a, b exactly at every grid point) and then all three are refined together: this
+    avoids the local minima a blind start in c can fall into.
+
+    Args:
+        cases: the list of cases of summary.json, or the summary dict itself.
+        floor: smallest stderr used as weight (units of R).
+        min_open_fraction: fraction of open bands above which a case counts as open.
+        confidence: two-sided level of the intervals.
+    Returns:
+        FitResult with params a, b, c; extra["f_per_lambda"] (fitted f at each lam) and
+        extra["f_free_per_lambda"] (f fitted independently at each lam, value and stderr).
+    Raises:
+        FitError: fewer than 4 points; all cases at one lam (b and c not identifiable); fewer
+            than 3 distinct lam or no finite lam > 0 (c not identifiable); non-finite input;
+            f(lam) <= 0 at a data lam.
+    """
+    what = "position fit"
+    _check_confidence(confidence)
+    pts = _collect(cases, "R_H_over_R", open_only=True, min_open_fraction=min_open_fraction,
+                   floor=floor)
+    _need(pts.n, 3, what)
+    groups = pts.groups()
+    if len(groups) == 1:
+        raise FitError(f"{what}: all {pts.n} open cases are at one lam = "
+                       f"{_json_key(groups[0][0])}; b and c of f(lam) are not identifiable "
+                       f"(need cases at >= 3 distinct lam)")
+    finite_pos = np.unique(pts.lam[(pts.lam > 0) & np.isfinite(pts.lam)])
+    if len(groups) < 3 or finite_pos.size == 0:
+        raise FitError(f"{what}: open cases only at lam = {_lam_list(pts)}; c of f(lam) is not "
+                       f"identifiable (need >= 3 distinct lam, at least one finite and > 0)")
+
+    x = pts.H ** 2.5
+    y = 1.0 - pts.y
+    w = 1.0 / pts.sig
+
+    def resid(p):
+        return (logistic_f(pts.lam, *p) * x - y) * w
+
+    def jac(p):
+        return _dlogistic(pts.lam, p[1], p[2]) * (x * w)[:, None]
+
+    best = None
+    for c in _c_grid(pts.lam):
+        A = np.column_stack([x, _logistic_s(pts.lam, c) * x]) * w[:, None]
+        ab, *_ = np.linalg.lstsq(A, y * w, rcond=None)
+        cost = float(np.sum((A @ ab - y * w) ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, np.array([ab[0], ab[1], c]))
+    res = _lsq(resid, best[1], jac=jac)
+    if not res.success or not np.all(np.isfinite(res.x)):
+        raise FitError(f"{what}: the optimiser did not converge ({res.message})")
+    names = ["a", "b", "c"]
+    try:
+        cov = _raw_covariance(res.jac, names, what)
+    except FitError as exc:
+        # The usual cause: every data lam sits on one plateau of the logistic.
+        raise FitError(f"{exc}; f(lam) is nearly flat over the data's lam = {_lam_list(pts)} "
+                       f"(c = {res.x[2]:.3g}), so a, b, c cannot be separated") from None
+    f = _positive_f(pts.lam, pts.keys, res.x, what, "f(lam)")
+    out = _finish("position", names, res.x, cov, res.fun, f * x - y, confidence=confidence)
+
+    f_per, f_free = {}, {}
+    for key, idx in groups:
+        f_per[key] = float(f[idx[0]])
+        # Free per-lam f: weighted LS slope of y on x through the origin (the paper's inset).
+        sxx = float(np.sum((x[idx] * w[idx]) ** 2))
+        fv = float(np.sum(x[idx] * y[idx] * w[idx] ** 2) / sxx)
+        f_free[key] = {"value": fv, "stderr": float(1.0 / math.sqrt(sxx)),
+                       "n_points": int(idx.size)}
+    return FitResult(
+        law="position", params=out["params"], intervals=out["intervals"],
+        confidence=confidence, reduced_chi2=out["reduced_chi2"],
+        rms_residual=out["rms_residual"],
+        collapse_rms=float(np.sqrt(np.mean((y / f - x) ** 2))),
+        n_points=out["n_points"], dof=out["dof"], stderr=out["stderr"], param_names=names,
+        covariance=out["cov"],
+        method=(f"weighted least squares on 1 - R_H/R (sigma = max(stderr, {floor:g})), "
+                f"c located on a grid then (a, b, c) refined; intervals: covariance x "
+                f"max(1, reduced chi2), Student t with {out['dof']} dof"),
+        extra={"f_per_lambda": f_per, "f_free_per_lambda": f_free})
