@@ -65,9 +65,14 @@ def _ln_lam_axis(ins, lams, curve=None):
     if curve is not None:
         ll = np.linspace(lo, hi, 200)
         ins.plot(ll, curve(np.exp(ll)), "k-", lw=1.2)
-    ticks = [t for t in ins.get_xticks() if lo <= t <= hi]
+    # ticks at whole multiples of a step that gives ~5 of them over the finite range (set
+    # here, not read from the axis: with nothing drawn yet it would still be 0 ... 1)
+    step = max(1, round((hi - lo) / 5))
+    ticks = [float(t) for t in range(math.ceil(lo / step) * step, math.floor(hi) + 1, step)]
     if any(math.isinf(l) for l in lams):
         ins.set_xticks(ticks + [x_inf], [f"{t:g}" for t in ticks] + ["∞"])
+    else:
+        ins.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ins.set_xlim(lo - 0.5, x_inf + 0.7)
     ins.set_xlabel("ln λ", fontsize=9)
     ins.tick_params(labelsize=8)
@@ -138,7 +143,7 @@ def _fig4c(rows, fits, out_dir):
 # --------------------------------------------------------------------------------------------
 
 def _width_kept(fits):
-    """lam -> set of H/R left out of the width fit (from its extra), rounded for matching."""
+    """lam -> set of H/R of open cases the width fit left out (above kappa H*), rounded."""
     out = {}
     left = fits["width"].get("extra", {}).get("left_out", {}) or {}
     for key, hs in left.items():
@@ -146,7 +151,8 @@ def _width_kept(fits):
             l = _lam_value(key if key == "inf" else float(key))
         except (TypeError, ValueError):
             continue
-        out[l] = {round(float(h), 9) for h in (hs or [])}
+        above = hs.get("above_cutoff", []) if isinstance(hs, dict) else (hs or [])
+        out[l] = {round(float(h), 9) for h in above}
     return out
 
 
@@ -159,8 +165,9 @@ def _fig4d(rows, fits, out_dir):
     lams = [_lam_value(c["lam"]) for c, _, _ in data]
     col = _lam_colours(lams)
     left = _width_kept(fits)
-    fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
-    ins = ax.inset_axes([0.56, 0.08, 0.41, 0.38])
+    # the collapse (the paper's inset) is a panel of its own: inside it would cover points
+    fig, (ax, ins) = plt.subplots(1, 2, figsize=(13, 6.5), layout="constrained",
+                                  gridspec_kw={"width_ratios": [1.25, 1]})
     for l in sorted(set(lams)):
         sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
         H = np.array([c["H_over_R"] for c, _, _ in sel])
@@ -177,17 +184,21 @@ def _fig4d(rows, fits, out_dir):
     Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
     xx = np.geomspace(Hs.min() / 1.1, Hs.max() * 1.1, 100)
     ins.plot(xx, xx ** beta, "k--", lw=1.2)
-    ins.set(xscale="log", yscale="log")
-    ins.set_xlabel("H/R", fontsize=9)
-    ins.set_ylabel(r"$W_H/(R\,f_W(\lambda))$", fontsize=9)
-    ins.tick_params(labelsize=8)
-    ins.set_title(rf"collapse: $(H/R)^{{{beta:.3g}}}$", fontsize=9)
+    ins.set(xscale="log", yscale="log", xlabel="H/R", ylabel=r"$W_H/(R\,f_W(\lambda))$")
+    ins.set_title(rf"inset of Fig. 4d: the collapse, with the fitted $(H/R)^{{{beta:.3g}}}$",
+                  fontsize=10)
+    ins.grid(alpha=0.3, which="both")
+    for axis in (ins.xaxis, ins.yaxis):       # 0.1, 0.2, 0.3, 0.5, 1: readable, not crowded
+        axis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 3.0, 5.0)))
+        axis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+        axis.set_minor_formatter(ticker.NullFormatter())
     ax.set(xscale="log", yscale="log", xlabel="H/R", ylabel=r"$W_H/R$")
     kappa = fits["width"].get("extra", {}).get("kappa")
-    rule = f"; open symbols: left out (H > {kappa:g} H*(λ))" if kappa is not None else ""
+    rule = (f"\nopen symbols: left out of the fit (H > {kappa:g} H*(λ), near the transition)"
+            if kappa is not None else "")
     ax.set_title(r"Fig. 4d: width of the zone at the top, $W_H/R = f_W(\lambda)\,(H/R)^\beta$"
-                 f"\nβ = {beta:.3g} (paper 2/3), own logistic a_W = {aW:.3g}, b_W = {bW:.3g}, "
-                 f"c_W = {cW:.3g}{rule}", fontsize=10)
+                 f"\nβ = {beta:.3g} (paper 2/3); its own logistic f_W: a_W = {aW:.3g}, "
+                 f"b_W = {bW:.3g}, c_W = {cW:.3g}{rule}", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     _plain_log_ticks(ax)
     ax.legend(loc="upper left", fontsize=9)
@@ -232,17 +243,19 @@ def _fig4e(summary, fits, out_dir):
     Hc, Hc_iv = ax_p["H_c"], fits["axial"].get("intervals", {}).get("H_c", {})
     pts = _axial_points(summary)
     col = _lam_colours(pts)
-    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
+    # the H_c(lam) "inset" is a panel of its own: inside the axes it would cover the curves
+    fig, (ax, ins) = plt.subplots(1, 2, figsize=(12, 6.5), layout="constrained",
+                                  gridspec_kw={"width_ratios": [2.3, 1]})
     for l in sorted(pts):
         H, k, n, src = pts[l]
         ax.plot(H, k / n, "o-", ms=4, lw=1.0, color=col[l],
                 label=f"λ = {_fmt(l)}" + (" (grid)" if src == "grid" else ""))
     ax.set(xlabel="H/R", ylabel=r"$\Omega_H(0)/\Omega$")
-    ax.set_title("Fig. 4e: axial angular velocity at the top (the fraction of open bands);\n"
-                 "the transition rows are one lattice row (one grain) apart")
+    ax.set_title("Fig. 4e: axial angular velocity at the top (= the fraction of open bands);\n"
+                 "near each transition the rows are one lattice row (one grain) apart",
+                 fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=9)
-    ins = ax.inset_axes([0.62, 0.55, 0.35, 0.38])
     fitted = [l for l in pts if _key_lookup(Hc, l) is not None]
     x_of = _ln_lam_axis(ins, fitted or [1.0])
     for l in fitted:
@@ -250,7 +263,9 @@ def _fig4e(summary, fits, out_dir):
         iv = _key_lookup(Hc_iv, l) or [v, v]
         ins.errorbar([x_of(l)], [v], yerr=[[v - iv[0]], [iv[1] - v]], fmt="o", ms=4,
                      capsize=2, color=col[l])
-    ins.set_ylabel(r"$H_c/R$", fontsize=9)
+    ins.set_ylabel(r"$H_c/R$ (95 % interval)")
+    ins.set_title(r"inset of Fig. 4e: cutoff height $H_c(\lambda)$", fontsize=10)
+    ins.grid(alpha=0.3)
     return _png(fig, out_dir / "fig4e_axial.png")
 
 

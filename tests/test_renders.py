@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from taichi_shear import renders
-from taichi_shear.renders import FIGURES, render_fits, render_run
+from taichi_shear.law_renders import draw_fits, render_fits
+from taichi_shear.renders import FIGURES, render_run
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
@@ -182,48 +183,96 @@ def test_transition_interpolates_half_crossing():
 def _paper_fits():
     return {"position": {"params": {"a": 2.7, "b": -1.7, "c": 1.5},
                          "extra": {"f_free_per_lambda": {"inf": {"value": 1.0, "stderr": 0.1}}}},
-            "width": {"params": {"k": 0.3, "beta": 2.0 / 3.0}},
+            "width": {"params": {"a_W": 0.05, "b_W": -0.01, "c_W": 0.0, "beta": 2.0 / 3.0},
+                      "extra": {"kappa": 0.8, "left_out": {"inf": {"not_open": [],
+                                                                   "above_cutoff": [0.55]}}}},
             "axial": {"params": {"alpha": 2.8, "sigma": 0.3,
                                  "H_c": {"0.01": 0.4, "1.0": 0.5, "100.0": 0.6, "0.25": 0.45,
-                                         "0.5": 0.5, "inf": 0.6}}}}
+                                         "0.5": 0.5, "inf": 0.6}},
+                      "intervals": {"H_c": {"0.01": [0.39, 0.41], "inf": [0.58, 0.62]}}}}
+
+
+FIT_NAMES = ["fig4c_collapse.png", "fig4d_width.png", "fig4e_axial.png", "fig4f_collapse.png"]
 
 
 def test_render_fits(runs, tmp_path):
     full, _ = runs
     paths = render_fits(full, _paper_fits(), out_dir=tmp_path)
-    assert [p.name for p in paths] == ["fig4c_collapse.png", "fig4d_collapse.png",
-                                       "fig4f_collapse.png"]
+    assert [p.name for p in paths] == FIT_NAMES
     for p in paths:
         _check_png(p, min_w=800)
     fits = _paper_fits()
     fits["width"] = {"error": "width fit: too few points"}
     assert [p.name for p in render_fits(full, fits, out_dir=tmp_path / "e")] == \
-        ["fig4c_collapse.png", "fig4f_collapse.png"]
+        [n for n in FIT_NAMES if n != "fig4d_width.png"]
     assert render_fits(full, {"position": {"error": "x"}, "width": {"error": "x"},
                               "axial": {"error": "x"}}, out_dir=tmp_path / "n") == []
 
 
+def test_fig4f_draws_the_refined_rows_on_a_log_axis(tmp_path):
+    """Transition rows from the law itself (and a row with no open band) on Fig. 4f: the
+    points follow the dashed curve over three decades, the empty row is a bound marker."""
+    import matplotlib.pyplot as plt
+
+    fits = _paper_fits()
+    rows = []
+    for n in range(58, 72):
+        H = n / 100
+        x = 1.0 * max(H - 0.6, 0.0)           # f(inf) = a + b = 1
+        p = math.exp(-(x / 0.03) ** 2.8)
+        N = 100000
+        rows.append({"row": n, "H_over_R": H, "n_open": int(round(p * N)), "n_bands": N})
+    summary = {"cases": [], "transitions": {"lams": [{"lam": "inf", "rows": rows}]}}
+    fits["axial"]["params"]["sigma"] = 0.03
+    seen = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        seen[str(path).rsplit("/", 1)[-1]] = fig
+        return real_savefig(fig, path, **kw)
+
+    plt.Figure.savefig = spy
+    try:
+        paths = draw_fits(summary, {"position": fits["position"], "axial": fits["axial"]},
+                          tmp_path)
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert [p.name for p in paths] == ["fig4c_collapse.png", "fig4e_axial.png",
+                                       "fig4f_collapse.png"]
+    ax = seen["fig4f_collapse.png"].axes[0]
+    assert ax.get_yscale() == "log"
+    ys = np.concatenate([ln.get_ydata() for ln in ax.lines if ln.get_marker() == "o"])
+    assert ys.min() < 1e-3 and ys.max() > 0.9          # three decades of data are drawn
+    assert any(ln.get_marker() == "v" for ln in ax.lines)   # the empty rows: bounds
+    for p in paths:
+        _check_png(p, min_w=800)
+
+
 def test_render_fits_from_fit_laws(runs, tmp_path):
-    from taichi_shear.fits import fit_laws
+    from taichi_shear.laws import fit_laws
     from taichi_shear.results import read_summary
 
     full, _ = runs
     fits = fit_laws(read_summary(full))
     paths = render_fits(full, fits, out_dir=tmp_path)
-    expected = [n for n, law in (("fig4c_collapse.png", "position"),
-                                 ("fig4d_collapse.png", "width"),
-                                 ("fig4f_collapse.png", "axial"))
-                if "error" not in fits[law] and "error" not in fits["position"]]
+    ok = {law: "error" not in fits[law] for law in ("position", "width", "axial")}
+    expected = [n for n, need in (("fig4c_collapse.png", ok["position"]),
+                                  ("fig4d_width.png", ok["width"]),
+                                  ("fig4e_axial.png", ok["axial"]),
+                                  ("fig4f_collapse.png", ok["axial"] and ok["position"]))
+                if need]
     assert [p.name for p in paths] == expected
     for p in paths:
         _check_png(p, min_w=800)
 
 
-def test_renders_does_not_import_taichi():
+@pytest.mark.parametrize("module", ["renders", "law_renders"])
+def test_renders_does_not_import_taichi(module):
     import ast
+    import importlib
     import inspect
 
-    tree = ast.parse(inspect.getsource(renders))
+    tree = ast.parse(inspect.getsource(importlib.import_module(f"taichi_shear.{module}")))
     mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
         {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert not any(m and m.split(".")[0] == "taichi" for m in mods)

@@ -116,7 +116,7 @@ def test_render_refuses_a_directory_without_results(tmp_path, capsys):
 
 def test_fit_command_writes_fits_and_collapse_plots(tmp_path, capsys):
     """`taichi-shear fit DIR` on a summary that follows the paper's laws exactly."""
-    from taichi_shear.fits import logistic_f
+    from taichi_shear.laws import logistic_f
     from taichi_shear.results import write_json
 
     a, b, c, beta = 2.7, -1.7, 1.5, 2 / 3
