@@ -10,7 +10,7 @@ sampling: {seed: 6}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]
   lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]
-renders: [fig4]
+renders: [fig4, laws]            # laws: fits.json and Figs. 4c-f, fitted at the end of the run
 # Each lam's open -> closed crossover resolved to one lattice row (one grain), its tail sampled
 # to >= 20 open bands or a bound below 1e-3 (taichi_shear/transition.py): the axial law's data.
 transitions: {min_open_bands: 20, floor: 1.0e-3}

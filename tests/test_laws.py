@@ -498,7 +498,7 @@ def test_axial_failures():
     step = {"lams": [{"lam": 1.0, "H_star": None, "rows": [
         {"H_over_R": 0.1 * j, "n_open": 1000.0 if j <= 3 else 0.0, "n_bands": 1000.0}
         for j in range(1, 8)]}]}
-    with pytest.raises(FitError, match="bound|constrain"):
+    with pytest.raises(FitError, match="bound|constrain|no decay to fit"):
         fit_axial(stub_cases([1.0]), PAPER_F, transitions=step)
     with pytest.raises(FitError, match="fit_position"):
         fit_axial(stub_cases(), {"a": A}, transitions=transitions())
@@ -603,3 +603,36 @@ def test_bad_input_is_a_one_line_fit_error(mutate, msg):
     out = fit_laws(summary)
     json.dumps(out, allow_nan=False)
     assert any("error" in out[law] for law in ("width", "axial"))
+
+
+def test_axial_leaves_out_a_lam_whose_grid_steps_over_the_decay():
+    """One lam resolved row by row, another whose grid jumps from 1 straight to 0: the fit
+    goes on with the first and reports the second's bracket instead of failing."""
+    from taichi_shear.laws import fit_axial, fit_position
+
+    alpha, sigma, hc = 2.8, 0.05, 0.6
+    cases, rows = [], []
+    for lam, f in ((0.01, 2.6), (1.0, 1.7), ("inf", 1.0)):
+        for H in (0.1, 0.2, 0.3, 0.4):
+            cases.append({"H_over_R": H, "lam": lam, "R_H_over_R": {
+                "value": 1 - f * H ** 2.5, "stderr": 1e-4}, "fraction_open": 1.0,
+                "bands_used": 1000, "replicas": 4})
+    cases += [{"H_over_R": 0.5, "lam": 0.01, "fraction_open": 1.0, "bands_used": 1000,
+               "replicas": 4}, {"H_over_R": 0.6, "lam": 0.01, "fraction_open": 0.0,
+                                "bands_used": 1000, "replicas": 4}]
+    pos = fit_position(cases)
+    from taichi_shear.laws import logistic_f
+
+    fi = logistic_f("inf", pos.params["a"], pos.params["b"], pos.params["c"])
+    fl = logistic_f(1.0, pos.params["a"], pos.params["b"], pos.params["c"])
+    trans = {"lams": []}
+    for lam, f, h0 in (("inf", fi, hc), (1.0, fl, hc - 0.05)):
+        rs = []
+        for n in range(int(h0 * 100) - 1, int(h0 * 100) + 12):
+            p = math.exp(-((f * max(n / 100 - h0, 0)) / sigma) ** alpha)
+            rs.append({"row": n, "H_over_R": n / 100, "n_open": p * 1e8, "n_bands": 1e8})
+        trans["lams"].append({"lam": lam, "rows": rs})
+    res = fit_axial(cases, pos, transitions=trans)
+    assert res.params["alpha"] == pytest.approx(alpha, rel=1e-3)
+    assert set(res.params["H_c"]) == {1.0, "inf"} or set(map(str, res.params["H_c"])) == {"1.0", "inf"}
+    assert list(res.extra["H_c_unresolved_step"].values()) == [[0.5, 0.6]]

@@ -23,7 +23,8 @@ the law lives on a log axis and its tail must count in the fit:
 * Rows that enter, per lam (sorted by H): from the last one with observed k/N >= 0.99 (the
   plateau edge, included) upward; lower plateau rows only say "1" and are left out. A lam
   with no row below 0.99 above that edge has no decay: it is left out and its largest H is a
-  lower bound of H_c.
+  lower bound of H_c. A lam whose rows step from the plateau straight to no open band (no row
+  in between: a grid too coarse for it) is left out too, with that bracket reported.
 """
 from __future__ import annotations
 
@@ -49,7 +50,8 @@ _P_MIN, _Q_MIN = 1e-300, 1e-15
 ROW_RULE = (f"per lam, rows sorted by H enter from the last one with observed k/N >= "
             f"{PLATEAU_EDGE:g} (the plateau edge, included) upward; lower plateau rows are left "
             f"out; a lam with no row below {PLATEAU_EDGE:g} above that edge has no decay, is left "
-            f"out, and its largest H is a lower bound of H_c")
+            f"out, and its largest H is a lower bound of H_c; a lam stepping from the plateau "
+            f"straight to k = 0 is left out with its bracket (H_c_unresolved_step)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -292,11 +294,18 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
     lams, unmatched = _read(_case_list(cases), tmap)
     if not lams:
         raise FitError(f"{what}: no case has a fraction_open to count")
-    fitted, lower, hc0, steps = [], {}, [], []
+    fitted, lower, hc0, steps, unresolved = [], {}, [], [], {}
     for d in lams:
         start = _branch(d)
         if start is None:
             lower[d.key] = float(d.H.max())
+            continue
+        q = d.k[start:] / d.N[start:]
+        if not np.any((q > 0) & (q < PLATEAU_EDGE)):
+            # a step from the plateau to no open band at all between two neighbouring heights:
+            # the data say H_c lies in between and nothing about the decay's shape (a grid too
+            # coarse for this lam; refine its transition). Left out, its bracket reported.
+            unresolved[d.key] = [float(d.H[start]), float(d.H[start + int(np.argmax(q == 0))])]
             continue
         H = d.H[start:]
         step = float(np.median(np.diff(H))) if H.size > 1 else 0.1 * float(H[0])
@@ -305,8 +314,8 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
         steps.append(step)
         fitted.append((d, start))
     if not fitted:
-        raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} (at any "
-                       f"lam); there is no decay to fit")
+        raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} without "
+                       f"dropping straight to 0 (at any lam); there is no decay to fit")
     m = len(fitted)
     H = np.concatenate([d.H[s:] for d, s in fitted])
     k = np.concatenate([d.k[s:] for d, s in fitted])
@@ -361,7 +370,7 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
                       "decades": (float(math.log10(qd[dec].max() / qd[dec].min()))
                                   if dec.any() else None)}
     for d in lams:
-        if d.key in lower:
+        if d.key in lower or d.key in unresolved:
             per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": 0,
                           "n_decaying": 0, "decades": None}
     phi = max(1.0, out["reduced_chi2"])
@@ -385,6 +394,9 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
                 f" - log10(model) over rows with k > 0 and H > H_c"),
         extra={"phi": phi, "deviance": float(np.sum(res.fun**2)), "row_rule": ROW_RULE,
                "per_lambda": per, "H_c_lower_bound": lower,
+               # lam whose open fraction steps from the plateau to 0 between two heights:
+               # [last plateau H, first H without an open band]
+               "H_c_unresolved_step": unresolved,
                "n_decaying": int(sum(v["n_decaying"] for v in per.values())),
                "unmatched_transitions": unmatched,
                "propagated_position_uncertainty": extra_cov is not None})
