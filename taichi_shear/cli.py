@@ -218,19 +218,45 @@ def _cmd_fit(args):
 
 
 def _describe_fits(fits):
+    def iv(f, k):
+        lo, hi = f["intervals"][k]
+        return f"{f['params'][k]:.3g} [{lo:.3g}, {hi:.3g}]"
+
     lines = []
     for law in ("position", "width", "axial"):
         f = fits.get(law) or {}
         if "error" in f:
             lines.append(f"{law}: not fitted: {f['error']}")
             continue
-        parts = []
-        for k, v in f.get("params", {}).items():
-            if isinstance(v, dict):
-                continue
-            lo, hi = f["intervals"][k]
-            parts.append(f"{k} = {v:.3g} [{lo:.3g}, {hi:.3g}]")
-        lines.append(f"{law}: " + ", ".join(parts) + f"; reduced chi2 {f.get('reduced_chi2', float('nan')):.2g}")
+        parts = [f"{k} = {iv(f, k)}" for k, v in f.get("params", {}).items()
+                 if not isinstance(v, dict)]
+        gof = "phi (dispersion)" if law == "axial" else "reduced chi2"
+        lines.append(f"{law}: " + ", ".join(parts)
+                     + f"; {gof} {f.get('reduced_chi2', float('nan')):.2g}, "
+                     f"collapse RMS {f.get('collapse_rms', float('nan')):.2g}, "
+                     f"{f.get('n_points')} points")
+        extra = f.get("extra", {})
+        if law == "width" and extra.get("kappa_sensitivity"):
+            sens = ", ".join(f"{e['kappa']:g}: {e['beta']:.3g}" for e in
+                             extra["kappa_sensitivity"] if "beta" in e)
+            lines.append(f"  points with H/R <= {extra.get('kappa')} H*(lam) (beta vs kappa: "
+                         f"{sens})")
+        if law == "axial":
+            per = extra.get("per_lambda", {})
+            for key, hc in f["params"].get("H_c", {}).items():
+                lo, hi = f["intervals"]["H_c"][key]
+                p = per.get(key, {})
+                dec = p.get("decades")
+                lines.append(f"  lam={key}: H_c/R = {hc:.4g} [{lo:.4g}, {hi:.4g}], "
+                             f"{p.get('n_decaying', 0)} decaying rows"
+                             + (f" over {dec:.2g} decades" if dec else "")
+                             + f" ({p.get('source', '?')}"
+                             + ("; fixes alpha, sigma)" if p.get("shape") else ")"))
+            for key, (a, b) in extra.get("H_c_unresolved_step", {}).items():
+                lines.append(f"  lam={key}: steps from 1 to 0 between H/R {a:g} and {b:g}: "
+                             "not fitted (refine its transition)")
+            for key, h in extra.get("H_c_lower_bound", {}).items():
+                lines.append(f"  lam={key}: no decay up to H/R {h:g} (H_c above it)")
     return "\n".join(lines)
 
 

@@ -636,3 +636,46 @@ def test_axial_leaves_out_a_lam_whose_grid_steps_over_the_decay():
     assert res.params["alpha"] == pytest.approx(alpha, rel=1e-3)
     assert set(res.params["H_c"]) == {1.0, "inf"} or set(map(str, res.params["H_c"])) == {"1.0", "inf"}
     assert list(res.extra["H_c_unresolved_step"].values()) == [[0.5, 0.6]]
+
+
+def test_axial_shape_comes_from_the_resolved_lams():
+    """Two lam decay over many rows, one over two rows: alpha and sigma come from the first
+    two (exactly, from exact counts); the narrow lam's H_c is fitted with them held, and its
+    interval carries their uncertainty."""
+    from taichi_shear.laws import fit_axial, fit_position, logistic_f
+
+    alpha, sigma = 2.8, 0.05
+    cases = []
+    for lam, f in ((0.01, 2.6), (1.0, 1.7), ("inf", 1.0)):
+        for H in (0.1, 0.2, 0.3, 0.4):
+            cases.append({"H_over_R": H, "lam": lam, "R_H_over_R": {
+                "value": 1 - f * H ** 2.5, "stderr": 1e-4}, "fraction_open": 1.0,
+                "bands_used": 1000, "replicas": 4})
+    pos = fit_position(cases)
+    a, b, c = (pos.params[k] for k in "abc")
+    rng = np.random.default_rng(5)
+    trans = {"lams": []}
+    truth = {"inf": 0.6, 1.0: 0.55, 0.01: 0.4}
+    for lam, rows_ in (("inf", 14), (1.0, 14), (0.01, 3)):
+        f = logistic_f(lam, a, b, c)
+        h0, rs = truth[lam], []
+        step = 0.01 if rows_ > 3 else 0.03         # the narrow lam: two decaying rows
+        for j in range(-1, rows_):
+            H = round(h0 + step * j + 0.003, 6)
+            p = math.exp(-((f * max(H - h0, 0)) / sigma) ** alpha)
+            N = 1e6 * (1 + rng.random())
+            rs.append({"row": j, "H_over_R": H, "n_open": p * N, "n_bands": N})
+        trans["lams"].append({"lam": lam, "rows": rs})
+    res = fit_axial(cases, pos, transitions=trans)
+    per = res.extra["per_lambda"]
+    assert per["inf"]["shape"] and per[1.0]["shape"] and not per[0.01]["shape"]
+    assert res.params["alpha"] == pytest.approx(alpha, rel=1e-4)
+    assert res.params["sigma"] == pytest.approx(sigma, rel=1e-4)
+    for lam, h0 in truth.items():
+        assert res.params["H_c"][lam] == pytest.approx(h0, abs=1e-5)
+    assert "held" in res.extra["shape_from"] and res.extra["all_lam"]["alpha"]["value"] > 0
+    lo, hi = res.intervals["H_c"][0.01]
+    assert lo < truth[0.01] < hi
+    # without the rule (every lam fixes the shape) the result is the joint fit
+    joint = fit_axial(cases, pos, transitions=trans, min_decaying_rows=1, min_decades=0.0)
+    assert all(v["shape"] for v in joint.extra["per_lambda"].values())

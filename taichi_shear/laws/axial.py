@@ -35,14 +35,19 @@ import numpy as np
 
 from .common import (CONFIDENCE, FitError, FitResult, _case_h_lam, _case_list,
                      _check_confidence, _finish, _finite_number, _fraction_open, _json_key,
-                     _lam_key, _lsq, _need, _positive_f, _raw_covariance, _transitions)
+                     _lam_key, _lsq, _need, _positive_f, _raw_covariance, _t_quantile, _transitions)
 
-__all__ = ["PLATEAU_EDGE", "fit_axial"]
+__all__ = ["PLATEAU_EDGE", "MIN_DECAYING_ROWS", "MIN_DECADES", "fit_axial"]
 
 #: Observed open fraction at or above which a row is on the plateau (see the row rule).
 PLATEAU_EDGE = 0.99
 # A row of the fitted branch counts as "decaying" while DECAY_LOW < k/N < PLATEAU_EDGE.
 DECAY_LOW = 1e-4
+#: A lam's decay is resolved (and fixes alpha and sigma) with at least this many decaying rows
+#: spanning at least MIN_DECADES decades: a decay two rows wide says where it is (H_c), not
+#: what shape it has.
+MIN_DECAYING_ROWS = 6
+MIN_DECADES = 2.0
 # Bounds on the stretched exponent: it must stay positive; 50 is already a step function,
 # a fit that runs into either bound is reported as a failure instead of a number.
 _ALPHA_BOUNDS = (0.05, 50.0)
@@ -264,23 +269,103 @@ def _starts(mod: _Model, hc0, steps):
 # The fit
 # --------------------------------------------------------------------------------------------
 
+def _observed_decay(d: _Lam, start: int):
+    """(rows, decades) of a lam's branch by the observed fractions: rows with
+    DECAY_LOW < k/N < PLATEAU_EDGE, and log10 of their max/min (None without such rows)."""
+    q = d.k[start:] / d.N[start:]
+    dec = (q > DECAY_LOW) & (q < PLATEAU_EDGE)
+    return int(dec.sum()), (float(math.log10(q[dec].max() / q[dec].min())) if dec.any()
+                            else None)
+
+
+class _Group:
+    """The rows of some fitted lam, stacked; x = (alpha, sigma, H_c per lam of the group)."""
+
+    def __init__(self, fitted, hc0, steps, what):
+        self.fitted, self.hc0, self.steps, self.what = fitted, np.array(hc0), np.array(steps), what
+        self.m = len(fitted)
+        self.H = np.concatenate([d.H[s:] for d, s in fitted])
+        self.k = np.concatenate([d.k[s:] for d, s in fitted])
+        self.N = np.concatenate([d.N[s:] for d, s in fitted])
+        self.lam = np.concatenate([np.full(d.H.size - s, d.lv) for d, s in fitted])
+        self.gidx = np.concatenate([np.full(d.H.size - s, g) for g, (d, s) in enumerate(fitted)])
+        self.keys = [fitted[g][0].key for g in self.gidx]
+        self.names = [f"H_c[{_json_key(d.key)}]" for d, _ in fitted]
+
+    def model(self, abc):
+        f = _positive_f(self.lam, self.keys, abc, self.what, "f(lam)")
+        return _Model(self.H, self.k, self.N, f, self.gidx, self.m)
+
+    def fit(self, abc, x0=None, shape=None):
+        """Best x; with shape = (alpha, sigma) only the H_c are free."""
+        mod = self.model(abc)
+        if shape is None:
+            lo = np.array([_ALPHA_BOUNDS[0], 1e-12] + [-np.inf] * self.m)
+            hi = np.array([_ALPHA_BOUNDS[1], np.inf] + [np.inf] * self.m)
+            starts = [x0] if x0 is not None else _starts(mod, self.hc0, self.steps)
+            fun, jac, free = mod.resid, mod.jac, slice(None)
+        else:
+            full = lambda h: np.concatenate([shape, h])  # noqa: E731
+            lo, hi = -np.inf, np.inf
+            starts = ([x0[2:]] if x0 is not None else
+                      [self.hc0 - sh * self.steps for sh in (0.0, 0.5)])
+            fun = lambda h: mod.resid(full(h))  # noqa: E731
+            jac = lambda h: mod.jac(full(h))[:, 2:]  # noqa: E731
+        best = None
+        for st in starts:
+            r = _lsq(fun, np.asarray(st, float), jac=jac, bounds=(lo, hi))
+            if np.all(np.isfinite(r.x)) and (best is None or r.cost < best.cost):
+                best = r
+        if best is None:
+            raise FitError(f"{self.what}: the optimiser did not converge")
+        x = best.x if shape is None else np.concatenate([shape, best.x])
+        return x, best, mod
+
+
+def _sensitivity(refit, base, cov):
+    """S = d refit / d base by central differences of 0.1 standard errors (base: a vector
+    with covariance cov); S cov S^T is the propagated covariance."""
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    cols = []
+    for j in range(base.size):
+        h = 0.1 * sd[j] if sd[j] > 0 else 0.0
+        if h == 0.0:
+            cols.append(None)
+            continue
+        up, dn = base.copy(), base.copy()
+        up[j] += h
+        dn[j] -= h
+        cols.append((refit(up) - refit(dn)) / (2.0 * h))
+    size = next((c.size for c in cols if c is not None), 0)
+    return np.column_stack([c if c is not None else np.zeros(size) for c in cols])
+
+
 def fit_axial(cases, position: FitResult, *, transitions=None,
+              min_decaying_rows: int = MIN_DECAYING_ROWS, min_decades: float = MIN_DECADES,
               confidence: float = CONFIDENCE) -> FitResult:
     """Fit Omega_H(0)/Omega = exp(-(H~/sigma)^alpha), H~ = f(lam)(H - H_c(lam))/R, to counts.
 
     Maximum binomial likelihood with quasi-binomial intervals (see the module docstring for
     the data, the row rule and the dispersion). Several starts; the lowest deviance wins.
+    The shape (alpha, sigma) is fitted, with their H_c, on the lam whose decay is resolved:
+    at least `min_decaying_rows` rows between 1e-4 and 0.99 spanning `min_decades` decades
+    (with none such, on every decaying lam). The H_c of the other decaying lam are then
+    fitted with alpha and sigma held at those values; their intervals include the
+    propagated uncertainty of alpha and sigma. extra["all_lam"] is the joint fit of every
+    decaying lam, for comparison.
 
     Args:
         cases: the list of cases of summary.json, or the summary dict itself (its
             "transitions", if any, then supply the refined rows).
         position: FitResult of fit_position (f(lam) and its uncertainty).
         transitions: the "transitions" record of summary.json (overrides the summary's).
+        min_decaying_rows, min_decades: what makes a lam's decay resolved (6 and 2).
         confidence: two-sided level of the intervals.
     Returns:
         FitResult with params alpha, sigma and H_c (dict lam-as-given -> H_c/R); intervals
-        and stderr nest the same way. extra: phi, deviance, the row rule, per lam (source,
-        rows, fitted rows, n_decaying, decades), H_c_lower_bound, n_decaying.
+        and stderr nest the same way. extra: phi, deviance, the row rule, shape_from, per lam
+        (source, rows, fitted rows, n_decaying, decades, shape: whether it fixed alpha and
+        sigma), H_c_lower_bound, H_c_unresolved_step, all_lam, n_decaying.
     Raises:
         FitError: too few rows (fewer than 2 + number of lam + 1); no decay anywhere; alpha or
             sigma running to a bound; an H_c at or above every H of its lam; a case with a
@@ -316,87 +401,133 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
     if not fitted:
         raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} without "
                        f"dropping straight to 0 (at any lam); there is no decay to fit")
-    m = len(fitted)
-    H = np.concatenate([d.H[s:] for d, s in fitted])
-    k = np.concatenate([d.k[s:] for d, s in fitted])
-    N = np.concatenate([d.N[s:] for d, s in fitted])
-    lam = np.concatenate([np.full(d.H.size - s, d.lv) for d, s in fitted])
-    gidx = np.concatenate([np.full(d.H.size - s, g) for g, (d, s) in enumerate(fitted)])
-    keys = [fitted[g][0].key for g in gidx]
-    names = ["alpha", "sigma"] + [f"H_c[{_json_key(d.key)}]" for d, _ in fitted]
-    _need(H.size, len(names), what)
-    lo = np.array([_ALPHA_BOUNDS[0], 1e-12] + [-np.inf] * m)
-    hi = np.array([_ALPHA_BOUNDS[1], np.inf] + [np.inf] * m)
+    decay = [_observed_decay(d, s) for d, s in fitted]
+    is_shape = [n >= min_decaying_rows and dec is not None and dec >= min_decades
+                for n, dec in decay]
+    if not any(is_shape):
+        is_shape = [True] * len(fitted)
+        shape_from = (f"every decaying lam (none has >= {min_decaying_rows} decaying rows over "
+                      f">= {min_decades:g} decades)")
+    else:
+        shape_from = (f"the lam with >= {min_decaying_rows} decaying rows over >= "
+                      f"{min_decades:g} decades; H_c of the others with alpha, sigma held")
+    pick = lambda want: [i for i, b in enumerate(is_shape) if b == want]  # noqa: E731
+    sub = lambda idx: _Group([fitted[i] for i in idx], [hc0[i] for i in idx],  # noqa: E731
+                             [steps[i] for i in idx], what)
 
-    def fit(abc_now, x0=None):
-        mod = _Model(H, k, N, _positive_f(lam, keys, abc_now, what, "f(lam)"), gidx, m)
-        starts = [x0] if x0 is not None else _starts(mod, np.array(hc0), np.array(steps))
-        best = None
-        for s in starts:
-            r = _lsq(mod.resid, s, jac=mod.jac, bounds=(lo, hi))
-            if np.all(np.isfinite(r.x)) and (best is None or r.cost < best.cost):
-                best = r
-        if best is None:
-            raise FitError(f"{what}: the optimiser did not converge")
-        return best, mod
-
-    res, mod = fit(abc)
-    if np.any(res.active_mask[:2] != 0):
-        raise FitError(f"{what}: alpha or sigma ran to its bound (alpha = {res.x[0]:.4g}, "
-                       f"sigma = {res.x[1]:.4g}); the data do not fix the law")
-    for g, (d, _) in enumerate(fitted):
-        if not res.x[2 + g] < d.H.max():
+    # 1. the shape, with the H_c of its lam
+    shape_group = sub(pick(True))
+    x1, res1, mod1 = shape_group.fit(abc)
+    names1 = ["alpha", "sigma"] + shape_group.names
+    _need(shape_group.H.size, len(names1), what)
+    if np.any(res1.active_mask[:2] != 0):
+        raise FitError(f"{what}: alpha or sigma ran to its bound (alpha = {x1[0]:.4g}, "
+                       f"sigma = {x1[1]:.4g}); the data do not fix the law")
+    cov1 = _raw_covariance(mod1.fisher_rows(x1), names1, what)
+    prop1 = _propagate(lambda p: shape_group.fit(p, x1)[0], abc, cov_abc, x1)
+    out1 = _finish("axial", names1, x1, cov1, mod1.pearson(x1), shape_group.k / shape_group.N
+                   - mod1.eval(x1)[2], confidence=confidence, extra_cov=prop1)
+    # 2. the H_c of the other lam, alpha and sigma held at the shape's values
+    rest = pick(False)
+    groups = [(shape_group, x1, mod1)]
+    names, x, cov = names1, x1, out1["cov"]
+    if rest:
+        rg = sub(rest)
+        x2, _, mod2 = rg.fit(abc, shape=x1[:2])
+        h_names = rg.names
+        c2 = _raw_covariance(mod2.fisher_rows(x2)[:, 2:], h_names, what)
+        phi2 = max(1.0, float(np.sum(mod2.pearson(x2) ** 2)) / max(1, rg.H.size - rg.m))
+        # alpha, sigma and f(lam) enter these H_c: propagate both (delta method)
+        S_shape = _sensitivity(lambda sh: rg.fit(abc, x2, shape=sh)[0][2:], x1[:2],
+                               out1["cov"][:2, :2])
+        c2 = c2 * phi2 + S_shape @ out1["cov"][:2, :2] @ S_shape.T
+        if cov_abc is not None:
+            S_abc = _sensitivity(lambda p: rg.fit(p, x2, shape=x1[:2])[0][2:], abc, cov_abc)
+            c2 = c2 + S_abc @ cov_abc @ S_abc.T
+        cross = S_shape @ out1["cov"][:2, :]
+        names = names1 + h_names
+        x = np.concatenate([x1, x2[2:]])
+        n1 = len(names1)
+        cov = np.zeros((len(names), len(names)))
+        cov[:n1, :n1] = out1["cov"]
+        cov[n1:, n1:] = c2
+        cov[n1:, :n1] = cross
+        cov[:n1, n1:] = cross.T
+        groups.append((rg, x2, mod2))
+    q_t = _t_quantile(confidence, out1["dof"])
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    if not (np.all(np.isfinite(se)) and np.all(np.isfinite(x))):
+        raise FitError(f"{what}: non-finite parameters or covariance")
+    for g, (d, _) in enumerate([fitted[i] for i in pick(True) + rest]):
+        if not x[2 + g] < d.H.max():
             raise FitError(f"{what}: H_c at lam = {_json_key(d.key)} is at or above every H of "
                            f"that lam; it is not constrained")
-    cov = _raw_covariance(mod.fisher_rows(res.x), names, what)
-    extra_cov = _propagate(lambda p: fit(p, res.x)[0].x, abc, cov_abc, res.x)
-    z, za, p, _, _ = mod.eval(res.x)
-    q_obs = k / N
-    out = _finish("axial", names, res.x, cov, mod.pearson(res.x), q_obs - p,
-                  confidence=confidence, extra_cov=extra_cov)
-    branch = (z > 0) & (k > 0)
-    # log10 of the model from -z^alpha directly: exact also where p underflows
-    dev_log = np.log10(q_obs[branch]) + za[branch] / math.log(10.0)
-    collapse = float(np.sqrt(np.mean(dev_log**2))) if branch.any() else 0.0
 
-    per = {}
-    for g, (d, s) in enumerate(fitted):
-        sel = gidx == g
-        qd = q_obs[sel]
-        dec = (qd > DECAY_LOW) & (qd < PLATEAU_EDGE)
-        per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": int(sel.sum()),
-                      "plateau_edge_H": float(d.H[s]) if d.k[s] / d.N[s] >= PLATEAU_EDGE else None,
-                      "n_decaying": int(dec.sum()),
-                      "decades": (float(math.log10(qd[dec].max() / qd[dec].min()))
-                                  if dec.any() else None)}
+    per, dev_all = {}, []
+    for grp, xg, mod in groups:
+        z, za, p, _, _ = mod.eval(xg)
+        q_obs = grp.k / grp.N
+        branch = (z > 0) & (grp.k > 0)
+        # log10 of the model from -z^alpha directly: exact also where p underflows
+        dev_all.append(np.log10(q_obs[branch]) + za[branch] / math.log(10.0))
+        for g, (d, s) in enumerate(grp.fitted):
+            sel = grp.gidx == g
+            n_dec, dec = _observed_decay(d, s)
+            per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": int(sel.sum()),
+                          "plateau_edge_H": float(d.H[s]) if d.k[s] / d.N[s] >= PLATEAU_EDGE
+                          else None, "n_decaying": n_dec, "decades": dec,
+                          "shape": grp is shape_group}
     for d in lams:
         if d.key in lower or d.key in unresolved:
             per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": 0,
-                          "n_decaying": 0, "decades": None}
-    phi = max(1.0, out["reduced_chi2"])
+                          "n_decaying": 0, "decades": None, "shape": False}
+    dev_log = np.concatenate(dev_all)
+    collapse = float(np.sqrt(np.mean(dev_log**2))) if dev_log.size else 0.0
+    phi = max(1.0, out1["reduced_chi2"])
+    all_lam = None
+    if rest:                 # the one-collapse alternative: every decaying lam jointly
+        try:
+            everyone = sub(list(range(len(fitted))))
+            xa, ra, ma = everyone.fit(abc)
+            na = ["alpha", "sigma"] + everyone.names
+            oa = _finish("axial", na, xa, _raw_covariance(ma.fisher_rows(xa), na, what),
+                         ma.pearson(xa), everyone.k / everyone.N - ma.eval(xa)[2],
+                         confidence=confidence)
+            all_lam = {nm: {"value": oa["params"][nm], "interval": oa["intervals"][nm]}
+                       for nm in ("alpha", "sigma")}
+            all_lam["phi"] = max(1.0, oa["reduced_chi2"])
+        except FitError as exc:
+            all_lam = {"error": str(exc).splitlines()[0]}
 
     def nest(v):
         flat = {nm: v[nm] for nm in ("alpha", "sigma")}
-        flat["H_c"] = {d.key: v[nm] for (d, _), nm in zip(fitted, names[2:])}
+        flat["H_c"] = {key: v[f"H_c[{_json_key(key)}]"]
+                       for key in [fitted[i][0].key for i in sorted(pick(True) + rest)]}
         return flat
 
+    params = {nm: float(v) for nm, v in zip(names, x)}
+    stderr = {nm: float(e) for nm, e in zip(names, se)}
+    intervals = {nm: [float(v - q_t * e), float(v + q_t * e)] for nm, v, e in zip(names, x, se)}
     return FitResult(
-        law="axial", params=nest(out["params"]), intervals=nest(out["intervals"]),
-        confidence=confidence, reduced_chi2=out["reduced_chi2"],
-        rms_residual=out["rms_residual"], collapse_rms=collapse, n_points=out["n_points"],
-        dof=out["dof"], stderr=nest(out["stderr"]), param_names=names, covariance=out["cov"],
+        law="axial", params=nest(params), intervals=nest(intervals),
+        confidence=confidence, reduced_chi2=out1["reduced_chi2"],
+        rms_residual=out1["rms_residual"], collapse_rms=collapse, n_points=out1["n_points"],
+        dof=out1["dof"], stderr=nest(stderr), param_names=names, covariance=cov,
         method=(f"maximum binomial likelihood on the open-band counts (k of N; summary "
-                f"transitions rows where present, else grid cases), alpha, sigma shared, H_c "
-                f"per lam (units of R), f(lam) from the position fit; rows: {ROW_RULE}; "
-                f"intervals: quasi-binomial, phi = max(1, Pearson chi2/dof) = {phi:.3g} times "
-                f"the inverse expected Fisher information, plus delta-method propagation of "
-                f"Cov(a, b, c), Student t with {out['dof']} dof; collapse_rms: RMS of log10(k/N)"
-                f" - log10(model) over rows with k > 0 and H > H_c"),
-        extra={"phi": phi, "deviance": float(np.sum(res.fun**2)), "row_rule": ROW_RULE,
+                f"transitions rows where present, else grid cases), f(lam) from the position "
+                f"fit; alpha and sigma from {shape_from}; rows: {ROW_RULE}; intervals: "
+                f"quasi-binomial, phi = max(1, Pearson chi2/dof) = {phi:.3g} times the inverse "
+                f"expected Fisher information, plus delta-method propagation of Cov(a, b, c) "
+                f"(and, for the held H_c, of Cov(alpha, sigma)), Student t with {out1['dof']} "
+                f"dof; collapse_rms: RMS of log10(k/N) - log10(model) over rows with k > 0 and "
+                f"H > H_c"),
+        extra={"phi": phi, "deviance": float(np.sum(res1.fun**2)), "row_rule": ROW_RULE,
+               "shape_from": shape_from, "min_decaying_rows": min_decaying_rows,
+               "min_decades": min_decades, "all_lam": all_lam,
                "per_lambda": per, "H_c_lower_bound": lower,
                # lam whose open fraction steps from the plateau to 0 between two heights:
                # [last plateau H, first H without an open band]
                "H_c_unresolved_step": unresolved,
                "n_decaying": int(sum(v["n_decaying"] for v in per.values())),
                "unmatched_transitions": unmatched,
-               "propagated_position_uncertainty": extra_cov is not None})
+               "propagated_position_uncertainty": prop1 is not None})
