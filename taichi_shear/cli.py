@@ -115,6 +115,8 @@ def _cmd_validate(args):
     renders = ", ".join(sc.settings["renders"]) or "none (numbers only)"
     text = (f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.settings['model']}, "
             f"{len(cases)} cases, renders {renders}")
+    if sc.settings["transitions"] is not None:
+        text += f", transitions refined at {len(sc.transition_lams())} lam"
     big = found["largest_case"]
     if big is not None:
         text += f", largest case {big['case']} needs ~{_size(2 * big['bytes'])}"
@@ -294,7 +296,8 @@ def _cmd_threshold(args):
         raise UsageError(f"threshold: {_one_line(err)}") from None
     for note in sc.notes:
         print(f"taichi-shear: {note}", file=sys.stderr)
-    out = Path(args.out) if args.out else Path("renders") / f"{sc.name}-threshold"
+    default = "threshold" if not args.scenario else f"{sc.name}-threshold"
+    out = Path(args.out) if args.out else Path("renders") / default
     result = _threshold_into(sc, settings, out, args)
     print(json.dumps(result, indent=2) if args.json else _describe_transitions(result, out))
     return 0
@@ -460,7 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario key, e.g. --set lattice.R_over_d=60 or "
                         "--set transitions.floor=1e-4")
     p.add_argument("--out", help="folder for transitions.json and the row cases "
-                   "(default renders/<name>-threshold/)")
+                   "(default renders/<name>-threshold/, without a scenario renders/threshold/)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace a transitions.json of other settings in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
