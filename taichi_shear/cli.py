@@ -210,7 +210,7 @@ def _cmd_fit(args):
     except FitError as err:
         raise UsageError(f"fit: {str(err).splitlines()[0]}") from None
     try:
-        from .law_renders import render_fits
+        from .renders.laws import render_fits
 
         render_fits(run_dir, fits)
     except ImportError:

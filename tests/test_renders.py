@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from taichi_shear import renders
-from taichi_shear.law_renders import draw_fits, render_fits
+from taichi_shear.renders.laws import draw_fits, render_fits
 from taichi_shear.renders import FIGURES, render_run
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
@@ -266,7 +266,8 @@ def test_render_fits_from_fit_laws(runs, tmp_path):
         _check_png(p, min_w=800)
 
 
-@pytest.mark.parametrize("module", ["renders", "law_renders"])
+@pytest.mark.parametrize("module", ["renders", "renders.common", "renders.maps", "renders.phase",
+                                    "renders.laws"])
 def test_renders_does_not_import_taichi(module):
     import ast
     import importlib

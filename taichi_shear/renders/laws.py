@@ -21,8 +21,8 @@ import numpy as np
 
 from matplotlib import ticker
 
-from .renders import _close, _estimate, _fmt, _lam_value, _png, plt
-from .results import read_summary
+from ..results import read_summary
+from .common import _close, _estimate, _fmt, _lam_value, _png, plt
 
 __all__ = ["render_fits", "draw_fits", "FIT_FIGURES"]
 
@@ -94,7 +94,7 @@ def _open_points(rows, obs, min_open):
 # --------------------------------------------------------------------------------------------
 
 def _fig4c(rows, fits, out_dir):
-    from .laws import MIN_OPEN_FRACTION, logistic_f
+    from ..laws import MIN_OPEN_FRACTION, logistic_f
 
     p = fits["position"]["params"]
     a, b, c_ = p["a"], p["b"], p["c"]
@@ -157,7 +157,7 @@ def _width_kept(fits):
 
 
 def _fig4d(rows, fits, out_dir):
-    from .laws import MIN_OPEN_FRACTION, logistic_f
+    from ..laws import MIN_OPEN_FRACTION, logistic_f
 
     w = fits["width"]["params"]
     aW, bW, cW, beta = w["a_W"], w["b_W"], w["c_W"], w["beta"]
@@ -270,7 +270,7 @@ def _fig4e(summary, fits, out_dir):
 
 
 def _fig4f(summary, fits, out_dir):
-    from .laws import logistic_f
+    from ..laws import logistic_f
 
     p = fits["position"]["params"]
     ax_p = fits["axial"]["params"]

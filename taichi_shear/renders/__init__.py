@@ -1,0 +1,121 @@
+"""Figures of a run, redrawn from its files on disk (never from a live simulation).
+
+    from taichi_shear.renders import render_run
+    render_run("runs/fig2")                    # figures named in scenario.yaml `renders`
+    render_run("runs/fig2", figures=["fig2"])  # or by name, see FIGURES
+
+Reads `summary.json` and `cases/NNN.npz` (see `results`), writes PNGs (and one GIF for
+"animation") into `renders/`. Off-screen only: the Agg backend, no window is ever opened.
+Nothing here imports taichi, so a run can be redrawn on any machine with numpy and matplotlib.
+
+Figures (the paper's numbering):
+    cases      one PNG per case: the mirrored occurrence map P(r, h) and the profile R_h(h)
+               with the continuum narrow band.
+    fig2       occurrence maps, rows H/R = 0.48 ... 1.10 (bottom to top), columns g~ = 0.01,
+               1, 100, all at P~ = 1; one shared colour scale.
+    fig3       phase maps over (g~, H/R) of R_H/R, W_H/R and 1 - Omega_H(0)/Omega with the
+               open/closed transition (fraction of open bands = 1/2).
+    fig4       R_H/R vs g~ and vs lam, W_H/R and Omega_H(0)/Omega vs H/R.
+    fig5b      R_h(h) in the bulk for H/R = 0.55 at lam = 0.25, 0.5, inf.
+    animation  GIF: each instantaneous band over the occurrence map accumulated so far.
+    laws       the fitted laws, Fig. 4c-f (laws.py here), fitted from summary.json.
+
+Modules: common (reading, shared drawing), maps (cases, fig2, fig5b, animation: from the
+saved arrays), phase (fig3, fig4: from summary.json), laws (Fig. 4c-f: from the fits).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..results import read_summary
+from .common import _load_cases
+from .maps import (_fig2, _fig5b, _fig_animation, _fig_cases, _select_animation, _select_cases,
+                   _select_fig2, _select_fig5b)
+from .phase import _fig3, _fig4, _select_fig3, _select_fig4, _transition  # noqa: F401
+
+__all__ = ["FIGURES", "render_run", "check_figures"]
+
+FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
+
+# name -> (select: picks the cases or raises ValueError saying what is missing, draw)
+_FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
+         "fig3": (_select_fig3, _fig3), "fig4": (_select_fig4, _fig4),
+         "fig5b": (_select_fig5b, _fig5b), "animation": (_select_animation, _fig_animation),
+         "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out))}
+
+
+def _fig_laws(summary, out_dir: Path) -> list:
+    # fitted here from the summary (a run also writes them to fits.json: the same numbers)
+    from .laws import draw_fits
+    from ..laws import fit_laws
+
+    return draw_fits(summary, fit_laws(summary), out_dir)
+
+
+def _figures_from_scenario(run_dir: Path):
+    path = run_dir / "scenario.yaml"
+    if not path.exists():
+        return ["cases"]
+    import yaml
+
+    doc = yaml.safe_load(path.read_text()) or {}
+    names = doc.get("renders") if isinstance(doc, dict) else None
+    if names is None:
+        return ["cases"]
+    if isinstance(names, str):
+        names = [names]
+    return list(names)
+
+
+def _check_names(names, allowed, what="figure"):
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise ValueError(f"unknown {what} name(s) {', '.join(map(repr, bad))}; "
+                         f"allowed: {', '.join(allowed)}")
+
+
+def check_figures(names, cases, summary):
+    """Run each figure's case selection only, drawing nothing (what validation checks).
+
+    Args:
+        names: figure names.
+        cases: [(stem, arrays)] as `_load_cases` gives them; the selections read only each
+            case's "meta" and which arrays it has, so stand-ins with those keys suffice.
+        summary: the summary dict (the selections read the controls of its cases).
+    Raises:
+        ValueError: an unknown name, or the first figure whose cases are missing (which ones).
+    """
+    _check_names(names, FIGURES)
+    for name in names:
+        _FIGS[name][0](cases, summary)
+
+
+def render_run(run_dir, out_dir=None, figures=None) -> list:
+    """Draw a run's figures from its files.
+
+    Args:
+        run_dir: directory with summary.json and cases/NNN.npz.
+        out_dir: where the files go (default run_dir/renders; created if needed).
+        figures: names from FIGURES; None reads the list under `renders` in
+            run_dir/scenario.yaml, or draws ["cases"] when there is none.
+    Returns:
+        list of pathlib.Path of the files written, in the order of `figures`.
+    Raises:
+        ValueError: an unknown figure name, or a figure whose cases are not in the run (the
+            message says which cases it needs).
+        FileNotFoundError: no summary.json in run_dir.
+    """
+    run_dir = Path(run_dir)
+    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    _check_names(names, FIGURES)
+    summary = read_summary(run_dir)
+    cases = _load_cases(run_dir)
+    out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # Every figure picks its cases first, so a missing case stops the call before any file
+    # is written.
+    selected = [(name, _FIGS[name][0](cases, summary)) for name in names]
+    paths = []
+    for name, sel in selected:
+        paths += _FIGS[name][1](sel, out_dir)
+    return paths
