@@ -10,7 +10,7 @@ refresh radius xi, R/d) this script runs H/R in HEIGHTS and measures:
 
 * f: weighted least squares of 1 - R_H/R = f (H/R)^(5/2), f free, weights 1/stderr^2 (stderr
   floored at 1e-3 R as in taichi_shear.laws); f_err is the 1-sigma error times
-  max(1, sqrt(reduced chi^2)) (Birge ratio, as in fits.py);
+  max(1, sqrt(reduced chi^2)) (Birge ratio, as in taichi_shear.laws);
 * rms_rel: RMS over heights of (y - f x^(5/2)) / (f x^(5/2)), the relative deviation of the data
   from the fitted curve;
 * p: the free exponent, weighted straight-line fit of ln(1 - R_H/R) against ln(H/R)
