@@ -48,6 +48,7 @@ class Case:
         distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
         radius: refresh radius xi in grains (0: only the band's own nodes are redrawn).
         table: samples of P(mu_eff) for distribution "table".
+        tail: fraction of tail grains for distribution "core_tail" (Strengths), in [0, 1).
     Sampling:
         replicas: independent replicas (error bars come from their spread; >= 2 for errors).
         bands: bands recorded per replica (the cap, when sampling to a target); burn_in:
@@ -79,6 +80,7 @@ class Case:
     width: float = 0.1
     radius: float = 1.0
     table: tuple = field(default=(), repr=False)
+    tail: float = 0.0          # fraction of tail grains, distribution "core_tail" only
     replicas: int | None = None
     bands: int | None = None
     burn_in: int | None = None
@@ -151,7 +153,7 @@ class Case:
         self.strengths()   # validates width / table for the family
 
     def strengths(self) -> Strengths:
-        return Strengths(self.distribution, self.width, self.table)
+        return Strengths(self.distribution, self.width, self.table, self.tail)
 
     def lattice(self) -> Lattice:
         return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin,

@@ -62,6 +62,8 @@ SCHEMA = {
         "width": dict(_num(0, 1, lo_open=True), default=0.1),    # see Case
         "radius": dict(_num(0, 10), default=1.0),
         "table": {"kind": "path", "default": None},
+        # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
+        "tail": dict(_num(0, 1), default=0.0),
     }},
     "sampling": {"kind": "section", "keys": {
         # default (null): the accuracy level's
@@ -381,6 +383,7 @@ class Scenario:
         common = dict(R_over_d=lat["R_over_d"], stencil=lat["stencil"], margin=lat["margin"],
                       move_cost=lat["move_cost"],
                       distribution=fl["distribution"], width=fl["width"], radius=fl["radius"],
+                      tail=fl["tail"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
                       seed=sa["seed"], precision=nu["precision"], arch=nu["arch"],
                       accuracy=s["accuracy"],
