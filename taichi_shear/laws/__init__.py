@@ -8,7 +8,9 @@ Laws (Shaebani, Toeroek et al., equations RHR, logistic, WHR, OmegaH), one modul
                  points below kappa H_star(lam), away from the open/closed transition
 3. ``axial``     Omega_H(0)/Omega = exp(-(H~/sigma)^alpha),  H~ = f(lam) (H - H_c(lam))/R
                  for H > H_c(lam), and 1 below; f from fit 1; fitted to the open-band counts
-                 by binomial likelihood, so that the tail over several decades counts
+                 by binomial likelihood, so that the tail over several decades counts;
+                 alpha and sigma from the lam whose decay is resolved (>= 6 rows over >= 2
+                 decades), the other H_c with them held (``counts`` holds its data and model)
 
 ``common`` holds what they share. Choices that hold for every fit (each is also written into
 the result's ``method``):
