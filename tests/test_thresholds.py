@@ -1,51 +1,41 @@
 """Open -> closed transition thresholds of the fluctuating band.
 
-CI runs the fast versions (R/d = 30); `pytest -m slow` runs the paper-fidelity ones (R/d = 100).
+CI runs the fast versions (R/d = 30, draft accuracy); `pytest -m slow` runs the paper-fidelity
+ones (R/d = 100).
 """
 import pytest
 
 from taichi_shear import Case, open_threshold, simulate
+from taichi_shear.transition import find_transition
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 
-def fluctuating_threshold(lam, R_over_d, bands, lo=0.2, hi=1.4, steps=6):
-    """H/R where half of the bands are open, by bisection (fraction_open falls with H)."""
-    def open_fraction(H):
-        case = Case(H_over_R=H, lam=lam, R_over_d=R_over_d, replicas=4, bands=bands,
-                    burn_in=bands // 4, accumulate=())
-        return simulate(case).fractions["open"].value
-
-    assert open_fraction(lo) > 0.5 > open_fraction(hi)
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        if open_fraction(mid) > 0.5:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-def check_thresholds(R_over_d, bands, tolerance):
+def check_thresholds(R_over_d, accuracy):
+    """The fluctuating open -> closed transition H*(lam) (open fraction 1/2, found row by row
+    by the transition finder) against the continuum band's threshold open_threshold(lam)."""
     lams = (0.01, 1.0, 100.0)
-    ours = [fluctuating_threshold(lam, R_over_d, bands) for lam in lams]
+    base = Case(H_over_R=0.5, lam=1.0, R_over_d=R_over_d, accuracy=accuracy)
+    ours = [find_transition(base, lam)["H_star"] for lam in lams]
     continuum = [open_threshold(lam) for lam in lams]
+    row = 1.0 / R_over_d
     # gravity against a fixed lid opens the band: the threshold grows with lam ...
-    assert ours[0] < ours[1] <= ours[2] + 0.02
-    # ... and the fluctuating transition sits near the narrow band's (fluctuations blur it,
-    # they do not move it far: the zone is a few grains wide around the narrow band)
-    for h, h_star in zip(ours, continuum):
-        assert abs(h - h_star) < tolerance, (ours, continuum)
+    assert ours[0]["value"] < ours[1]["value"] < ours[2]["value"] + row
+    # ... and fluctuations blur the transition without moving it: H* is within one row (one
+    # grain) of the fluctuation-free band's threshold (measured: 0.15-0.4 rows at R/d 30, 100)
+    for star, h in zip(ours, continuum):
+        assert abs(star["value"] - h) < row, (ours, continuum)
+        assert star["interval"][1] - star["interval"][0] < row
     return ours
 
 
 def test_thresholds_fast():
-    check_thresholds(R_over_d=30, bands=200, tolerance=0.2)
+    check_thresholds(R_over_d=30, accuracy="draft")
 
 
 @pytest.mark.slow
 def test_thresholds_paper_fidelity():
-    check_thresholds(R_over_d=100, bands=800, tolerance=0.15)
+    check_thresholds(R_over_d=100, accuracy="standard")
 
 
 @pytest.mark.slow
