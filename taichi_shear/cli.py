@@ -342,8 +342,10 @@ def _threshold_into(sc, settings, out, args):
         result = find_transitions(base, lams, settings, cache=RowCache(out / ".rows"),
                                   on_case=on_case)
     except KeyboardInterrupt:
-        raise KeyboardInterrupt(f"interrupted; the finished row cases are kept in "
-                                f"{out / '.rows'}: run the same command again to resume") from None
+        from .run import RunInterrupted
+
+        raise RunInterrupted(f"interrupted; the finished row cases are kept in {out / '.rows'}: "
+                             "run the same command again to resume") from None
     finally:
         bar.close()
     result["fingerprint"] = fp

@@ -232,3 +232,18 @@ def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkey
     assert _curve(resumed) == _curve(whole)
     assert len(again) == whole["transitions"]["cost"]["cases"] - 2
     assert not (tmp_path / "b" / ".partial").exists()
+
+
+def test_threshold_command_interrupted_says_how_to_resume(tmp_path, capsys, monkeypatch):
+    import taichi_shear.transition as transition
+
+    def killed(case, threads=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(transition, "_simulate_counts", killed)
+    out = tmp_path / "thr"
+    assert main(["threshold", "--lam", "inf", "--set", "lattice.R_over_d=12", "--out", str(out),
+                 "--quiet"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run the same command again to resume" in err[0]
+    assert not (out / "transitions.json").exists()
