@@ -59,7 +59,8 @@ SCHEMA = {
     }},
     "fluctuations": {"kind": "section", "keys": {
         "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "uniform"},
-        "width": dict(_num(0, 1, lo_open=True), default=0.1),    # see Case
+        # the family checks its own range (uniform < 1, normal <= 1, lognormal/gamma/weibull <= 2)
+        "width": dict(_num(0, 2, lo_open=True), default=0.1),    # see Case
         "radius": dict(_num(0, 10), default=1.0),
         "table": {"kind": "path", "default": None},
         # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
@@ -523,8 +524,15 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
             settings[section][knob] = LEVELS[settings["accuracy"]][knob]
     if settings["fluctuations"]["distribution"] == "table" and not settings["fluctuations"]["table"]:
         ctx.fail(["fluctuations", "table"], "required when distribution is table (a file of values)")
-    if settings["fluctuations"]["distribution"] == "uniform" and settings["fluctuations"]["width"] >= 1:
-        ctx.fail(["fluctuations", "width"], "must be in (0, 1) for a uniform distribution")
+    fl = settings["fluctuations"]
+    if fl["distribution"] not in ("table", "constant"):
+        from .strengths import Strengths
+
+        try:        # each family's own range of width (and tail), named at its line
+            Strengths(fl["distribution"], fl["width"], tail=fl["tail"])
+        except ValueError as err:
+            key = "tail" if str(err).startswith("tail") else "width"
+            ctx.fail(["fluctuations", key], str(err).splitlines()[0])
     sc = Scenario(settings, str(path), ctx.lines)
     if preset in presets:
         # R/d is the grain size: a preset that changes it answers another physical question

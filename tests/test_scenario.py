@@ -56,7 +56,7 @@ def test_good_scenario_expands_cases_and_grid(tmp_path):
     (lambda s: s.replace("lam: [1, inf]", "lam: [1, -2]"), "grid.lam[1]", ">= 0"),
     (lambda s: s.replace("lam: [1, inf]", "lam: [1], g: [1]"), "grid", "either g and P, or lam"),
     (lambda s: s.replace("renders: [cases, animation]", "renders: [cases, fig9]"), "renders[1]", "one of cases"),
-    (lambda s: s.replace("width: 0.5", "width: 1.5"), "fluctuations.width", "in (0, 1]"),
+    (lambda s: s.replace("width: 0.5", "width: 1.5"), "fluctuations.width", "uniform distribution must be in (0, 1)"),
     (lambda s: s.replace("name: tiny", "name: 'a b'"), "name", "letters, digits"),
     (lambda s: s.replace("case: 0, bands: 12", "case: 9, bands: 12"), "animation.case", "case index"),
     (lambda s: s + "speed: fast\n", "speed", "unknown key"),
