@@ -74,6 +74,25 @@ def _fingerprint_resolved(resolved: dict, table_digest: str = "") -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _filled(resolved: dict) -> dict:
+    """A resolved scenario with every key of today's schema that it lacks at its default: a
+    run directory written before a key existed (a new option whose default keeps the old
+    behaviour) then has the identity it would have now."""
+    import copy
+
+    from .scenario import SCHEMA
+
+    out = copy.deepcopy(resolved)
+    for key, spec in SCHEMA.items():
+        if key not in out:
+            out[key] = ({} if spec["kind"] == "section" and "default" not in spec
+                        else copy.deepcopy(spec.get("default")))
+        if spec["kind"] == "section" and isinstance(out[key], dict):
+            for sub, sspec in spec["keys"].items():
+                out[key].setdefault(sub, copy.deepcopy(sspec.get("default")))
+    return out
+
+
 def fingerprint(scenario) -> str:
     """sha256 of the resolved scenario (settings and cases; see `_identity`), plus the contents
     of a strength table file, so an edited table is another scenario."""
@@ -209,6 +228,11 @@ class RunDir:
             raise RunDirError(f"{self.out}: cannot create the run directory ({err.strerror})") from None
         self._lock()
         stage_fp = self._stage_fingerprint()
+        if stage_fp is not None and stage_fp != self.fingerprint and self._same_as_now(
+                _read_yaml(self.stage / "scenario.yaml")):
+            # staged by a version without some of today's keys, at their defaults: the same run
+            (self.stage / "fingerprint").write_text(self.fingerprint + "\n")
+            stage_fp = self.fingerprint
         if stage_fp == self.fingerprint and (self.stage / "COMPLETE").exists():
             self._move_in()          # the previous run was killed while moving its results in
             return "complete"
@@ -265,6 +289,16 @@ class RunDir:
             shutil.rmtree(self.stage, ignore_errors=True)
             return None
 
+    def _same_as_now(self, resolved) -> bool:
+        """Whether a resolved scenario on disk is this run's, once the keys it lacks take
+        today's defaults."""
+        if not isinstance(resolved, dict):
+            return False
+        table = self.scenario.settings["fluctuations"]["table"]
+        digest = hashlib.sha256(Path(table).read_bytes()).hexdigest() if table else ""
+        return _fingerprint_resolved(yaml.safe_load(yaml.safe_dump(_filled(resolved))),
+                                     digest) == self.fingerprint
+
     def _describe(self, resolved, what):
         name = resolved.get("name") if resolved else None
         if resolved is None:
@@ -290,6 +324,8 @@ class RunDir:
             fp = None
         if fp is None:       # a run directory written before fingerprints
             fp = _fingerprint_resolved(resolved)
+        if fp != self.fingerprint and self._same_as_now(resolved):
+            fp = self.fingerprint     # written before some of today's keys (at their defaults)
         n = len(resolved.get("cases") or []) + _grid_size(resolved.get("grid"))
         return {"fingerprint": fp, "what": self._describe(resolved, f"the complete results ({n} cases)")}
 

@@ -485,3 +485,27 @@ def test_an_unwritable_run_directory_is_one_line(tmp_path, capsys):
     assert "is not a directory" in one_line(capsys.readouterr().err)
     assert main(["run", str(tiny(tmp_path)), "--out", str(blocker / "sub"), "--quiet"]) == 2
     assert "cannot create the run directory" in one_line(capsys.readouterr().err)
+
+
+def test_a_run_interrupted_before_an_upgrade_resumes_after_it(tmp_path, capsys, monkeypatch):
+    """A stage written by a version without some of today's scenario keys (here: the strength
+    family's `tail` and the `transitions` section, at their defaults) is the same run: it
+    resumes, it is not refused as "other settings"."""
+    import yaml
+
+    path = tiny(tmp_path, renders="[]")
+    out = tmp_path / "out"
+    interrupt_case(monkeypatch, 2)
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 130
+    monkeypatch.undo()
+    staged = out / ".partial" / "scenario.yaml"
+    old = yaml.safe_load(staged.read_text())
+    del old["fluctuations"]["tail"], old["transitions"]
+    staged.write_text(yaml.safe_dump(old, sort_keys=False))
+    (out / ".partial" / "fingerprint").write_text("0" * 64 + "\n")     # an older hash
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert "1 of 2 cases done" in capsys.readouterr().err
+    # a real difference is still refused
+    other = tiny(tmp_path, renders="[]", bands=9, file="other.yaml")
+    assert main(["run", str(other), "--out", str(out), "--quiet"]) == 2
