@@ -56,6 +56,10 @@ BOUNDS = [(0, len(FAMILIES) - 1), (math.log10(0.02), math.log10(0.5)), (0.0, 3.0
 PENALTY = 3.0
 SEED, CONFIRM_SEED = 7, 8
 REFERENCE = {"family": "uniform", "width": 0.1, "xi": 1.0, "tail": 0.0}
+#: --local: a small grid at standard accuracy around where the search did best (lognormal and
+#: gamma, CV ~0.2, xi ~1.5), so that the ranking there is not a single draft seed's.
+LOCAL_GRID = [{"family": fam, "width": cv, "xi": xi, "tail": 0.0}
+              for fam in ("lognormal", "gamma") for cv in (0.15, 0.25) for xi in (1.3, 1.8)]
 
 
 def f_paper(lam):
@@ -247,6 +251,9 @@ def report(path):
         for c in data["confirmations"]:
             d = next(e for e in evals if key(e["setting"]) == key(c["setting"]))
             out += [row(d), row(c)]
+    if data.get("local"):
+        out += ["", "Local grid (`--local`: standard accuracy, seed 8), by J:", "", head]
+        out += [row(c) for c in sorted(data["local"], key=lambda e: e["J"])]
     return "\n".join(out)
 
 
@@ -263,12 +270,29 @@ def main(argv=None):
     ap.add_argument("--confirm", type=int, default=3)
     ap.add_argument("--only-reference", action="store_true")
     ap.add_argument("--report", action="store_true", help="print the tables of --out")
+    ap.add_argument("--local", action="store_true",
+                    help="no optimiser: evaluate LOCAL_GRID (around the best region) at standard "
+                         "accuracy with the confirmation seed (section 'local')")
     args = ap.parse_args(argv)
     if args.report:
         print(report(args.out))
         return 0
     init_taichi("cpu")
     store, t0 = Store(args.out), time.perf_counter()
+    if args.local:
+        store.data.setdefault("local", [])
+        store.data["local_command"] = "python benchmarks/pmu_search.py --local"
+        for setting in LOCAL_GRID:
+            if store.find(setting, "local", "standard") is None:
+                if time.perf_counter() - t0 > args.budget_s:
+                    break
+                c = evaluate(setting, accuracy="standard", seed=CONFIRM_SEED)
+                store.add(c, "local")
+                log(c)
+        store.data["local_seconds"] = (store.data.get("local_seconds", 0.0)
+                                       + time.perf_counter() - t0)
+        store.save()
+        return 0
     store.data["command"] = "python benchmarks/pmu_search.py " + " ".join(argv or sys.argv[1:])
 
     class Budget(Exception):
