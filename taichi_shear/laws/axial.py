@@ -74,32 +74,41 @@ def _position_abc(position: FitResult, what: str):
 
 
 def _propagate(refit, abc, cov_abc, x_best):
-    """Delta-method covariance of the refit parameters from the covariance of (a, b, c).
+    """Delta-method covariance of the refit parameters from the covariance of (a, b, c)
+    (None without one).
 
-    refit(abc) -> parameter vector, started from the best fit. Steps are 0.1 standard errors:
-    small enough to stay linear, large enough to be above the optimiser's tolerance.
+    refit(abc) -> parameter vector of x_best's size, started from the best fit.
     """
     if cov_abc is None:
         return None
-    sd = np.sqrt(np.clip(np.diag(cov_abc), 0.0, None))
-    S = np.zeros((x_best.size, 3))
-    for j in range(3):
-        if not sd[j] > 0:
-            continue
-        h = 0.1 * sd[j]
-        up, dn = abc.copy(), abc.copy()
-        up[j] += h
-        dn[j] -= h
-        try:
-            S[:, j] = (refit(up) - refit(dn)) / (2.0 * h)
-        except FitError:
-            # f(lam) turned non-positive within 0.1 sigma: the propagation is not linear there.
-            raise FitError("the position law's f(lam) is too uncertain to propagate "
-                           "(f <= 0 within 0.1 standard error)") from None
+    try:
+        S = _sensitivity(refit, abc, cov_abc, x_best.size)
+    except FitError:
+        # f(lam) turned non-positive within 0.1 sigma: the propagation is not linear there.
+        raise FitError("the position law's f(lam) is too uncertain to propagate "
+                       "(f <= 0 within 0.1 standard error)") from None
     extra = S @ cov_abc @ S.T
     if not np.all(np.isfinite(extra)):
         raise FitError("non-finite propagated covariance from the position fit")
     return extra
+
+
+def _sensitivity(refit, base, cov, size):
+    """S = d refit / d base (a (size, base.size) matrix) by central differences of 0.1
+    standard errors of base, whose covariance is cov: small enough to stay linear, large
+    enough to be above the optimiser's tolerance; S cov S^T is the propagated covariance. A
+    column whose standard error is 0 is 0."""
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    S = np.zeros((size, base.size))
+    for j in range(base.size):
+        if not sd[j] > 0:
+            continue
+        h = 0.1 * sd[j]
+        up, dn = base.copy(), base.copy()
+        up[j] += h
+        dn[j] -= h
+        S[:, j] = (refit(up) - refit(dn)) / (2.0 * h)
+    return S
 
 
 # --------------------------------------------------------------------------------------------
@@ -157,24 +166,6 @@ class _Group:
             raise FitError(f"{self.what}: the optimiser did not converge")
         x = best.x if shape is None else np.concatenate([shape, best.x])
         return x, best, mod
-
-
-def _sensitivity(refit, base, cov):
-    """S = d refit / d base by central differences of 0.1 standard errors (base: a vector
-    with covariance cov); S cov S^T is the propagated covariance."""
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    cols = []
-    for j in range(base.size):
-        h = 0.1 * sd[j] if sd[j] > 0 else 0.0
-        if h == 0.0:
-            cols.append(None)
-            continue
-        up, dn = base.copy(), base.copy()
-        up[j] += h
-        dn[j] -= h
-        cols.append((refit(up) - refit(dn)) / (2.0 * h))
-    size = next((c.size for c in cols if c is not None), 0)
-    return np.column_stack([c if c is not None else np.zeros(size) for c in cols])
 
 
 def fit_axial(cases, position: FitResult, *, transitions=None,
@@ -238,9 +229,9 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
     if not fitted:
         raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} without "
                        f"dropping straight to 0 (at any lam); there is no decay to fit")
-    decay = [_observed_decay(d, s) for d, s in fitted]
+    decay = {d.key: _observed_decay(d, s) for d, s in fitted}
     is_shape = [n >= min_decaying_rows and dec is not None and dec >= min_decades
-                for n, dec in decay]
+                for n, dec in decay.values()]
     if not any(is_shape):
         is_shape = [True] * len(fitted)
         shape_from = (f"every decaying lam (none has >= {min_decaying_rows} decaying rows over "
@@ -276,11 +267,11 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
         phi2 = max(1.0, float(np.sum(mod2.pearson(x2) ** 2)) / max(1, rg.H.size - rg.m))
         # alpha, sigma and f(lam) enter these H_c: propagate both (delta method)
         S_shape = _sensitivity(lambda sh: rg.fit(abc, x2, shape=sh)[0][2:], x1[:2],
-                               out1["cov"][:2, :2])
+                               out1["cov"][:2, :2], rg.m)
         c2 = c2 * phi2 + S_shape @ out1["cov"][:2, :2] @ S_shape.T
-        if cov_abc is not None:
-            S_abc = _sensitivity(lambda p: rg.fit(p, x2, shape=x1[:2])[0][2:], abc, cov_abc)
-            c2 = c2 + S_abc @ cov_abc @ S_abc.T
+        prop2 = _propagate(lambda p: rg.fit(p, x2, shape=x1[:2])[0][2:], abc, cov_abc, x2[2:])
+        if prop2 is not None:
+            c2 = c2 + prop2
         cross = S_shape @ out1["cov"][:2, :]
         names = names1 + h_names
         x = np.concatenate([x1, x2[2:]])
@@ -309,7 +300,7 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
         dev_all.append(np.log10(q_obs[branch]) + za[branch] / math.log(10.0))
         for g, (d, s) in enumerate(grp.fitted):
             sel = grp.gidx == g
-            n_dec, dec = _observed_decay(d, s)
+            n_dec, dec = decay[d.key]
             per[d.key] = {"source": d.source, "n_rows": int(d.H.size), "n_fitted": int(sel.sum()),
                           "plateau_edge_H": float(d.H[s]) if d.k[s] / d.N[s] >= PLATEAU_EDGE
                           else None, "n_decaying": n_dec, "decades": dec,
