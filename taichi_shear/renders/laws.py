@@ -232,12 +232,6 @@ def _axial_points(summary):
     return out
 
 
-def _upper95(k, n):
-    from scipy import stats
-
-    return np.where(k >= n, 1.0, stats.beta.ppf(0.975, k + 1, np.maximum(n - k, 1)))
-
-
 def _fig4e(summary, fits, out_dir):
     ax_p = fits["axial"]["params"]
     Hc, Hc_iv = ax_p["H_c"], fits["axial"].get("intervals", {}).get("H_c", {})
@@ -293,7 +287,9 @@ def _fig4f(summary, fits, out_dir):
                 label=f"λ = {_fmt(l)}, $H_c/R$ = {hc:.3g}")
         zero = on & (k == 0)
         if zero.any():
-            ub = _upper95(k[zero], n[zero])
+            from ..transition import clopper_pearson   # the bound the finder stops on
+
+            ub = np.array([clopper_pearson(0, int(m))[1] for m in n[zero]])
             ax.plot(x[zero], ub, "v", ms=5, color=col[l], mfc="none")
             ymin = min(ymin, float(ub.min()))
         if seen.any():
