@@ -93,12 +93,16 @@ def _filled(resolved: dict) -> dict:
     return out
 
 
+def _table_digest(scenario) -> str:
+    """sha256 of the scenario's strength table file ("" without one)."""
+    table = scenario.settings["fluctuations"]["table"]
+    return hashlib.sha256(Path(table).read_bytes()).hexdigest() if table else ""
+
+
 def fingerprint(scenario) -> str:
     """sha256 of the resolved scenario (settings and cases; see `_identity`), plus the contents
     of a strength table file, so an edited table is another scenario."""
-    table = scenario.settings["fluctuations"]["table"]
-    digest = hashlib.sha256(Path(table).read_bytes()).hexdigest() if table else ""
-    return _fingerprint_resolved(yaml.safe_load(scenario.resolved_yaml()), digest)
+    return _fingerprint_resolved(yaml.safe_load(scenario.resolved_yaml()), _table_digest(scenario))
 
 
 def _differences(a: dict, b: dict, prefix="") -> list:
@@ -203,8 +207,9 @@ class RunDir:
         self.out = Path(out_dir)
         self.stage = self.out / STAGE
         self.scenario = scenario
-        self.fingerprint = fingerprint(scenario)
         self.resolved = yaml.safe_load(scenario.resolved_yaml())
+        self.table_digest = _table_digest(scenario)
+        self.fingerprint = _fingerprint_resolved(self.resolved, self.table_digest)
         self.overwrite = overwrite
         self.n_cases = len(scenario.case_controls())
         self._fd = None
@@ -294,10 +299,8 @@ class RunDir:
         today's defaults."""
         if not isinstance(resolved, dict):
             return False
-        table = self.scenario.settings["fluctuations"]["table"]
-        digest = hashlib.sha256(Path(table).read_bytes()).hexdigest() if table else ""
         return _fingerprint_resolved(yaml.safe_load(yaml.safe_dump(_filled(resolved))),
-                                     digest) == self.fingerprint
+                                     self.table_digest) == self.fingerprint
 
     def _describe(self, resolved, what):
         name = resolved.get("name") if resolved else None
