@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DISTRIBUTIONS", "Strengths", "QUANTILE_POINTS", "TRUNCATION"]
+__all__ = ["DISTRIBUTIONS", "Strengths", "QUANTILE_POINTS", "TRUNCATION", "read_table"]
 
 DISTRIBUTIONS = ("uniform", "normal", "constant", "table", "lognormal", "gamma", "weibull",
                  "core_tail")
@@ -30,6 +30,43 @@ QUANTILE_POINTS = 4097
 TRUNCATION = 1e-4
 #: Allowed width (coefficient of variation) of the skewed families: (0, MAX_CV].
 MAX_CV = 2.0
+
+
+def read_table(path) -> tuple:
+    """The samples of P(mu_eff) in a table file: numbers separated by white space or commas,
+    '#' starts a comment. Every value must be a finite number > 0, at least 2 of them.
+
+    Returns:
+        tuple of floats, in file order.
+    Raises:
+        ValueError: one line, "FILE:LINE: what is wrong (got TOKEN)" or "FILE: ...".
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{p}: is a directory, not a table file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"{p}: table file not found") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{p}: not a text (UTF-8) file (byte {err.start})") from None
+    except OSError as err:
+        raise ValueError(f"{p}: cannot read the table file ({err.strerror or err})") from None
+    values = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        for token in line.split("#", 1)[0].replace(",", " ").split():
+            try:
+                v = float(token)
+            except ValueError:
+                raise ValueError(f"{p}:{n}: not a number (got {token!r})") from None
+            if not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{p}:{n}: must be a finite number > 0 (got {token!r})")
+            values.append(v)
+    if len(values) < 2:
+        raise ValueError(f"{p}: needs at least 2 values > 0 (got {len(values)})")
+    return tuple(values)
 
 
 def _weibull_shape(cv: float) -> float:
