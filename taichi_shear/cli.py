@@ -167,7 +167,7 @@ def _cmd_run(args):
     for entry in summary["cases"][:20]:
         r = entry["R_H_over_R"]
         rh = "closed" if r is None else f"R_H/R = {r['value']:.3f}" + (
-            f" ± {r['stderr']:.3f}" if r["stderr"] is not None else "")
+            f" ± {r['stderr']:.3f}" if r["stderr"] is not None else " (no error estimate)")
         print(f"  H/R={entry['H_over_R']:g} lam={entry['lam']}: {rh}, "
               f"open {entry['fraction_open']:.3g}")
     if report.figure_errors:

@@ -93,7 +93,8 @@ def _peak_and_width(s: np.ndarray):
 
 
 def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: int):
-    """R_h/R and W_h/R at row j, each an Estimate (None where no band crosses the row).
+    """R_h/R and W_h/R at row j, each an Estimate (None where no band crosses the row). W_h's
+    stderr is None where every leave-one-out subset holds a single band (2 replicas of 1 band).
 
     Args:
         omega_halves: (B, n_r, n_h) rotating-side counts in halves.
@@ -113,7 +114,14 @@ def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: 
         pw = _peak_and_width(shear_profile(total[:-1], total[-1]))
         return None if pw is None else pw[1] / R_over_d
 
-    return jackknife(center, per), jackknife(width, per)
+    w = jackknife(width, per)
+    if w is not None and w.stderr is not None and n_bands * (B - 1) < 2 \
+            and not np.all(per == per[0]):
+        # Each leave-one-out subset is one band, whose width is 0 whatever the zone's: their
+        # spread (0) is no error estimate. (Identical replicas, the deterministic model's
+        # bands, keep their exact 0.)
+        w = Estimate(w.value, None)
+    return jackknife(center, per), w
 
 
 def fractions(records_kind: np.ndarray):

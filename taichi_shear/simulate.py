@@ -111,17 +111,25 @@ class Result:
             return self.fractions["open"]
         return getattr(self, name)          # R_H, W_H, Omega_H0, h_axis: the same names
 
-    def target_met(self) -> bool | None:
-        """Whether every target of case.target_stderr is met (None: the case has none). An
-        observable the case does not have does not hold it back; one with no error estimate
-        (a single replica) does."""
+    def targets_not_applicable(self) -> list | None:
+        """The observables of case.target_stderr this case does not have (R_H of a closed
+        zone, h_axis of an open one), by name; None: the case has no target."""
         if not self.case.target_stderr:
             return None
-        for name, target in self.case.target_stderr:
-            e = self.estimate(name)
-            if e is not None and (e.stderr is None or e.stderr > target):
-                return False
-        return True
+        return [name for name, _ in self.case.target_stderr if self.estimate(name) is None]
+
+    def target_met(self) -> bool | None:
+        """Whether the targets of case.target_stderr are met (None: the case has none). A
+        target on an observable the case does not have is not applicable: it neither holds
+        the sampling back nor ends it, so with no applicable target it is False (the case runs
+        to its cap). One with no error estimate (yet) holds it back."""
+        if not self.case.target_stderr:
+            return None
+        applicable = [(self.estimate(name), target) for name, target in self.case.target_stderr
+                      if self.estimate(name) is not None]
+        if not applicable:
+            return False
+        return all(e.stderr is not None and e.stderr <= target for e, target in applicable)
 
     @cached_property
     def Omega_H0(self) -> Estimate | None:
@@ -159,6 +167,9 @@ class Result:
             "bands": c.bands, "replicas": c.replicas,
             # bands recorded per replica (fewer than `bands` when a target stopped it early)
             "bands_used": self.n_bands, "target_met": self.target_met(),
+            # targets on observables this case does not have (neither held it back nor ended
+            # it); null without a target
+            "targets_not_applicable": self.targets_not_applicable(),
             # the engine's work (nodes settled by the relaxation, burn-in included): a cost
             # that does not depend on the machine
             "nodes_settled": self.extra.get("nodes_settled"),
