@@ -6,12 +6,14 @@ another process and run anywhere with `simulate`.
 from __future__ import annotations
 
 import math
+import numbers
+import os
 from dataclasses import asdict, dataclass, field, replace
 
 from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, KNOBS, LEVELS
 from .lattice import MOVE_COSTS, STENCILS, Lattice
 from .physics import format_lam, lam_from
-from .strengths import DISTRIBUTIONS, Strengths
+from .strengths import DISTRIBUTIONS, Strengths, read_table
 
 __all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS", "TARGET_OBSERVABLES"]
 
@@ -26,6 +28,11 @@ TARGET_OBSERVABLES = ("R_H", "W_H", "Omega_H0", "fraction_open", "h_axis")
 def _check(cond, key, allowed, value):
     if not cond:
         raise ValueError(f"{key} must be {allowed} (got {value!r})")
+
+
+#: The numeric fields of a Case: a bool (True == 1 in Python) is refused in each.
+_NUMERIC_FIELDS = ("H_over_R", "g", "P", "lam", "R_over_d", "stencil", "margin", "width",
+                   "radius", "tail", "replicas", "bands", "burn_in", "seed")
 
 
 @dataclass(frozen=True)
@@ -47,16 +54,21 @@ class Case:
     Fluctuations:
         distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
         radius: refresh radius xi in grains (0: only the band's own nodes are redrawn).
-        table: samples of P(mu_eff) for distribution "table".
+        table: samples of P(mu_eff) for distribution "table", or the path (str or Path) of a
+            table file, read as a scenario's fluctuations.table (strengths.read_table) and
+            kept as the tuple of its values.
         tail: fraction of tail grains for distribution "core_tail" (Strengths), in [0, 1).
     Sampling:
-        replicas: independent replicas (error bars come from their spread; >= 2 for errors).
+        replicas: independent replicas (error bars come from their spread; >= 2 for errors,
+            and with a target_stderr).
         bands: bands recorded per replica (the cap, when sampling to a target); burn_in:
             bands discarded first.
         target_stderr: {observable: stderr} (any of TARGET_OBSERVABLES): record bands chunk
             by chunk until every named observable's jackknife stderr is at or below its
-            target, or `bands` is reached. An observable the case does not have (R_H of a
-            closed zone) does not hold it back; one without an error estimate yet does.
+            target, or `bands` is reached. A target on an observable the case does not have
+            (R_H of a closed zone, h_axis of an open one) is not applicable: it neither holds
+            the sampling back nor ends it (with only such targets the case runs to `bands`);
+            one without an error estimate yet holds it back.
         seed: reproduces the run exactly on the same machine, precision and arch.
     Numerics:
         accuracy: "draft", "standard" (default) or "paper": the setting of stencil, replicas,
@@ -92,6 +104,15 @@ class Case:
     accumulate: tuple = ACCUMULATORS
 
     def __post_init__(self):
+        for key in _NUMERIC_FIELDS:
+            v = getattr(self, key)
+            _check(not isinstance(v, bool), key, "a number, not a bool", v)
+        if isinstance(self.table, (str, os.PathLike)):
+            try:        # a table file: the scenario's reader and checks, kept as its values
+                values = read_table(self.table)
+            except ValueError as err:
+                raise ValueError(f"table: {str(err).splitlines()[0]}") from None
+            object.__setattr__(self, "table", values)
         # the numerical knobs left out take the accuracy level's values
         _check(self.accuracy in ACCURACY_LEVELS, "accuracy", f"one of {ACCURACY_LEVELS}",
                self.accuracy)
@@ -138,7 +159,14 @@ class Case:
         _check(all(a in ACCUMULATORS for a in acc), "accumulate", f"a subset of {ACCUMULATORS}",
                self.accumulate)
         object.__setattr__(self, "accumulate", acc)
-        object.__setattr__(self, "table", tuple(self.table))
+        try:
+            table = tuple(self.table)
+        except TypeError:
+            table = None
+        _check(table is not None and all(isinstance(v, numbers.Real) and not isinstance(v, bool)
+                                         for v in table),
+               "table", "a sequence of numbers or the path of a table file", self.table)
+        object.__setattr__(self, "table", table)
         targets = self.target_stderr
         items = targets.items() if isinstance(targets, dict) else targets
         try:
@@ -150,6 +178,12 @@ class Case:
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v > 0, f"target_stderr.{k}", "a finite number > 0", v)
         object.__setattr__(self, "target_stderr", tuple((k, float(v)) for k, v in items))
+        need_omega = [k for k, _ in items if k in ("R_H", "W_H", "Omega_H0")]
+        _check(not need_omega or "omega" in acc, "accumulate",
+               f"to include 'omega' for a target on {', '.join(need_omega)}", self.accumulate)
+        _check(not items or self.replicas >= 2, "replicas",
+               "at least 2 with a target_stderr (a jackknife error needs two replicas)",
+               self.replicas)
         self.strengths()   # validates width / table for the family
 
     def strengths(self) -> Strengths:
