@@ -25,7 +25,7 @@ import yaml
 from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, LEVELS
 from .case import TARGET_OBSERVABLES, Case
 from .lattice import MOVE_COSTS, STENCILS
-from .strengths import DISTRIBUTIONS
+from .strengths import DISTRIBUTIONS, read_table
 
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_path", "MODELS",
            "FIGURE_NAMES"]
@@ -59,8 +59,10 @@ SCHEMA = {
     }},
     "fluctuations": {"kind": "section", "keys": {
         "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "uniform"},
-        # the family checks its own range (uniform < 1, normal <= 1, lognormal/gamma/weibull <= 2)
-        "width": dict(_num(0, 2, lo_open=True), default=0.1),    # see Case
+        # only "a number" here: the family checks its own range (uniform, core_tail: (0, 1),
+        # normal: (0, 1], lognormal/gamma/weibull: (0, 2]; see load_scenario and Strengths);
+        # constant and table do not use it and keep the generic range _WIDTH_UNUSED
+        "width": dict(_num(), default=0.1),    # see Case
         "radius": dict(_num(0, 10), default=1.0),
         "table": {"kind": "path", "default": None},
         # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
@@ -104,6 +106,9 @@ SCHEMA = {
     "preset": {"kind": "str", "default": None, "nullable": True},
     "presets": {"kind": "presets", "default": {}},
 }
+
+#: The range of fluctuations.width where the distribution does not use it (constant, table).
+_WIDTH_UNUSED = _num(0, 2, lo_open=True)
 
 #: Where each numerical knob of an accuracy level lives in a scenario.
 _KNOB_SECTIONS = {"stencil": "lattice", "replicas": "sampling", "bands": "sampling",
@@ -172,10 +177,28 @@ def _dotted(path):
 
 
 class _Ctx:
-    def __init__(self, file, lines):
+    """Where a key came from: `lines` maps key paths of the file to their lines, `overrides`
+    the key paths a --set assigned to the --set's own key ("sampling.bands")."""
+
+    def __init__(self, file, lines, overrides=None):
         self.file, self.lines = file, lines
+        self.overrides = {} if overrides is None else overrides
+
+    def set_at(self, path):
+        """(the --set key, its path length) whose value holds `path`, or None."""
+        for n in range(len(path), 0, -1):
+            key = self.overrides.get(tuple(path[:n]))
+            if key is not None:
+                return key, n
+        return None
 
     def fail(self, path, message):
+        path = list(path)
+        by_set = self.set_at(path)            # a value from --set is blamed on the --set
+        if by_set is not None:
+            key, n = by_set
+            inner = f"{_dotted(path)}: " if n < len(path) else ""
+            raise ScenarioError(f"--set {key}: {inner}{message}")
         line = None
         for n in range(len(path), 0, -1):
             line = self.lines.get(tuple(path[:n]))
@@ -331,7 +354,10 @@ def _apply_set(raw, assignment, ctx):
     if "=" not in assignment:
         raise ScenarioError(f"--set {assignment!r}: expected key.path=value")
     key, text = assignment.split("=", 1)
-    parts = key.strip().split(".")
+    key = key.strip()
+    parts = key.split(".")
+    if not text.strip():
+        raise ScenarioError(f"--set {key}: empty value; give a YAML value after '='")
     try:
         value = _yaml_load(text)
     except _DuplicateKey as err:
@@ -347,6 +373,7 @@ def _apply_set(raw, assignment, ctx):
         spec = spec["keys"][p]
         if i == len(parts) - 1:
             node[p] = value
+            ctx.overrides[tuple(parts)] = key
         else:
             if not isinstance(node.get(p), dict):
                 node[p] = {}
@@ -362,6 +389,8 @@ class Scenario:
     lines: dict = field(default_factory=dict, compare=False, repr=False)
     #: one-line remarks for the user (e.g. a preset that changes the grain size)
     notes: list = field(default_factory=list, compare=False, repr=False)
+    #: key paths a --set assigned, to the --set's key (messages blame the --set, not a line)
+    overrides: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def name(self) -> str:
@@ -403,12 +432,12 @@ class Scenario:
 
     def transition_lams(self) -> list:
         """The lam values whose transitions a run refines: transitions.lam, else every distinct
-        lam of the cases (in increasing order)."""
+        lam of the cases; each once, in increasing order."""
         tr = self.settings["transitions"]
         if tr is None:
             return []
         if tr["lam"] is not None:
-            return list(tr["lam"])
+            return sorted(set(tr["lam"]))          # a lam given twice is refined once
         return sorted({c.lam for c in self.cases()})
 
     def finder_settings(self):
@@ -442,7 +471,7 @@ def case_path(scenario: Scenario, k: int) -> list:
 
 def fail_at(scenario: Scenario, path, message):
     """Raise the one-line ScenarioError "FILE:LINE: KEY: message" for a key of a loaded scenario."""
-    _Ctx(scenario.source, scenario.lines).fail(list(path), message)
+    _Ctx(scenario.source, scenario.lines, scenario.overrides).fail(list(path), message)
 
 
 def figures_for(settings) -> list:
@@ -453,13 +482,12 @@ def figures_for(settings) -> list:
     return figs
 
 
-def _read_table(path):
-    import numpy as np
-
-    vals = np.loadtxt(path, dtype=float).ravel()
-    if vals.size < 2 or not np.all(np.isfinite(vals)) or np.any(vals <= 0):
-        raise ScenarioError(f"{path}: a strength table needs at least 2 finite values > 0")
-    return vals
+def _read_table(path) -> tuple:
+    """The values of a strength table file (strengths.read_table); ScenarioError if bad."""
+    try:
+        return read_table(path)
+    except ValueError as err:
+        raise ScenarioError(f"fluctuations.table: {err}") from None
 
 
 def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
@@ -475,9 +503,18 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
     """
     path = Path(path)
     if text is None:
+        if path.is_dir():
+            raise ScenarioError(f"{path}: is a directory, not a scenario file")
         if not path.is_file():
             raise ScenarioError(f"{path}: scenario file not found")
-        text = path.read_text()
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ScenarioError(f"{path}: not a text (UTF-8) scenario file: byte {err.start} is "
+                                f"0x{err.object[err.start]:02x}") from None
+        except OSError as err:
+            raise ScenarioError(f"{path}: cannot read the scenario file "
+                                f"({err.strerror or err})") from None
     try:
         node = yaml.compose(text)
         raw = _yaml_load(text)
@@ -533,7 +570,25 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
         except ValueError as err:
             key = "tail" if str(err).startswith("tail") else "width"
             ctx.fail(["fluctuations", key], str(err).splitlines()[0])
-    sc = Scenario(settings, str(path), ctx.lines)
+    else:           # not used by these two: the generic range
+        _check_num(ctx, ["fluctuations", "width"], fl["width"], _WIDTH_UNUSED)
+    if fl["table"]:
+        try:
+            read_table(fl["table"])
+        except ValueError as err:
+            ctx.fail(["fluctuations", "table"], str(err).splitlines()[0])
+    sa = settings["sampling"]
+    if (settings["model"] == "fluctuating" and sa["replicas"] < 2
+            and any(v is not None for v in (sa["target_stderr"] or {}).values())):
+        # a target is a jackknife stderr, which one replica cannot give: blame the key the
+        # user just set (a --set), else the replicas
+        set_paths = [list(k) for k in ctx.overrides
+                     if tuple(k[:2]) == ("sampling", "target_stderr")]
+        blame = set_paths[0] if set_paths and not ctx.set_at(["sampling", "replicas"]) \
+            else ["sampling", "replicas"]
+        ctx.fail(blame, "a target_stderr needs replicas >= 2 (a jackknife error needs two "
+                 f"replicas) (got replicas {sa['replicas']})")
+    sc = Scenario(settings, str(path), ctx.lines, overrides=dict(ctx.overrides))
     if preset in presets:
         # R/d is the grain size: a preset that changes it answers another physical question
         file_Rd = grains_before or SCHEMA["lattice"]["keys"]["R_over_d"]["default"]
