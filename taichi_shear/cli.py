@@ -16,6 +16,7 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
 
 from .reports import describe_fits, describe_transitions
 
@@ -130,7 +131,7 @@ def _cmd_validate(args):
 def _cmd_run(args):
     from pathlib import Path
 
-    from .checkpoint import RunDirError
+    from .rundir import RunDirError
     from .run import run_scenario
     from .scenario import ScenarioError
 
@@ -178,45 +179,89 @@ def _cmd_run(args):
     return 0
 
 
-def _cmd_render(args):
+def _run_dir_arg(command, path):
     from pathlib import Path
 
-    import yaml
+    run_dir = Path(path)
+    if not (run_dir / "summary.json").is_file():
+        raise UsageError(f"{command}: {run_dir}: not a run directory (no summary.json)")
+    return run_dir
 
-    from .renders import render_run
+
+def _into_run(run_dir, write):
+    """Call write(tmp) on a temporary folder inside run_dir, then move what it wrote into the
+    run directory through its manifest (a file the tool did not write is moved aside, never
+    written over). Returns write's result."""
+    import tempfile
+
+    from .checkpoint import notice
+    from .manifest import add_to_run
+
+    tmp = tempfile.mkdtemp(prefix=".tmp-", dir=run_dir)
+    try:
+        result = write(Path(tmp))
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)     # our own temporary folder, nothing else
+        raise
+    renders = Path(tmp) / "renders"
+    if renders.is_dir():
+        for moved in add_to_run(run_dir, renders, "renders"):
+            notice(moved)
+    for moved in add_to_run(run_dir, tmp):
+        notice(moved)
+    return result
+
+
+def _cmd_render(args):
+    from .identity import read_yaml
+    from .renders import draw_figures
     from .scenario import figures_for
 
-    run_dir = Path(args.dir)
-    if not (run_dir / "summary.json").is_file():
-        raise UsageError(f"render: {run_dir}: not a run directory (no summary.json)")
-    settings = yaml.safe_load((run_dir / "scenario.yaml").read_text())
+    run_dir = _run_dir_arg("render", args.dir)
+    figures = args.figures
+    if not figures:
+        settings = read_yaml(run_dir / "scenario.yaml")
+        if settings is None or "renders" not in settings:
+            raise UsageError(f"render: {run_dir / 'scenario.yaml'}: not readable; name the "
+                             "figures with --figures")
+        figures = figures_for(settings)
     try:
-        paths = render_run(run_dir, figures=args.figures or figures_for(settings))
+        paths, errors = _into_run(run_dir, lambda tmp: draw_figures(
+            run_dir, out_dir=tmp / "renders", figures=figures))
     except ValueError as err:
-        raise UsageError(f"render: {str(err).splitlines()[0]}") from None
+        raise UsageError(f"render: {_one_line(err)}") from None
     print(f"wrote {len(paths)} images to {run_dir / 'renders'}")
+    if errors:
+        failed = "; ".join(f"{k}: {v}" for k, v in errors.items())
+        raise _Failed(f"{len(errors)} figure(s) of {run_dir} could not be drawn ({failed})",
+                      EXIT_RENDER_FAILED)
     return 0
 
 
 def _cmd_fit(args):
-    from pathlib import Path
-
     from .laws import FitError, fit_dir
 
-    run_dir = Path(args.dir)
-    if not (run_dir / "summary.json").is_file():
-        raise UsageError(f"fit: {run_dir}: not a run directory (no summary.json)")
-    try:
-        fits = fit_dir(run_dir)
-    except FitError as err:
-        raise UsageError(f"fit: {str(err).splitlines()[0]}") from None
-    try:
+    run_dir = _run_dir_arg("fit", args.dir)
+
+    def fit_and_draw(tmp):
+        fits = fit_dir(run_dir, out_dir=tmp)
         from .renders.laws import render_fits
 
-        render_fits(run_dir, fits)
-    except ImportError:
-        pass
+        render_fits(run_dir, fits, out_dir=tmp / "renders")
+        return fits
+
+    try:
+        fits = _into_run(run_dir, fit_and_draw)
+    except FitError as err:
+        raise UsageError(f"fit: {_one_line(err)}") from None
     print(json.dumps(fits, indent=2) if args.json else describe_fits(fits))
+    failed = [law for law in ("position", "width", "axial")
+              if "error" in (fits.get(law) or {"error": "absent"})]
+    if failed:
+        raise _Failed(f"{run_dir / 'fits.json'} is written, but {len(failed)} of 3 laws could "
+                      f"not be fitted ({', '.join(failed)}: see above)", EXIT_RENDER_FAILED)
     return 0
 
 

@@ -13,7 +13,7 @@ serial run, number for number. The division of labour:
   directory, so workers need no shared filesystem. Taichi lives in the worker *process* (one
   `ti.init` each, spawned, never forked) and is not thread-safe, so a process runs its cases
   one after another whatever its Dask thread count;
-* the client (the process that owns the run directory, checkpoint.RunDir) writes each case as
+* the client (the process that owns the run directory, rundir.RunDir) writes each case as
   it arrives, atomically, exactly as the serial runner does, so a killed client resumes with
   every finished case kept and only the others are submitted again. A case that was running
   when the client died starts over (workers keep no checkpoints: the same numbers, later);
@@ -159,7 +159,7 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
 
     Args:
         client: a distributed.Client.
-        scenario: the Scenario; rundir: its open checkpoint.RunDir.
+        scenario: the Scenario; rundir: its open rundir.RunDir.
         bar: a tqdm bar in bands (the serial runner's), or None.
         stop: {"requested": bool}, set by Ctrl-C / SIGTERM: the running cases are cancelled
             and KeyboardInterrupt is raised (the finished ones are kept).
@@ -174,7 +174,7 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
     """
     from distributed import wait
 
-    from .results import save_npz
+    from .results import case_file
 
     settings = scenario.settings
     model = settings["model"]
@@ -241,16 +241,15 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
                 fut.release()
                 if rundir.done(k) or out["case"] != k:   # never twice, never another's
                     continue
-                if out["arrays"] is not None:
-                    save_npz(rundir.case_path(k),
-                             dict(meta=np.array(json.dumps(cases[k].to_json())), **out["arrays"]))
-                rundir.finish_case(k, out["record"])
+                arrays = out["arrays"]
+                rundir.keep_case(k, None if arrays is None else
+                                 case_file(arrays, cases[k].to_json()), out["record"])
                 computed.append(k)
                 show(k, weight(cases[k]))
                 entry = out["record"]["entry"]
                 if bar is not None and model != "narrow" and cases[k].target_stderr:
                     met = "met" if entry.get("target_met") else "not met (cap reached)"
-                    bar.write(f"case {k + 1}/{len(cases)}: {entry.get('bands_used')} of "
+                    bar.write(f"taichi-shear: case {k}: {entry.get('bands_used')} of "
                               f"{cases[k].bands} bands per replica, target {met}",
                               file=sys.stderr)
             if failed is not None:      # the cases that finished with it are written first

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["save_case", "load_case", "write_json", "read_json", "read_summary", "case_arrays",
-           "atomic_write", "save_npz"]
+           "atomic_write", "save_npz", "case_file"]
 
 
 def _est_arrays(estimates):
@@ -98,10 +98,15 @@ def save_npz(path, arrays: dict, compress: bool = True):
     atomic_write(path, lambda f: saver(f, **arrays))
 
 
+def case_file(arrays: dict, meta: dict) -> dict:
+    """What cases/NNN.npz holds: a case's arrays (`case_arrays`) and its metadata (the Case,
+    as a JSON string under key 'meta')."""
+    return dict(meta=np.array(json.dumps(meta)), **arrays)
+
+
 def save_case(path: Path, result, meta: dict):
-    """Write one case's arrays and its metadata (JSON string under key 'meta'), atomically."""
-    arrays = case_arrays(result)
-    save_npz(path, dict(meta=np.array(json.dumps(meta)), **arrays))
+    """Write one case's arrays and its metadata, atomically."""
+    save_npz(path, case_file(case_arrays(result), meta))
 
 
 def load_case(path: Path) -> dict:

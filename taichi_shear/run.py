@@ -21,9 +21,10 @@ import numpy as np
 
 from . import __version__
 from .case import Case
-from .checkpoint import CHECKPOINT_SECONDS, RunDir, notice
+from .checkpoint import CHECKPOINT_SECONDS, notice
 from .physics import format_lam
-from .results import read_summary, save_case
+from .results import case_arrays, case_file, read_summary
+from .rundir import RunDir
 from .scenario import Scenario, figures_for
 
 __all__ = ["run_case", "run_scenario", "narrow_summary", "RunReport", "RunInterrupted"]
@@ -189,12 +190,8 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
     anim = settings["animation"]
     kept = [k for k in range(len(cases)) if rundir.done(k)]
     if status == "resume":
-        info = rundir.checkpoint_info()
-        more = ""
-        if info is not None and not rundir.done(info["case"]):
-            more = (f"; case {info['case']} continues from band {info['steps']} of "
-                    f"{info['total_steps']}")
-        notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done{more}")
+        notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
+               + _checkpoint_text(rundir, cases, anim, checkpoint_seconds))
 
     def weight(case):
         return case.replicas * (case.bands + case.burn_in) if model != "narrow" else 1
@@ -206,46 +203,24 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
     computed = []
     try:
         with _deferred_stop(stop):
-            if client is not None:       # on a Dask cluster; this process writes each case
-                from .cluster import run_cases
+            while True:
+                if client is not None:       # on a Dask cluster; this process writes each case
+                    from .cluster import run_cases
 
-                computed += run_cases(client, scenario, rundir, bar, stop, worker_threads)
-            for k, case in enumerate(cases):
-                if rundir.done(k):
-                    continue
-                if stop["requested"]:
-                    raise KeyboardInterrupt
-                bar.set_postfix_str(f"case {k + 1}/{len(cases)}: {case.label()}")
-                if model == "narrow":
-                    entry = narrow_summary(case)
-                    bar.update(1)
-                    record = {"entry": entry, "arch": "none",
-                              "timing": {"case": k, "seconds": entry["seconds"]}}
-                else:
-                    done = [0]
-
-                    def progress(steps, case=case, done=done):
-                        bar.update(case.replicas * (steps - done[0]))
-                        done[0] = steps
-
-                    keep = anim["bands"] if anim is not None and anim["case"] == k else 0
-                    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop)
-                    result = run_case(case, keep_bands=keep, progress=progress, threads=threads,
-                                      checkpoint=cp)
-                    save_case(rundir.case_path(k), result, meta=case.to_json())
-                    if case.target_stderr:
-                        # a case stopped by its target: say so, and count its unused bands
-                        # as done so the bar's total stays right
-                        bar.update(case.replicas * (case.burn_in + case.bands - done[0]))
-                        met = "met" if result.target_met() else "not met (cap reached)"
-                        bar.write(f"case {k + 1}/{len(cases)}: {result.n_bands} of {case.bands} "
-                                  f"bands per replica, target {met}", file=sys.stderr)
-                    record = {"entry": result.summary(), "arch": result.arch,
-                              "timing": {"case": k, "seconds": result.seconds,
-                                         "setup_seconds": result.compile_seconds,
-                                         "bands_per_s": result.bands_per_s}}
-                rundir.finish_case(k, record)
-                computed.append(k)
+                    computed += run_cases(client, scenario, rundir, bar, stop, worker_threads)
+                for k, case in enumerate(cases):
+                    if rundir.done(k):
+                        continue
+                    if stop["requested"]:
+                        raise KeyboardInterrupt
+                    _run_one(k, case, rundir, bar, stop, model, anim, threads,
+                             checkpoint_seconds)
+                    computed.append(k)
+                # verified again before the results move in: a damaged case is computed again
+                again = rundir.reverify()
+                if not again:
+                    break
+                bar.total += sum(weight(cases[k]) for k in again)
             bar.close()
             transitions = None
             if settings["transitions"] is not None:
@@ -258,6 +233,57 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
         return _finish(scenario, rundir, status, render, kept, computed, transitions)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
+
+
+def _keep_bands(anim, k) -> int:
+    """Bands of case k kept for the animation (0: none)."""
+    return anim["bands"] if anim is not None and anim["case"] == k else 0
+
+
+def _checkpoint_text(rundir, cases, anim, checkpoint_seconds) -> str:
+    """What a resume says of the running case: only a checkpoint it can continue from."""
+    info = rundir.checkpoint_info()
+    if info is None or not isinstance(info.get("case"), int) or rundir.done(info["case"]) \
+            or not 0 <= info["case"] < len(cases):
+        return ""
+    k = info["case"]
+    steps = rundir.checkpoint(k, cases[k], _keep_bands(anim, k), checkpoint_seconds,
+                              {}).saved_steps()
+    if steps is None:
+        return f"; case {k} starts over (its checkpoint is unreadable or not this case's)"
+    return f"; case {k} continues from band {steps} of {cases[k].burn_in + cases[k].bands}"
+
+
+def _run_one(k, case, rundir, bar, stop, model, anim, threads, checkpoint_seconds):
+    """Compute case k here and keep it in the run directory."""
+    bar.set_postfix_str(f"case {k}: {case.label()}")
+    if model == "narrow":
+        entry = narrow_summary(case)
+        bar.update(1)
+        rundir.keep_case(k, None, {"entry": entry, "arch": "none",
+                                   "timing": {"case": k, "seconds": entry["seconds"]}})
+        return
+    done = [0]
+
+    def progress(steps):
+        bar.update(case.replicas * (steps - done[0]))
+        done[0] = steps
+
+    keep = _keep_bands(anim, k)
+    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop)
+    result = run_case(case, keep_bands=keep, progress=progress, threads=threads, checkpoint=cp)
+    if case.target_stderr:
+        # a case stopped by its target: say so, and count its unused bands as done so the
+        # bar's total stays right
+        bar.update(case.replicas * (case.burn_in + case.bands - done[0]))
+        met = "met" if result.target_met() else "not met (cap reached)"
+        bar.write(f"taichi-shear: case {k}: {result.n_bands} of {case.bands} bands per "
+                  f"replica, target {met}", file=sys.stderr)
+    rundir.keep_case(k, case_file(case_arrays(result), case.to_json()),
+                     {"entry": result.summary(), "arch": result.arch,
+                      "timing": {"case": k, "seconds": result.seconds,
+                                 "setup_seconds": result.compile_seconds,
+                                 "bands_per_s": result.bands_per_s}})
 
 
 def _first_line(err) -> str:

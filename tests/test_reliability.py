@@ -238,7 +238,7 @@ def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_pat
                                                                         monkeypatch):
     out = tmp_path / "out"
     assert main(["run", str(tiny(tmp_path)), "--out", str(out), "--quiet"]) == 0
-    (out / "fits.json").write_text("{}")                  # a later step's output of that run
+    (out / "fits.json").write_text("{}")                  # not the tool's: it must survive
     before = snapshot(out)
     interrupt_case(monkeypatch, 2)
     other = tiny(tmp_path, name="other", renders="[]", file="other.yaml")
@@ -252,12 +252,13 @@ def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_pat
     monkeypatch.undo()                                    # the runner runs every case again
     assert main(["run", str(other), "--out", str(out), "--quiet", "--overwrite"]) == 0
     assert json.loads((out / "summary.json").read_text())["scenario"] == "other"
-    assert not (out / "fits.json").exists() and not (out / "renders").exists()
+    # the old run's figures are gone with their folder; the file the tool did not write stays
+    assert (out / "fits.json").read_text() == "{}" and not (out / "renders").exists()
     assert not (out / ".partial").exists()
 
 
 def test_a_run_directory_being_written_is_refused(tmp_path):
-    from taichi_shear.checkpoint import RunDir, RunDirError
+    from taichi_shear.rundir import RunDir, RunDirError
     from taichi_shear.scenario import load_scenario
 
     sc = load_scenario(tiny(tmp_path))
@@ -274,7 +275,7 @@ def test_a_run_directory_being_written_is_refused(tmp_path):
 
 
 def test_a_kill_during_the_final_move_is_finished_by_the_next_run(tmp_path, monkeypatch):
-    import taichi_shear.checkpoint as cp
+    import taichi_shear.rundir as cp
 
     path = tiny(tmp_path)
     out = tmp_path / "out"

@@ -129,16 +129,21 @@ def test_fit_command_writes_fits_and_collapse_plots(tmp_path, capsys):
             is_open = omega > 0.5
             cases.append({
                 "H_over_R": H, "g": None, "P": None, "lam": "inf" if math.isinf(lam) else lam,
-                "R_over_d": 100, "stencil": 16, "bands": 100,
+                "R_over_d": 100, "stencil": 16, "bands": 100, "replicas": 8,
                 "R_H_over_R": {"value": 1 - f * H ** 2.5, "stderr": 1e-3} if is_open else None,
                 "W_H_over_R": {"value": 0.05 * f * H ** beta, "stderr": 1e-3} if is_open else None,
                 "Omega_H0": {"value": omega, "stderr": 1e-3},
                 "fraction_open": float(is_open), "fraction_closed": float(not is_open),
                 "fraction_bottom": 0.0, "seconds": 0.0})
     write_json(tmp_path / "summary.json", {"scenario": "synthetic", "cases": cases})
-    assert main(["fit", str(tmp_path), "--json"]) == 0
+    # the coarse grid does not resolve the axial decay: fits.json is written and the exit
+    # status says that not every law could be fitted (issue 16: it was 0)
+    assert main(["fit", str(tmp_path), "--json"]) == 3
     fits = _no_nan((tmp_path / "fits.json").read_text())
-    assert json.loads(capsys.readouterr().out) == fits
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == fits
+    assert "1 of 3 laws could not be fitted (axial" in captured.err
+    assert "error" in fits["axial"]
     pos = fits["position"]["params"]
     assert pos["a"] == pytest.approx(a, abs=1e-3) and pos["c"] == pytest.approx(c, abs=1e-3)
     assert fits["width"]["params"]["beta"] == pytest.approx(beta, abs=1e-3)

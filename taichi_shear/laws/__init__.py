@@ -128,7 +128,7 @@ def fit_laws(cases, *, strict: bool = False, floor: float = STDERR_FLOOR,
     return _jsonable(out, "fits")
 
 
-def fit_dir(path, **kwargs) -> dict:
+def fit_dir(path, out_dir=None, **kwargs) -> dict:
     """Read ``path/summary.json``, fit all laws, write ``path/fits.json`` atomically.
 
     The file is written to a temporary file in the same directory and moved into place with
@@ -136,6 +136,7 @@ def fit_dir(path, **kwargs) -> dict:
 
     Args:
         path: run directory holding summary.json.
+        out_dir: where fits.json goes (default: path).
         **kwargs: passed to fit_laws (strict, floor, min_open_fraction, confidence,
             exclusion).
     Returns:
@@ -151,17 +152,18 @@ def fit_dir(path, **kwargs) -> dict:
             summary = json.load(fh)
     except FileNotFoundError:
         raise FitError(f"no summary.json in {path}") from None
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise FitError(f"{src} is not valid JSON: {exc}") from None
     result = fit_laws(summary, **kwargs)
-    fd, tmp = tempfile.mkstemp(prefix=".fits.", suffix=".json.tmp", dir=path)
+    out_dir = path if out_dir is None else os.fspath(out_dir)
+    fd, tmp = tempfile.mkstemp(prefix=".fits.", suffix=".json.tmp", dir=out_dir)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2, allow_nan=False)
             fh.write("\n")
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, os.path.join(path, "fits.json"))
+        os.replace(tmp, os.path.join(out_dir, "fits.json"))
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

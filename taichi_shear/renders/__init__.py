@@ -33,7 +33,7 @@ from .maps import (_fig2, _fig5b, _fig_animation, _fig_cases, _select_animation,
                    _select_fig2, _select_fig5b)
 from .phase import _fig3, _fig4, _select_fig3, _select_fig4, _transition  # noqa: F401
 
-__all__ = ["FIGURES", "render_run", "check_figures"]
+__all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 
 FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
 
@@ -108,7 +108,7 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     run_dir = Path(run_dir)
     names = _figures_from_scenario(run_dir) if figures is None else list(figures)
     _check_names(names, FIGURES)
-    summary = read_summary(run_dir)
+    summary = _read_summary(run_dir)
     cases = _load_cases(run_dir)
     out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -119,3 +119,45 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     for name, sel in selected:
         paths += _FIGS[name][1](sel, out_dir)
     return paths
+
+
+def _read_summary(run_dir: Path) -> dict:
+    path = run_dir / "summary.json"
+    try:
+        summary = read_summary(run_dir)
+        if not isinstance(summary, dict) or not isinstance(summary.get("cases"), list):
+            raise ValueError
+    except FileNotFoundError:
+        raise
+    except (ValueError, UnicodeDecodeError):
+        raise ValueError(f"{path}: not a readable summary.json") from None
+    return summary
+
+
+def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
+    """Draw each figure that can be drawn; one that cannot does not stop the others.
+
+    Returns:
+        (paths written, {figure: one-line reason} of those not drawn). A damaged case file
+        is named in the reason of every figure that needs it.
+    Raises:
+        ValueError: an unknown figure name, or no readable summary.json (named).
+    """
+    run_dir = Path(run_dir)
+    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    _check_names(names, FIGURES)
+    summary = _read_summary(run_dir)
+    unreadable = {}
+    cases = _load_cases(run_dir, unreadable)
+    damaged = "; ".join(f"{p}: {why}" for p, why in unreadable.items())
+    out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths, errors = [], {}
+    for name in names:
+        try:
+            paths += _FIGS[name][1](_FIGS[name][0](cases, summary), out_dir)
+        except Exception as err:        # noqa: BLE001 - one line per figure, the rest go on
+            lines = str(err).splitlines()
+            text = f"{type(err).__name__}: {lines[0] if lines else ''}"
+            errors[name] = text + (f" ({damaged})" if damaged else "")
+    return paths, errors

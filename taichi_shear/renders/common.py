@@ -54,9 +54,22 @@ def _fmt(x) -> str:
     return "∞" if math.isinf(x) else f"{x:g}"
 
 
-def _load_cases(run_dir: Path) -> list:
-    """[(stem, arrays)] of every saved case, in file-name order."""
-    return [(p.stem, load_case(p)) for p in sorted((run_dir / "cases").glob("*.npz"))]
+def _load_cases(run_dir: Path, unreadable: dict | None = None) -> list:
+    """[(stem, arrays)] of every saved case, in file-name order.
+
+    Args:
+        unreadable: if given, a case file that cannot be read is left out and recorded here
+            ({path: one-line reason}) instead of raising.
+    """
+    out = []
+    for p in sorted((run_dir / "cases").glob("*.npz")):
+        try:
+            out.append((p.stem, load_case(p)))
+        except Exception as err:        # noqa: BLE001 - a damaged file names itself
+            if unreadable is None:
+                raise ValueError(f"{p}: cannot be read ({type(err).__name__})") from None
+            unreadable[str(p)] = f"cannot be read ({type(err).__name__})"
+    return out
 
 
 def _estimate(obs):
