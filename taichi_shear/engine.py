@@ -47,6 +47,7 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         "succ": ("i32", grid), "flag": ("i8", grid),
         "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
         "stack": ("i32", (B, n, 2)),          # the invalid set, as a list
+        "ntop": ("i32", (B,)),                # its length, between two steps of a band
         "hsize": ("i32", (B,)),
         # a band has at most n - 1 moves (a minimal path visits no node twice), each adding
         # at most max_cells - 1 grains
@@ -155,16 +156,35 @@ class BandEngine:
         n_steps = min(n_steps, self.total_steps - self.steps)
         if n_steps <= 0:
             return 0
+        self._run(n_steps, -1)
+        self.steps += n_steps
+        return n_steps
+
+    #: The steps of one band, in order (kernels.py): `advance_phase` runs one of them.
+    PHASES = ("relax", "trace", "record", "refresh", "invalidate", "requeue", "reseed")
+
+    def advance_phase(self, phase: str):
+        """Run one step of the current band in every replica: the benchmark's way to time
+        the steps one by one. Running every phase of PHASES in order is one `advance(1)`,
+        exactly (the same code, the same numbers). Returns 1 when the band is complete."""
+        if self.steps >= self.total_steps:
+            raise RuntimeError("no band left to run")
+        p = self.PHASES.index(phase)
+        self._run(1, p)
+        if p == len(self.PHASES) - 1:
+            self.steps += 1
+            return 1
+        return 0
+
+    def _run(self, n_steps: int, phase: int):
         lat = self.lattice
         self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
-                           self.hpos, self.hsize, self.stack, self.w_r, self.p_row, self.qtab,
-                           self.mstep, self.mcell, self.mcw, self.mnc, self.offsets,
+                           self.hpos, self.hsize, self.stack, self.ntop, self.w_r, self.p_row,
+                           self.qtab, self.mstep, self.mcell, self.mcw, self.mnc, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.steps_done, self.err, self.work, self.seed, n_steps,
-                           self.burn_in, lat.i_split, lat.j_top)
-        self.steps += n_steps
-        return n_steps
+                           self.burn_in, lat.i_split, lat.j_top, phase)
 
     def export(self) -> dict:
         """The one way out to NumPy: accumulators and records recorded so far.
@@ -197,8 +217,8 @@ class BandEngine:
         return out
 
     # --- checkpoint / resume: the whole state of a case between two chunks ---
-    #: Every array a later step reads. The per-step scratch (flag, scratch, stack) is back to
-    #: zero between steps and is not part of the state.
+    #: Every array a later step reads. The per-step scratch (flag, scratch, stack, ntop) is
+    #: back to zero (or unread) between steps and is not part of the state.
     STATE_ARRAYS = ("mu", "c", "T", "succ", "hkey", "hnode", "hpos", "hsize", "steps_done",
                     "err", "work", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
                     "path_len")

@@ -222,3 +222,22 @@ def test_single_precision_compiles_without_warnings():
     assert proc.returncode == 0, proc.stderr
     assert "lose precision" not in proc.stderr and "Warning" not in proc.stderr
     assert 0 < float(proc.stdout.split()[-1]) < 1.2
+
+
+@pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
+def test_steps_one_at_a_time_are_the_fused_band(move_cost):
+    """advance_phase over every step of a band is advance(1): the same state, bit for bit."""
+    from taichi_shear.engine import BandEngine
+
+    lattice = Lattice(0.6, 24, 32, 1.0, move_cost=move_cost)
+    a, b = (BandEngine(lattice, Strengths("uniform", 0.3), 2, 12, 3, 1.0, 5) for _ in range(2))
+    for _ in range(15):
+        a.advance(1)
+        for phase in BandEngine.PHASES:
+            b.advance_phase(phase)
+    assert a.steps == b.steps == 15
+    sa, sb = a.get_state(), b.get_state()
+    for name in BandEngine.STATE_ARRAYS:
+        np.testing.assert_array_equal(sa[name], sb[name], err_msg=name)
+    with pytest.raises(RuntimeError):
+        b.advance_phase("relax")
