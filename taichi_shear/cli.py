@@ -160,6 +160,10 @@ def _cmd_run(args):
         print(f"{out}: already holds the complete results of scenario {sc.name!r} "
               f"({len(summary['cases'])} cases); nothing to run (redraw: taichi-shear render "
               f"{out}; recompute: --overwrite)")
+        if report.figure_errors:
+            failed = "; ".join(f"{k}: {v}" for k, v in report.figure_errors.items())
+            raise _Failed(f"{len(report.figure_errors)} figure(s) of {out} could not be drawn "
+                          f"again ({failed})", EXIT_RENDER_FAILED)
         return 0
     drew = "" if not sc.settings["renders"] else f" and {out}/renders/"
     print(f"wrote {out}/summary.json ({len(summary['cases'])} cases){drew} "
@@ -188,35 +192,10 @@ def _run_dir_arg(command, path):
     return run_dir
 
 
-def _into_run(run_dir, write):
-    """Call write(tmp) on a temporary folder inside run_dir, then move what it wrote into the
-    run directory through its manifest (a file the tool did not write is moved aside, never
-    written over). Returns write's result."""
-    import tempfile
-
-    from .checkpoint import notice
-    from .manifest import add_to_run
-
-    tmp = tempfile.mkdtemp(prefix=".tmp-", dir=run_dir)
-    try:
-        result = write(Path(tmp))
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)     # our own temporary folder, nothing else
-        raise
-    renders = Path(tmp) / "renders"
-    if renders.is_dir():
-        for moved in add_to_run(run_dir, renders, "renders"):
-            notice(moved)
-    for moved in add_to_run(run_dir, tmp):
-        notice(moved)
-    return result
-
-
 def _cmd_render(args):
     from .identity import read_yaml
     from .renders import draw_figures
+    from .rundir import write_into_run
     from .scenario import figures_for
 
     run_dir = _run_dir_arg("render", args.dir)
@@ -228,7 +207,7 @@ def _cmd_render(args):
                              "figures with --figures")
         figures = figures_for(settings)
     try:
-        paths, errors = _into_run(run_dir, lambda tmp: draw_figures(
+        paths, errors = write_into_run(run_dir, lambda tmp: draw_figures(
             run_dir, out_dir=tmp / "renders", figures=figures))
     except ValueError as err:
         raise UsageError(f"render: {_one_line(err)}") from None
@@ -242,6 +221,7 @@ def _cmd_render(args):
 
 def _cmd_fit(args):
     from .laws import FitError, fit_dir
+    from .rundir import write_into_run
 
     run_dir = _run_dir_arg("fit", args.dir)
 
@@ -253,7 +233,7 @@ def _cmd_fit(args):
         return fits
 
     try:
-        fits = _into_run(run_dir, fit_and_draw)
+        fits = write_into_run(run_dir, fit_and_draw)
     except FitError as err:
         raise UsageError(f"fit: {_one_line(err)}") from None
     print(json.dumps(fits, indent=2) if args.json else describe_fits(fits))

@@ -172,7 +172,10 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render
     try:
         status = rundir.open()
         if status == "complete":
-            return RunReport("complete", Path(out_dir), read_summary(out_dir))
+            report = RunReport("complete", Path(out_dir), read_summary(out_dir))
+            if rundir.stale_renders and render:
+                report.figure_errors = _redraw(scenario, Path(out_dir))
+            return report
         return _run(scenario, rundir, status, show_progress, render, checkpoint_seconds,
                     client, worker_threads)
     finally:
@@ -233,6 +236,27 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
         return _finish(scenario, rundir, status, render, kept, computed, transitions)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
+
+
+def _redraw(scenario, out_dir) -> dict:
+    """Draw a complete run's figures again (some were missing or changed); returns the
+    {figure: reason} of those that failed."""
+    from .renders import draw_figures
+    from .rundir import write_into_run
+
+    figures = [f for f in figures_for(scenario.settings) if f != "laws"]
+    _, errors = write_into_run(out_dir, lambda tmp: draw_figures(
+        out_dir, out_dir=tmp / "renders", figures=figures))
+    if "laws" in figures_for(scenario.settings):
+        from .renders.laws import render_fits
+        from .results import read_json
+
+        try:
+            write_into_run(out_dir, lambda tmp: render_fits(
+                out_dir, read_json(out_dir / "fits.json"), out_dir=tmp / "renders"))
+        except Exception as err:        # noqa: BLE001 - one line, the numbers are intact
+            errors["laws"] = f"{type(err).__name__}: {_first_line(err)}"
+    return errors
 
 
 def _keep_bands(anim, k) -> int:

@@ -41,7 +41,8 @@ from .manifest import (MANIFEST, ManifestError, digest, install, legacy_files, r
                        remove_files, vouched, write_manifest)
 from .results import atomic_write, read_json, save_npz, write_json
 
-__all__ = ["RunDir", "RunDirError", "STAGE", "OUTPUTS", "check_out_dir", "is_run_dir"]
+__all__ = ["RunDir", "RunDirError", "STAGE", "OUTPUTS", "check_out_dir", "is_run_dir",
+           "write_into_run"]
 
 STAGE = ".partial"
 #: The top-level names a run writes into DIR (files and folders).
@@ -145,6 +146,8 @@ class RunDir:
         self.overwrite = overwrite
         self.n_cases = len(scenario.case_controls())
         self.lattice_model = scenario.settings["model"] != "narrow"
+        #: figures of complete results found missing or changed (`open`): to be drawn again
+        self.stale_renders: list = []
         self._kept: set = set()
         self._fd = None
 
@@ -290,8 +293,8 @@ class RunDir:
     def _final(self):
         """What out_dir holds now: None (no results) or {"fingerprint", "what"}."""
         present = [n for n in OUTPUTS if (self.out / n).exists()]
-        if not present:
-            return None
+        if not present or not is_run_dir(self.out):
+            return None          # no run here: what is in it is the user's, and stays
         resolved = read_yaml(self.out / "scenario.yaml")
         if resolved is None or not (self.out / "summary.json").exists():
             shown = ", ".join(n + ("/" if (self.out / n).is_dir() else "") for n in present)
@@ -344,8 +347,8 @@ class RunDir:
                               + "; --overwrite recomputes the run (files taichi-shear did not "
                               "write are kept)")
         for rel in bad:
-            notice(f"{self.out / rel}: missing or changed since the run drew it; taichi-shear "
-                   f"render {self.out} draws it again")
+            notice(f"{self.out / rel}: missing or changed since the run drew it; drawn again")
+        self.stale_renders = bad
 
     def _unreadable_results(self) -> list:
         bad = []
@@ -513,6 +516,31 @@ class RunDir:
                    + (f" and removed {len(removed)} it no longer has ({shown})" if removed else ""))
         for rel in left:
             notice(f"{self.out / rel}: changed since the previous run wrote it; left as it is")
+
+
+def write_into_run(run_dir, write):
+    """Call write(tmp) on a temporary folder inside a finished run's directory, then move what
+    it wrote (files, and files under tmp/renders) into the run directory through its manifest:
+    a file the tool did not write is moved aside, never written over. What `render`, `fit`
+    and a rerun that redraws go through. Returns write's result."""
+    import shutil
+    import tempfile
+
+    from .manifest import add_to_run
+
+    run_dir = Path(run_dir)
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=run_dir))
+    try:
+        result = write(tmp)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)     # our own temporary folder, nothing else
+        raise
+    if (tmp / "renders").is_dir():
+        for moved in add_to_run(run_dir, tmp / "renders", "renders"):
+            notice(moved)
+    for moved in add_to_run(run_dir, tmp):
+        notice(moved)
+    return result
 
 
 def _npz_whole(path: Path) -> bool:

@@ -245,8 +245,11 @@ def _check(ctx, path, v, spec, base_dir):
             ctx.fail(path, f"must be one of {', '.join(map(str, spec['values']))} (got {v!r})")
         return v
     if kind == "name":
-        if not isinstance(v, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", v):
-            ctx.fail(path, f"must be a name of letters, digits, '_', '-', '.' (got {v!r})")
+        # it names the run directory renders/<name>/: '.' and '..' would be renders/ itself
+        # or the working directory, so a name cannot start with a dot
+        if not isinstance(v, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", v):
+            ctx.fail(path, f"must be a name of letters, digits, '_', '-', '.', not starting "
+                     f"with '.' (got {v!r})")
         return v
     if kind == "str":
         if not isinstance(v, str):

@@ -149,6 +149,11 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
     summary = _read_summary(run_dir)
     unreadable = {}
     cases = _load_cases(run_dir, unreadable)
+    if summary.get("model") != "narrow":
+        have = {stem for stem, _ in cases} | {Path(p).stem for p in unreadable}
+        for k in range(len(summary["cases"])):
+            if f"{k:03d}" not in have:
+                unreadable[str(run_dir / "cases" / f"{k:03d}.npz")] = "missing"
     damaged = "; ".join(f"{p}: {why}" for p, why in unreadable.items())
     out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -160,4 +165,7 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
             lines = str(err).splitlines()
             text = f"{type(err).__name__}: {lines[0] if lines else ''}"
             errors[name] = text + (f" ({damaged})" if damaged else "")
+    if damaged and "cases" in names and "cases" not in errors:
+        # the per-case figure draws the readable cases; the others are named, not skipped
+        errors["cases"] = f"not drawn for {damaged}"
     return paths, errors
