@@ -12,8 +12,11 @@ Laws (Shaebani, Toeroek et al., equations RHR, logistic, WHR, OmegaH), one modul
                  alpha and sigma from the lam whose decay is resolved (>= 6 rows over >= 2
                  decades), the other H_c with them held (``counts`` holds its data and model)
 
-``common`` holds what they share. Choices that hold for every fit (each is also written into
-the result's ``method``):
+What they share, one concept a module: ``logistic`` (lam and the logistic f(lam)), ``result``
+(FitResult, FitError, JSON without NaN), ``summary`` (reading the cases and transitions of
+summary.json) and ``least_squares`` (optimiser, covariance, intervals); ``common`` only
+re-exports the old public names. Choices that hold for every fit (each is also written into the
+result's ``method``):
 
 * Weights. For the position and width fits every observable's stderr is raised to at least
   ``STDERR_FLOOR`` (1e-3, in the observable's own unit: R for R_H and W_H) before it is used as
@@ -53,9 +56,11 @@ import os
 import tempfile
 
 from .axial import PLATEAU_EDGE, fit_axial
-from .common import (CONFIDENCE, MIN_OPEN_FRACTION, STDERR_FLOOR, FitError, FitResult,
-                     _case_list, _jsonable, logistic_f)
+from .least_squares import CONFIDENCE
+from .logistic import logistic_f
 from .position import fit_position
+from .result import FitError, FitResult, jsonable
+from .summary import MIN_OPEN_FRACTION, STDERR_FLOOR, as_case_list
 from .width import SENSITIVITY_KAPPAS, WIDTH_EXCLUSION, fit_width
 
 __all__ = [
@@ -97,7 +102,7 @@ def fit_laws(cases, *, strict: bool = False, floor: float = STDERR_FLOOR,
         FitError: cases not a list of dicts / summary dict (always), or any fit failure
             (including non-finite values and a malformed "transitions") when strict.
     """
-    case_list = _case_list(cases)
+    case_list = as_case_list(cases)
     transitions = cases.get("transitions") if isinstance(cases, dict) else None
     out = {"scenario": cases.get("scenario") if isinstance(cases, dict) else None,
            "n_cases": len(case_list), "confidence": confidence, "stderr_floor": floor}
@@ -125,7 +130,7 @@ def fit_laws(cases, *, strict: bool = False, floor: float = STDERR_FLOOR,
     else:
         attempt("axial", lambda: fit_axial(case_list, pos, transitions=transitions,
                                            confidence=confidence))
-    return _jsonable(out, "fits")
+    return jsonable(out, "fits")
 
 
 def fit_dir(path, out_dir=None, **kwargs) -> dict:

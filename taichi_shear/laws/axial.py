@@ -31,10 +31,13 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from .common import (CONFIDENCE, FitError, FitResult, _case_list, _check_confidence, _finish,
-                     _json_key, _lsq, _need, _positive_f, _raw_covariance, _t_quantile,
-                     _transitions)
-from .counts import _ALPHA_BOUNDS, PLATEAU_EDGE, _branch, _Lam, _Model, _read, _starts
+from .counts import (ALPHA_BOUNDS, PLATEAU_EDGE, CountsModel, LamCounts, branch_start,
+                     read_counts, shape_starts)
+from .least_squares import (CONFIDENCE, check_confidence, finish_fit, lsq, need_points,
+                            raw_covariance, t_quantile)
+from .logistic import positive_f
+from .result import FitError, FitResult, json_key
+from .summary import as_case_list, read_transitions
 
 __all__ = ["PLATEAU_EDGE", "MIN_DECAYING_ROWS", "MIN_DECADES", "fit_axial"]
 
@@ -115,7 +118,7 @@ def _sensitivity(refit, base, cov, size):
 # The fit
 # --------------------------------------------------------------------------------------------
 
-def _observed_decay(d: _Lam, start: int):
+def _observed_decay(d: LamCounts, start: int):
     """(rows, decades) of a lam's branch by the observed fractions: rows with
     DECAY_LOW < k/N < PLATEAU_EDGE, and log10 of their max/min (None without such rows)."""
     q = d.k[start:] / d.N[start:]
@@ -136,19 +139,19 @@ class _Group:
         self.lam = np.concatenate([np.full(d.H.size - s, d.lv) for d, s in fitted])
         self.gidx = np.concatenate([np.full(d.H.size - s, g) for g, (d, s) in enumerate(fitted)])
         self.keys = [fitted[g][0].key for g in self.gidx]
-        self.names = [f"H_c[{_json_key(d.key)}]" for d, _ in fitted]
+        self.names = [f"H_c[{json_key(d.key)}]" for d, _ in fitted]
 
     def model(self, abc):
-        f = _positive_f(self.lam, self.keys, abc, self.what, "f(lam)")
-        return _Model(self.H, self.k, self.N, f, self.gidx, self.m)
+        f = positive_f(self.lam, self.keys, abc, self.what, "f(lam)")
+        return CountsModel(self.H, self.k, self.N, f, self.gidx, self.m)
 
     def fit(self, abc, x0=None, shape=None):
         """Best x; with shape = (alpha, sigma) only the H_c are free."""
         mod = self.model(abc)
         if shape is None:
-            lo = np.array([_ALPHA_BOUNDS[0], 1e-12] + [-np.inf] * self.m)
-            hi = np.array([_ALPHA_BOUNDS[1], np.inf] + [np.inf] * self.m)
-            starts = [x0] if x0 is not None else _starts(mod, self.hc0, self.steps)
+            lo = np.array([ALPHA_BOUNDS[0], 1e-12] + [-np.inf] * self.m)
+            hi = np.array([ALPHA_BOUNDS[1], np.inf] + [np.inf] * self.m)
+            starts = [x0] if x0 is not None else shape_starts(mod, self.hc0, self.steps)
             fun, jac = mod.resid, mod.jac
         else:
             full = lambda h: np.concatenate([shape, h])  # noqa: E731
@@ -159,7 +162,7 @@ class _Group:
             jac = lambda h: mod.jac(full(h))[:, 2:]  # noqa: E731
         best = None
         for st in starts:
-            r = _lsq(fun, np.asarray(st, float), jac=jac, bounds=(lo, hi))
+            r = lsq(fun, np.asarray(st, float), jac=jac, bounds=(lo, hi))
             if np.all(np.isfinite(r.x)) and (best is None or r.cost < best.cost):
                 best = r
         if best is None:
@@ -200,16 +203,55 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
             fraction_open but no band count; malformed or non-finite input.
     """
     what = "axial fit"
-    _check_confidence(confidence)
+    check_confidence(confidence)
     abc, cov_abc = _position_abc(position, what)
-    tmap = _transitions(transitions if transitions is not None else
-                        (cases if isinstance(cases, dict) else None))
-    lams, unmatched = _read(_case_list(cases), tmap)
+    tmap = read_transitions(transitions if transitions is not None else
+                            (cases if isinstance(cases, dict) else None))
+    lams, unmatched = read_counts(as_case_list(cases), tmap)
     if not lams:
         raise FitError(f"{what}: no case has a fraction_open to count")
+    fitted, lower, hc0, steps, unresolved = _branches(lams, what)
+    decay = {d.key: _observed_decay(d, s) for d, s in fitted}
+    is_shape, shape_from = _shape_lams(decay, len(fitted), min_decaying_rows, min_decades)
+    pick = lambda want: [i for i, b in enumerate(is_shape) if b == want]  # noqa: E731
+    sub = lambda idx: _Group([fitted[i] for i in idx], [hc0[i] for i in idx],  # noqa: E731
+                             [steps[i] for i in idx], what)
+    # 1. the shape, with the H_c of its lam
+    shape_group = sub(pick(True))
+    x1, deviance, mod1, names1, out1, prop1 = _fit_shape(shape_group, abc, cov_abc,
+                                                         confidence, what)
+    # 2. the H_c of the other lam, alpha and sigma held at the shape's values
+    rest = pick(False)
+    groups = [(shape_group, x1, mod1)]
+    names, x, cov = names1, x1, out1["cov"]
+    if rest:
+        names, x, cov, held = _fit_held(sub(rest), abc, cov_abc, x1, names1, out1["cov"], what)
+        groups.append(held)
+    se = _checked_stderr(cov, x, [fitted[i] for i in pick(True) + rest], what)
+    per, collapse = _per_lambda(groups, shape_group, decay, lams, lower, unresolved)
+    phi = max(1.0, out1["reduced_chi2"])
+    # the one-collapse alternative: every decaying lam jointly
+    all_lam = _all_lam(sub, len(fitted), abc, confidence, what) if rest else None
+    params, intervals, stderr = _nested(names, x, se, t_quantile(confidence, out1["dof"]),
+                                        [fitted[i][0].key for i in sorted(pick(True) + rest)])
+    return FitResult(
+        law="axial", params=params, intervals=intervals,
+        confidence=confidence, reduced_chi2=out1["reduced_chi2"],
+        rms_residual=out1["rms_residual"], collapse_rms=collapse, n_points=out1["n_points"],
+        dof=out1["dof"], stderr=stderr, param_names=names, covariance=cov,
+        method=_method(shape_from, phi, out1["dof"]),
+        extra=_extra(phi=phi, deviance=deviance, shape_from=shape_from,
+                     min_decaying_rows=min_decaying_rows, min_decades=min_decades,
+                     all_lam=all_lam, per=per, lower=lower, unresolved=unresolved,
+                     unmatched=unmatched, propagated=prop1 is not None))
+
+
+def _branches(lams, what: str):
+    """The rows to fit per lam: (fitted [(lam, first row)], H_c lower bounds, H_c starts, row
+    steps, unresolved steps); a lam without decay or stepping straight to 0 is left out."""
     fitted, lower, hc0, steps, unresolved = [], {}, [], [], {}
     for d in lams:
-        start = _branch(d)
+        start = branch_start(d)
         if start is None:
             lower[d.key] = float(d.H.max())
             continue
@@ -229,68 +271,77 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
     if not fitted:
         raise FitError(f"{what}: the open fraction never drops below {PLATEAU_EDGE:g} without "
                        f"dropping straight to 0 (at any lam); there is no decay to fit")
-    decay = {d.key: _observed_decay(d, s) for d, s in fitted}
+    return fitted, lower, hc0, steps, unresolved
+
+
+def _shape_lams(decay, n_fitted: int, min_decaying_rows: int, min_decades: float):
+    """Which fitted lam fix alpha and sigma (their decay is resolved; else all), and why."""
     is_shape = [n >= min_decaying_rows and dec is not None and dec >= min_decades
                 for n, dec in decay.values()]
     if not any(is_shape):
-        is_shape = [True] * len(fitted)
+        is_shape = [True] * n_fitted
         shape_from = (f"every decaying lam (none has >= {min_decaying_rows} decaying rows over "
                       f">= {min_decades:g} decades)")
     else:
         shape_from = (f"the lam with >= {min_decaying_rows} decaying rows over >= "
                       f"{min_decades:g} decades; H_c of the others with alpha, sigma held")
-    pick = lambda want: [i for i, b in enumerate(is_shape) if b == want]  # noqa: E731
-    sub = lambda idx: _Group([fitted[i] for i in idx], [hc0[i] for i in idx],  # noqa: E731
-                             [steps[i] for i in idx], what)
+    return is_shape, shape_from
 
-    # 1. the shape, with the H_c of its lam
-    shape_group = sub(pick(True))
+
+def _fit_shape(shape_group: "_Group", abc, cov_abc, confidence: float, what: str):
+    """Step 1: alpha, sigma and the H_c of the shape lam, with propagated f(lam) uncertainty."""
     x1, res1, mod1 = shape_group.fit(abc)
     names1 = ["alpha", "sigma"] + shape_group.names
-    _need(shape_group.H.size, len(names1), what)
+    need_points(shape_group.H.size, len(names1), what)
     if np.any(res1.active_mask[:2] != 0):
         raise FitError(f"{what}: alpha or sigma ran to its bound (alpha = {x1[0]:.4g}, "
                        f"sigma = {x1[1]:.4g}); the data do not fix the law")
-    cov1 = _raw_covariance(mod1.fisher_rows(x1), names1, what)
+    cov1 = raw_covariance(mod1.fisher_rows(x1), names1, what)
     prop1 = _propagate(lambda p: shape_group.fit(p, x1)[0], abc, cov_abc, x1)
-    out1 = _finish("axial", names1, x1, cov1, mod1.pearson(x1), shape_group.k / shape_group.N
-                   - mod1.eval(x1)[2], confidence=confidence, extra_cov=prop1)
-    # 2. the H_c of the other lam, alpha and sigma held at the shape's values
-    rest = pick(False)
-    groups = [(shape_group, x1, mod1)]
-    names, x, cov = names1, x1, out1["cov"]
-    if rest:
-        rg = sub(rest)
-        x2, _, mod2 = rg.fit(abc, shape=x1[:2])
-        h_names = rg.names
-        c2 = _raw_covariance(mod2.fisher_rows(x2)[:, 2:], h_names, what)
-        phi2 = max(1.0, float(np.sum(mod2.pearson(x2) ** 2)) / max(1, rg.H.size - rg.m))
-        # alpha, sigma and f(lam) enter these H_c: propagate both (delta method)
-        S_shape = _sensitivity(lambda sh: rg.fit(abc, x2, shape=sh)[0][2:], x1[:2],
-                               out1["cov"][:2, :2], rg.m)
-        c2 = c2 * phi2 + S_shape @ out1["cov"][:2, :2] @ S_shape.T
-        prop2 = _propagate(lambda p: rg.fit(p, x2, shape=x1[:2])[0][2:], abc, cov_abc, x2[2:])
-        if prop2 is not None:
-            c2 = c2 + prop2
-        cross = S_shape @ out1["cov"][:2, :]
-        names = names1 + h_names
-        x = np.concatenate([x1, x2[2:]])
-        n1 = len(names1)
-        cov = np.zeros((len(names), len(names)))
-        cov[:n1, :n1] = out1["cov"]
-        cov[n1:, n1:] = c2
-        cov[n1:, :n1] = cross
-        cov[:n1, n1:] = cross.T
-        groups.append((rg, x2, mod2))
-    q_t = _t_quantile(confidence, out1["dof"])
+    out1 = finish_fit("axial", names1, x1, cov1, mod1.pearson(x1), shape_group.k / shape_group.N
+                      - mod1.eval(x1)[2], confidence=confidence, extra_cov=prop1)
+    return x1, float(np.sum(res1.fun**2)), mod1, names1, out1, prop1
+
+
+def _fit_held(rg: "_Group", abc, cov_abc, x1, names1, cov_shape, what: str):
+    """Step 2: the other lam's H_c with alpha, sigma held; the joint names, x and covariance."""
+    x2, _, mod2 = rg.fit(abc, shape=x1[:2])
+    h_names = rg.names
+    c2 = raw_covariance(mod2.fisher_rows(x2)[:, 2:], h_names, what)
+    phi2 = max(1.0, float(np.sum(mod2.pearson(x2) ** 2)) / max(1, rg.H.size - rg.m))
+    # alpha, sigma and f(lam) enter these H_c: propagate both (delta method)
+    S_shape = _sensitivity(lambda sh: rg.fit(abc, x2, shape=sh)[0][2:], x1[:2],
+                           cov_shape[:2, :2], rg.m)
+    c2 = c2 * phi2 + S_shape @ cov_shape[:2, :2] @ S_shape.T
+    prop2 = _propagate(lambda p: rg.fit(p, x2, shape=x1[:2])[0][2:], abc, cov_abc, x2[2:])
+    if prop2 is not None:
+        c2 = c2 + prop2
+    cross = S_shape @ cov_shape[:2, :]
+    names = names1 + h_names
+    x = np.concatenate([x1, x2[2:]])
+    n1 = len(names1)
+    cov = np.zeros((len(names), len(names)))
+    cov[:n1, :n1] = cov_shape
+    cov[n1:, n1:] = c2
+    cov[n1:, :n1] = cross
+    cov[:n1, n1:] = cross.T
+    return names, x, cov, (rg, x2, mod2)
+
+
+def _checked_stderr(cov, x, ordered, what: str):
+    """Standard errors, after checking that all is finite and each H_c lies below some H."""
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     if not (np.all(np.isfinite(se)) and np.all(np.isfinite(x))):
         raise FitError(f"{what}: non-finite parameters or covariance")
-    for g, (d, _) in enumerate([fitted[i] for i in pick(True) + rest]):
+    for g, (d, _) in enumerate(ordered):
         if not x[2 + g] < d.H.max():
-            raise FitError(f"{what}: H_c at lam = {_json_key(d.key)} is at or above every H of "
+            raise FitError(f"{what}: H_c at lam = {json_key(d.key)} is at or above every H of "
                            f"that lam; it is not constrained")
+    return se
 
+
+def _per_lambda(groups, shape_group, decay, lams, lower, unresolved):
+    """The report per lam (rows, fitted rows, decay, shape or not) and the collapse RMS."""
     per, dev_all = {}, []
     for grp, xg, mod in groups:
         z, za, p, _, _ = mod.eval(xg)
@@ -311,51 +362,61 @@ def fit_axial(cases, position: FitResult, *, transitions=None,
                           "n_decaying": 0, "decades": None, "shape": False}
     dev_log = np.concatenate(dev_all)
     collapse = float(np.sqrt(np.mean(dev_log**2))) if dev_log.size else 0.0
-    phi = max(1.0, out1["reduced_chi2"])
-    all_lam = None
-    if rest:                 # the one-collapse alternative: every decaying lam jointly
-        try:
-            everyone = sub(list(range(len(fitted))))
-            xa, ra, ma = everyone.fit(abc)
-            na = ["alpha", "sigma"] + everyone.names
-            oa = _finish("axial", na, xa, _raw_covariance(ma.fisher_rows(xa), na, what),
-                         ma.pearson(xa), everyone.k / everyone.N - ma.eval(xa)[2],
-                         confidence=confidence)
-            all_lam = {nm: {"value": oa["params"][nm], "interval": oa["intervals"][nm]}
-                       for nm in ("alpha", "sigma")}
-            all_lam["phi"] = max(1.0, oa["reduced_chi2"])
-        except FitError as exc:
-            all_lam = {"error": str(exc).splitlines()[0]}
+    return per, collapse
 
+
+def _all_lam(sub, n_fitted: int, abc, confidence: float, what: str):
+    """For comparison: alpha, sigma (and phi) of one joint fit of every decaying lam."""
+    try:
+        everyone = sub(list(range(n_fitted)))
+        xa, ra, ma = everyone.fit(abc)
+        na = ["alpha", "sigma"] + everyone.names
+        oa = finish_fit("axial", na, xa, raw_covariance(ma.fisher_rows(xa), na, what),
+                        ma.pearson(xa), everyone.k / everyone.N - ma.eval(xa)[2],
+                        confidence=confidence)
+        all_lam = {nm: {"value": oa["params"][nm], "interval": oa["intervals"][nm]}
+                   for nm in ("alpha", "sigma")}
+        all_lam["phi"] = max(1.0, oa["reduced_chi2"])
+    except FitError as exc:
+        all_lam = {"error": str(exc).splitlines()[0]}
+    return all_lam
+
+
+def _nested(names, x, se, q_t, hc_keys):
+    """(params, intervals, stderr) with the H_c nested as a dict lam-as-given -> value."""
     def nest(v):
         flat = {nm: v[nm] for nm in ("alpha", "sigma")}
-        flat["H_c"] = {key: v[f"H_c[{_json_key(key)}]"]
-                       for key in [fitted[i][0].key for i in sorted(pick(True) + rest)]}
+        flat["H_c"] = {key: v[f"H_c[{json_key(key)}]"] for key in hc_keys}
         return flat
 
     params = {nm: float(v) for nm, v in zip(names, x)}
     stderr = {nm: float(e) for nm, e in zip(names, se)}
     intervals = {nm: [float(v - q_t * e), float(v + q_t * e)] for nm, v, e in zip(names, x, se)}
-    return FitResult(
-        law="axial", params=nest(params), intervals=nest(intervals),
-        confidence=confidence, reduced_chi2=out1["reduced_chi2"],
-        rms_residual=out1["rms_residual"], collapse_rms=collapse, n_points=out1["n_points"],
-        dof=out1["dof"], stderr=nest(stderr), param_names=names, covariance=cov,
-        method=(f"maximum binomial likelihood on the open-band counts (k of N; summary "
-                f"transitions rows where present, else grid cases), f(lam) from the position "
-                f"fit; alpha and sigma from {shape_from}; rows: {ROW_RULE}; intervals: "
-                f"quasi-binomial, phi = max(1, Pearson chi2/dof) = {phi:.3g} times the inverse "
-                f"expected Fisher information, plus delta-method propagation of Cov(a, b, c) "
-                f"(and, for the held H_c, of Cov(alpha, sigma)), Student t with {out1['dof']} "
-                f"dof; collapse_rms: RMS of log10(k/N) - log10(model) over rows with k > 0 and "
-                f"H > H_c"),
-        extra={"phi": phi, "deviance": float(np.sum(res1.fun**2)), "row_rule": ROW_RULE,
-               "shape_from": shape_from, "min_decaying_rows": min_decaying_rows,
-               "min_decades": min_decades, "all_lam": all_lam,
-               "per_lambda": per, "H_c_lower_bound": lower,
-               # lam whose open fraction steps from the plateau to 0 between two heights:
-               # [last plateau H, first H without an open band]
-               "H_c_unresolved_step": unresolved,
-               "n_decaying": int(sum(v["n_decaying"] for v in per.values())),
-               "unmatched_transitions": unmatched,
-               "propagated_position_uncertainty": prop1 is not None})
+    return nest(params), nest(intervals), nest(stderr)
+
+
+def _method(shape_from: str, phi: float, dof: int) -> str:
+    """The result's method paragraph."""
+    return (f"maximum binomial likelihood on the open-band counts (k of N; summary "
+            f"transitions rows where present, else grid cases), f(lam) from the position "
+            f"fit; alpha and sigma from {shape_from}; rows: {ROW_RULE}; intervals: "
+            f"quasi-binomial, phi = max(1, Pearson chi2/dof) = {phi:.3g} times the inverse "
+            f"expected Fisher information, plus delta-method propagation of Cov(a, b, c) "
+            f"(and, for the held H_c, of Cov(alpha, sigma)), Student t with {dof} "
+            f"dof; collapse_rms: RMS of log10(k/N) - log10(model) over rows with k > 0 and "
+            f"H > H_c")
+
+
+def _extra(*, phi, deviance, shape_from, min_decaying_rows, min_decades, all_lam, per, lower,
+           unresolved, unmatched, propagated) -> dict:
+    """The result's extra record (the by-products of the fit, in a fixed order)."""
+    return {"phi": phi, "deviance": deviance, "row_rule": ROW_RULE,
+            "shape_from": shape_from, "min_decaying_rows": min_decaying_rows,
+            "min_decades": min_decades, "all_lam": all_lam,
+            "per_lambda": per, "H_c_lower_bound": lower,
+            # lam whose open fraction steps from the plateau to 0 between two heights:
+            # [last plateau H, first H without an open band]
+            "H_c_unresolved_step": unresolved,
+            "n_decaying": int(sum(v["n_decaying"] for v in per.values())),
+            "unmatched_transitions": unmatched,
+            "propagated_position_uncertainty": propagated}

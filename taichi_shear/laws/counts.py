@@ -1,10 +1,10 @@
 """Law 3's data and likelihood: open-band counts per lam, and the binomial model of them.
 
 Omega_H(0)/Omega is the fraction of open bands, so each row (a refined transition row, or a
-grid case) is a count k of N. `_Model` is the stretched exponential p(H) = exp[-(H~/sigma)^alpha]
-for those counts: signed deviance residuals (what the likelihood fit minimises), their
-Jacobian, the rows of the expected Fisher information and the Pearson residuals (what the
-dispersion is estimated from). axial.py fits it.
+grid case) is a count k of N. `CountsModel` is the stretched exponential
+p(H) = exp[-(H~/sigma)^alpha] for those counts: signed deviance residuals (what the likelihood
+fit minimises), their Jacobian, the rows of the expected Fisher information and the Pearson
+residuals (what the dispersion is estimated from). axial.py fits it.
 """
 from __future__ import annotations
 
@@ -13,19 +13,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import FitError, _case_h_lam, _finite_number, _fraction_open, _json_key, _lam_key
+from .result import FitError, json_key
+from .summary import case_h_lam, finite_number, fraction_open, lam_key
 
 #: Observed open fraction at or above which a row is on the plateau (see the row rule).
 PLATEAU_EDGE = 0.99
 # Bounds on the stretched exponent: it must stay positive; 50 is already a step function,
 # a fit that runs into either bound is reported as a failure instead of a number.
-_ALPHA_BOUNDS = (0.05, 50.0)
+ALPHA_BOUNDS = (0.05, 50.0)
 # p and 1 - p are clipped here so that no count gives -inf (1 - p from expm1, exact near 1)
 _P_MIN, _Q_MIN = 1e-300, 1e-15
 
 
 @dataclass
-class _Lam:
+class LamCounts:
+    """The count rows of one lam: k open bands of N at each H."""
     key: object          # lam as given (canonical)
     lv: float            # lam as float
     source: str          # "transitions" or "grid"
@@ -36,28 +38,28 @@ class _Lam:
 
 def _grid_counts(case: dict, i: int):
     """(k, N) of a grid case, or None where its fraction_open is null."""
-    fo = _fraction_open(case, i)
+    fo = fraction_open(case, i)
     if math.isnan(fo):
         return None
     if not 0.0 <= fo <= 1.0:
         raise FitError(f"case {i}: fraction_open must be in [0, 1] (got {fo!r})")
     nb = case.get("bands_used")
     nb = case.get("bands") if nb is None else nb
-    nb = _finite_number(nb, f"case {i}: bands_used (or bands)")
-    reps = _finite_number(case.get("replicas"), f"case {i}: replicas")
+    nb = finite_number(nb, f"case {i}: bands_used (or bands)")
+    reps = finite_number(case.get("replicas"), f"case {i}: replicas")
     if not (nb > 0 and reps > 0):
         raise FitError(f"case {i}: bands_used and replicas must be > 0 to count bands")
     n = nb * reps
     return float(round(fo * n)), n
 
 
-def _read(case_list, tmap):
-    """One _Lam per lam of the cases (transitions rows where there are some), and the
+def read_counts(case_list, tmap):
+    """One LamCounts per lam of the cases (transitions rows where there are some), and the
     transitions lams that match no case."""
     grid, keys = {}, {}
     for i, case in enumerate(case_list):
-        h, lv = _case_h_lam(case, i)
-        keys.setdefault(lv, _lam_key(lv, case["lam"]))
+        h, lv = case_h_lam(case, i)
+        keys.setdefault(lv, lam_key(lv, case["lam"]))
         kn = _grid_counts(case, i)
         grid.setdefault(lv, [])
         if kn is not None:
@@ -70,12 +72,12 @@ def _read(case_list, tmap):
         if not rows:
             continue
         arr = np.array(sorted(rows, key=lambda r: r[0]), float)
-        out.append(_Lam(keys[lv], lv, source, arr[:, 0], arr[:, 1], arr[:, 2]))
-    unmatched = [_json_key(tmap[lv]["lam"]) for lv in tmap if lv not in grid]
+        out.append(LamCounts(keys[lv], lv, source, arr[:, 0], arr[:, 1], arr[:, 2]))
+    unmatched = [json_key(tmap[lv]["lam"]) for lv in tmap if lv not in grid]
     return out, unmatched
 
 
-def _branch(d: _Lam):
+def branch_start(d: LamCounts):
     """Index of the first fitted row (the plateau edge), or None when there is no decay."""
     q = d.k / d.N
     edge = np.flatnonzero(q >= PLATEAU_EDGE)
@@ -97,7 +99,7 @@ def _h(t):
     return np.maximum(out, 0.0)
 
 
-class _Model:
+class CountsModel:
     """Counts and the law for one f(lam); x = (alpha, sigma, H_c per fitted lam)."""
 
     def __init__(self, H, k, N, f, gidx, m):
@@ -151,7 +153,7 @@ class _Model:
         return (self.k - self.N * p) / np.sqrt(np.maximum(self.N * p * q, 1.0))
 
 
-def _starts(mod: _Model, hc0, steps):
+def shape_starts(mod: CountsModel, hc0, steps):
     """alpha from ln(-ln(k/N)) vs ln H~ and from {1.5, 2.8, 5}; sigma the median of
     H~ / (-ln(k/N))^(1/alpha) (robust to a few points near 1 or 0); H_c at the plateau edge
     and half a row step below it."""
@@ -164,13 +166,13 @@ def _starts(mod: _Model, hc0, steps):
         alphas = [1.5, 2.8, 5.0]
         if np.count_nonzero(dec) >= 2 and np.unique(ht[dec]).size >= 2:
             slope = np.polyfit(np.log(ht[dec]), np.log(-np.log(q_obs[dec])), 1)[0]
-            if _ALPHA_BOUNDS[0] < slope < _ALPHA_BOUNDS[1]:
+            if ALPHA_BOUNDS[0] < slope < ALPHA_BOUNDS[1]:
                 alphas.insert(0, float(slope))
         for a0 in alphas:
             if np.any(dec):
                 s0 = float(np.median(ht[dec] / (-np.log(q_obs[dec])) ** (1.0 / a0)))
             else:
                 s0 = float(np.median(ht[ht > 0])) if np.any(ht > 0) else 0.1
-            a0 = min(max(a0, 1.001 * _ALPHA_BOUNDS[0]), 0.999 * _ALPHA_BOUNDS[1])
+            a0 = min(max(a0, 1.001 * ALPHA_BOUNDS[0]), 0.999 * ALPHA_BOUNDS[1])
             out.append(np.concatenate([[a0, max(s0, 1e-9)], hc]))
     return out

@@ -11,10 +11,11 @@ import math
 
 import numpy as np
 
-from .common import (CONFIDENCE, MIN_OPEN_FRACTION, STDERR_FLOOR, FitError, FitResult,
-                     _c_grid, _check_confidence, _collect, _dlogistic, _finish, _json_key,
-                     _lam_list, _logistic_s, _lsq, _need, _positive_f, _raw_covariance,
-                     logistic_f)
+from .least_squares import (CONFIDENCE, check_confidence, finish_fit, lsq, need_points,
+                            raw_covariance)
+from .logistic import c_grid, dlogistic, logistic_f, logistic_s, positive_f
+from .result import FitError, FitResult, json_key
+from .summary import MIN_OPEN_FRACTION, STDERR_FLOOR, Points, collect_points, lam_list
 
 __all__ = ["fit_position"]
 
@@ -43,58 +44,18 @@ def fit_position(cases, *, floor: float = STDERR_FLOOR,
             f(lam) <= 0 at a data lam.
     """
     what = "position fit"
-    _check_confidence(confidence)
-    pts = _collect(cases, "R_H_over_R", open_only=True, min_open_fraction=min_open_fraction,
-                   floor=floor)
-    _need(pts.n, 3, what)
-    groups = pts.groups()
-    if len(groups) == 1:
-        raise FitError(f"{what}: all {pts.n} open cases are at one lam = "
-                       f"{_json_key(groups[0][0])}; b and c of f(lam) are not identifiable "
-                       f"(need cases at >= 3 distinct lam)")
-    finite_pos = np.unique(pts.lam[(pts.lam > 0) & np.isfinite(pts.lam)])
-    if len(groups) < 3 or finite_pos.size == 0:
-        raise FitError(f"{what}: open cases only at lam = {_lam_list(pts)}; c of f(lam) is not "
-                       f"identifiable (need >= 3 distinct lam, at least one finite and > 0)")
-
+    check_confidence(confidence)
+    pts = collect_points(cases, "R_H_over_R", open_only=True,
+                         min_open_fraction=min_open_fraction, floor=floor)
+    groups = _identifiable_groups(pts, what)
     x = pts.H ** 2.5
     y = 1.0 - pts.y
     w = 1.0 / pts.sig
-
-    def resid(p):
-        return (logistic_f(pts.lam, *p) * x - y) * w
-
-    def jac(p):
-        return _dlogistic(pts.lam, p[1], p[2]) * (x * w)[:, None]
-
-    best = None
-    for c in _c_grid(pts.lam):
-        A = np.column_stack([x, _logistic_s(pts.lam, c) * x]) * w[:, None]
-        ab, *_ = np.linalg.lstsq(A, y * w, rcond=None)
-        cost = float(np.sum((A @ ab - y * w) ** 2))
-        if best is None or cost < best[0]:
-            best = (cost, np.array([ab[0], ab[1], c]))
-    res = _lsq(resid, best[1], jac=jac)
-    if not res.success or not np.all(np.isfinite(res.x)):
-        raise FitError(f"{what}: the optimiser did not converge ({res.message})")
     names = ["a", "b", "c"]
-    try:
-        cov = _raw_covariance(res.jac, names, what)
-    except FitError as exc:
-        # The usual cause: every data lam sits on one plateau of the logistic.
-        raise FitError(f"{exc}; f(lam) is nearly flat over the data's lam = {_lam_list(pts)} "
-                       f"(c = {res.x[2]:.3g}), so a, b, c cannot be separated") from None
-    f = _positive_f(pts.lam, pts.keys, res.x, what, "f(lam)")
-    out = _finish("position", names, res.x, cov, res.fun, f * x - y, confidence=confidence)
-
-    f_per, f_free = {}, {}
-    for key, idx in groups:
-        f_per[key] = float(f[idx[0]])
-        # Free per-lam f: weighted LS slope of y on x through the origin (the paper's inset).
-        sxx = float(np.sum((x[idx] * w[idx]) ** 2))
-        fv = float(np.sum(x[idx] * y[idx] * w[idx] ** 2) / sxx)
-        f_free[key] = {"value": fv, "stderr": float(1.0 / math.sqrt(sxx)),
-                       "n_points": int(idx.size)}
+    res, cov = _refine(pts, x, y, w, _grid_start(pts, x, y, w), names, what)
+    f = positive_f(pts.lam, pts.keys, res.x, what, "f(lam)")
+    out = finish_fit("position", names, res.x, cov, res.fun, f * x - y, confidence=confidence)
+    f_per, f_free = _per_lambda_f(groups, f, x, y, w)
     return FitResult(
         law="position", params=out["params"], intervals=out["intervals"],
         confidence=confidence, reduced_chi2=out["reduced_chi2"],
@@ -106,3 +67,63 @@ def fit_position(cases, *, floor: float = STDERR_FLOOR,
                 f"c located on a grid then (a, b, c) refined; intervals: covariance x "
                 f"max(1, reduced chi2), Student t with {out['dof']} dof"),
         extra={"f_per_lambda": f_per, "f_free_per_lambda": f_free})
+
+
+def _identifiable_groups(pts: Points, what: str):
+    """Before fitting: enough points at >= 3 distinct lam, one finite > 0 (else FitError)."""
+    need_points(pts.n, 3, what)
+    groups = pts.groups()
+    if len(groups) == 1:
+        raise FitError(f"{what}: all {pts.n} open cases are at one lam = "
+                       f"{json_key(groups[0][0])}; b and c of f(lam) are not identifiable "
+                       f"(need cases at >= 3 distinct lam)")
+    finite_pos = np.unique(pts.lam[(pts.lam > 0) & np.isfinite(pts.lam)])
+    if len(groups) < 3 or finite_pos.size == 0:
+        raise FitError(f"{what}: open cases only at lam = {lam_list(pts)}; c of f(lam) is not "
+                       f"identifiable (need >= 3 distinct lam, at least one finite and > 0)")
+    return groups
+
+
+def _grid_start(pts: Points, x, y, w):
+    """The start: c on a grid with (a, b) solved exactly (linear) at each; the cheapest wins."""
+    best = None
+    for c in c_grid(pts.lam):
+        A = np.column_stack([x, logistic_s(pts.lam, c) * x]) * w[:, None]
+        ab, *_ = np.linalg.lstsq(A, y * w, rcond=None)
+        cost = float(np.sum((A @ ab - y * w) ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, np.array([ab[0], ab[1], c]))
+    return best[1]
+
+
+def _refine(pts: Points, x, y, w, start, names, what):
+    """Then (a, b, c) refined together from the grid start: the optimum and its covariance."""
+    def resid(p):
+        return (logistic_f(pts.lam, *p) * x - y) * w
+
+    def jac(p):
+        return dlogistic(pts.lam, p[1], p[2]) * (x * w)[:, None]
+
+    res = lsq(resid, start, jac=jac)
+    if not res.success or not np.all(np.isfinite(res.x)):
+        raise FitError(f"{what}: the optimiser did not converge ({res.message})")
+    try:
+        cov = raw_covariance(res.jac, names, what)
+    except FitError as exc:
+        # The usual cause: every data lam sits on one plateau of the logistic.
+        raise FitError(f"{exc}; f(lam) is nearly flat over the data's lam = {lam_list(pts)} "
+                       f"(c = {res.x[2]:.3g}), so a, b, c cannot be separated") from None
+    return res, cov
+
+
+def _per_lambda_f(groups, f, x, y, w):
+    """The report per lam: the fitted f, and f fitted freely to that lam's points alone."""
+    f_per, f_free = {}, {}
+    for key, idx in groups:
+        f_per[key] = float(f[idx[0]])
+        # Free per-lam f: weighted LS slope of y on x through the origin (the paper's inset).
+        sxx = float(np.sum((x[idx] * w[idx]) ** 2))
+        fv = float(np.sum(x[idx] * y[idx] * w[idx] ** 2) / sxx)
+        f_free[key] = {"value": fv, "stderr": float(1.0 / math.sqrt(sxx)),
+                       "n_points": int(idx.size)}
+    return f_per, f_free

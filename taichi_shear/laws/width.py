@@ -25,10 +25,12 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from .common import (CONFIDENCE, MIN_OPEN_FRACTION, STDERR_FLOOR, FitError, FitResult, _c_grid,
-                     _case_h_lam, _case_list, _check_confidence, _collect, _dlogistic, _finish,
-                     _fraction_open, _lam_list, _logistic_s, _lsq, _need, _Points, _positive_f,
-                     _raw_covariance, _t_quantile, _transitions, logistic_f)
+from .least_squares import (CONFIDENCE, check_confidence, finish_fit, lsq, need_points,
+                            raw_covariance, t_quantile)
+from .logistic import c_grid, dlogistic, logistic_f, logistic_s, positive_f
+from .result import FitError, FitResult
+from .summary import (MIN_OPEN_FRACTION, STDERR_FLOOR, Points, as_case_list, case_h_lam,
+                      collect_points, fraction_open, lam_list, read_transitions)
 
 __all__ = ["WIDTH_EXCLUSION", "SENSITIVITY_KAPPAS", "fit_width"]
 
@@ -42,12 +44,12 @@ _HALF = 0.5
 _N_STARTS = 3
 
 
-def _check_lams(points: _Points, what: str, law: str):
+def _check_lams(points: Points, what: str, law: str):
     """The logistic's b and c need >= 3 distinct lam, at least one finite and > 0."""
     groups = points.groups()
     finite_pos = (points.lam > 0) & np.isfinite(points.lam)
     if len(groups) < 3 or not finite_pos.any():
-        raise FitError(f"{what}: usable cases only at lam = {_lam_list(points)}; b and c of "
+        raise FitError(f"{what}: usable cases only at lam = {lam_list(points)}; b and c of "
                        f"{law} are not identifiable (need >= 3 distinct lam, at least one "
                        f"finite and > 0)")
 
@@ -66,8 +68,8 @@ def _h_stars(case_list, tmap) -> Dict[float, Tuple[Optional[float], str]]:
     """lam -> (H_star or None, "transitions" | "grid") for every lam of the cases."""
     pairs: Dict[float, list] = {}
     for i, case in enumerate(case_list):
-        h, lv = _case_h_lam(case, i)
-        fo = _fraction_open(case, i)
+        h, lv = case_h_lam(case, i)
+        fo = fraction_open(case, i)
         pairs.setdefault(lv, [])
         if math.isfinite(fo):
             pairs[lv].append((h, fo))
@@ -94,7 +96,7 @@ def _loglog(H, W, sig):
     return coef, cov, red, dof
 
 
-def _starts(pts: _Points, lnH, lnW, w):
+def _starts(pts: Points, lnH, lnW, w):
     """Start vectors (a_W, b_W, c_W, beta): per-lam prefactors A_g with one common beta (a
     linear weighted fit), then the logistic fitted to the A_g (relative residuals, linear in
     a_W, b_W on a grid of c_W); the lowest few local minima of that grid are the starts."""
@@ -107,10 +109,10 @@ def _starts(pts: _Points, lnH, lnW, w):
     X[:, -1] = lnH
     coef, *_ = np.linalg.lstsq(X * w[:, None], lnW * w, rcond=None)
     A_g, beta0 = np.exp(coef[:-1]), float(coef[-1])
-    grid = _c_grid(pts.lam)
+    grid = c_grid(pts.lam)
     costs, abs_ = [], []
     for c in grid:
-        M = np.column_stack([np.ones_like(A_g), _logistic_s(lam_g, c)]) / A_g[:, None]
+        M = np.column_stack([np.ones_like(A_g), logistic_s(lam_g, c)]) / A_g[:, None]
         ab, *_ = np.linalg.lstsq(M, np.ones_like(A_g), rcond=None)
         costs.append(float(np.sum((M @ ab - 1.0) ** 2)))
         abs_.append(ab)
@@ -121,9 +123,9 @@ def _starts(pts: _Points, lnH, lnW, w):
     return [np.array([abs_[i][0], abs_[i][1], grid[i], beta0]) for i in local]
 
 
-def _fit_core(pts: _Points, confidence: float, what: str):
+def _fit_core(pts: Points, confidence: float, what: str):
     """Fit (a_W, b_W, c_W, beta) to the given points; returns (out, f_W, model)."""
-    _need(pts.n, 4, what)
+    need_points(pts.n, 4, what)
     if np.any(pts.y <= 0):
         raise FitError(f"{what}: W_H/R must be > 0 (got {pts.y.min()!r})")
     if np.unique(pts.H).size < 2:
@@ -139,25 +141,25 @@ def _fit_core(pts: _Points, confidence: float, what: str):
         return (lnW - np.log(f_of(p)) - p[3] * lnH) * w
 
     def jac(p):
-        D = _dlogistic(pts.lam, p[1], p[2]) / f_of(p)[:, None]
+        D = dlogistic(pts.lam, p[1], p[2]) / f_of(p)[:, None]
         return -np.column_stack([D, lnH]) * w[:, None]
 
     best = None
     for x0 in _starts(pts, lnH, lnW, w):
-        r = _lsq(resid, x0, jac=jac)
+        r = lsq(resid, x0, jac=jac)
         if r.success and np.all(np.isfinite(r.x)) and (best is None or r.cost < best.cost):
             best = r
     if best is None:
         raise FitError(f"{what}: the optimiser did not converge from any start")
     names = ["a_W", "b_W", "c_W", "beta"]
-    f = _positive_f(pts.lam, pts.keys, best.x[:3], what, "f_W(lam)")
+    f = positive_f(pts.lam, pts.keys, best.x[:3], what, "f_W(lam)")
     try:
-        cov = _raw_covariance(best.jac, names, what)
+        cov = raw_covariance(best.jac, names, what)
     except FitError as exc:
-        raise FitError(f"{exc}; f_W(lam) is nearly flat over the data's lam = {_lam_list(pts)} "
+        raise FitError(f"{exc}; f_W(lam) is nearly flat over the data's lam = {lam_list(pts)} "
                        f"(c_W = {best.x[2]:.3g}), so a_W, b_W, c_W cannot be separated") from None
     model = f * pts.H ** best.x[3]
-    out = _finish("width", names, best.x, cov, best.fun, model - pts.y, confidence=confidence)
+    out = finish_fit("width", names, best.x, cov, best.fun, model - pts.y, confidence=confidence)
     return out, f, model
 
 
@@ -188,40 +190,68 @@ def fit_width(cases, *, transitions=None, exclusion: Optional[float] = WIDTH_EXC
             input; exclusion not None and not a finite number > 0.
     """
     what = "width fit"
-    _check_confidence(confidence)
+    check_confidence(confidence)
+    _check_exclusion(exclusion, what)
+    tmap = read_transitions(transitions if transitions is not None else
+                            (cases if isinstance(cases, dict) else None))
+    case_list = as_case_list(cases)
+    allpts = collect_points(case_list, "W_H_over_R", open_only=False, min_open_fraction=0.0,
+                            floor=floor)
+    hstar = _h_stars(case_list, tmap)
+    is_open = ~(allpts.fo < min_open_fraction)      # null fraction_open (NaN): open
+    keep = _kept(allpts, hstar, is_open, exclusion)
+    pts = allpts.subset(keep)
+    out, f, model = _fit_core(pts, confidence, what)
+    beta = out["params"]["beta"]
+    sensitivity = _kappa_sensitivity(allpts, hstar, is_open, confidence, what)
+    h_star, left_out = _h_star_report(allpts, hstar, is_open, keep)
+    f_per, per = _per_lambda(pts, f, confidence)
+    collapse = np.log(pts.y / f) - beta * np.log(pts.H)
+    rule = _exclusion_rule(min_open_fraction, exclusion)
+    return FitResult(
+        law="width", params=out["params"], intervals=out["intervals"], confidence=confidence,
+        reduced_chi2=out["reduced_chi2"], rms_residual=out["rms_residual"],
+        collapse_rms=float(np.sqrt(np.mean(collapse**2))), n_points=out["n_points"],
+        dof=out["dof"], stderr=out["stderr"], param_names=["a_W", "b_W", "c_W", "beta"],
+        covariance=out["cov"], method=_method(floor, rule, out["dof"]),
+        extra={"exclusion_rule": rule, "kappa": exclusion, "H_star": h_star,
+               "left_out": left_out, "kappa_sensitivity": sensitivity,
+               "beta_per_lambda": per, "f_W_per_lambda": f_per})
+
+
+def _check_exclusion(exclusion, what: str):
+    """The exclusion kappa must be None or a finite number > 0 (FitError otherwise)."""
     if exclusion is not None and (isinstance(exclusion, bool) or not (
             isinstance(exclusion, (int, float)) and math.isfinite(exclusion) and exclusion > 0)):
         raise FitError(f"{what}: exclusion must be None or a finite number > 0 "
                        f"(got {exclusion!r})")
-    tmap = _transitions(transitions if transitions is not None else
-                        (cases if isinstance(cases, dict) else None))
-    case_list = _case_list(cases)
-    allpts = _collect(case_list, "W_H_over_R", open_only=False, min_open_fraction=0.0,
-                      floor=floor)
-    hstar = _h_stars(case_list, tmap)
-    is_open = ~(allpts.fo < min_open_fraction)      # null fraction_open (NaN): open
 
-    def kept(kappa):
-        cut = np.array([math.inf if kappa is None or hstar[lv][0] is None
-                        else kappa * hstar[lv][0] for lv in allpts.lam])
-        # relative 1e-12: a point exactly at kappa H_star is kept despite rounding
-        return is_open & (allpts.H <= cut * (1.0 + 1e-12))
 
-    keep = kept(exclusion)
-    pts = allpts.subset(keep)
-    out, f, model = _fit_core(pts, confidence, what)
-    beta = out["params"]["beta"]
+def _kept(allpts: Points, hstar, is_open, kappa):
+    """The points that enter at this kappa: open and H/R <= kappa H_star(lam)."""
+    cut = np.array([math.inf if kappa is None or hstar[lv][0] is None
+                    else kappa * hstar[lv][0] for lv in allpts.lam])
+    # relative 1e-12: a point exactly at kappa H_star is kept despite rounding
+    return is_open & (allpts.H <= cut * (1.0 + 1e-12))
 
+
+def _kappa_sensitivity(allpts: Points, hstar, is_open, confidence: float, what: str):
+    """How much beta depends on kappa: the fit repeated at each of SENSITIVITY_KAPPAS."""
     sensitivity = []
     for kappa in SENSITIVITY_KAPPAS:
         try:
-            o = _fit_core(allpts.subset(kept(kappa)), confidence, what)[0]
+            o = _fit_core(allpts.subset(_kept(allpts, hstar, is_open, kappa)), confidence,
+                          what)[0]
             sensitivity.append({"kappa": kappa, "beta": o["params"]["beta"],
                                 "interval": o["intervals"]["beta"], "n_points": o["n_points"]})
         except FitError as exc:
             sensitivity.append({"kappa": kappa, "error": str(exc)})
+    return sensitivity
 
-    h_star, left_out, per, f_per = {}, {}, {}, {}
+
+def _h_star_report(allpts: Points, hstar, is_open, keep):
+    """Per lam: H_star with its source, and the points left out (not open, above the cut)."""
+    h_star, left_out = {}, {}
     for key, idx in allpts.groups():
         lv = allpts.lam[idx[0]]
         value, source = hstar[lv]
@@ -231,36 +261,41 @@ def fit_width(cases, *, transitions=None, exclusion: Optional[float] = WIDTH_EXC
         left_out[key] = {"not_open": sorted(float(h) for h in allpts.H[idx][~is_open[idx]]),
                          "above_cutoff": sorted(float(h) for h in
                                                 allpts.H[idx][is_open[idx] & ~keep[idx]])}
+    return h_star, left_out
+
+
+def _per_lambda(pts: Points, f, confidence: float):
+    """Per lam of the kept points: f_W, and a free log-log line (beta_per_lambda)."""
+    f_per, per = {}, {}
     for key, idx in pts.groups():
         f_per[key] = float(f[idx[0]])
         if idx.size < 3 or np.unique(pts.H[idx]).size < 2:
             continue
         coef, c2, red, dof = _loglog(pts.H[idx], pts.y[idx], pts.sig[idx])
-        q, se = _t_quantile(confidence, dof), math.sqrt(c2[1, 1])
+        q, se = t_quantile(confidence, dof), math.sqrt(c2[1, 1])
         per[key] = {"beta": float(coef[1]), "interval": [float(coef[1] - q * se),
                                                          float(coef[1] + q * se)],
                     "stderr": float(se), "reduced_chi2": float(red), "n_points": int(idx.size)}
-    collapse = np.log(pts.y / f) - beta * np.log(pts.H)
-    rule = (f"a point enters if its case is open (fraction_open >= {min_open_fraction:g} or "
+    return f_per, per
+
+
+def _exclusion_rule(min_open_fraction: float, exclusion) -> str:
+    """The point rule in words, as written into the result (extra and method)."""
+    return (f"a point enters if its case is open (fraction_open >= {min_open_fraction:g} or "
             f"null) and H/R <= kappa H_star(lam), kappa = "
             f"{'none (no height cut)' if exclusion is None else f'{exclusion:g}'}; H_star is "
             f"where the open fraction is 1/2: from summary['transitions'] (H_star.value) "
             f"where it has the lam, else linear in H between the first pair of grid heights "
             f"whose fraction_open goes from >= 1/2 to < 1/2; a lam that never drops below 1/2 "
             f"has no height cut")
-    return FitResult(
-        law="width", params=out["params"], intervals=out["intervals"], confidence=confidence,
-        reduced_chi2=out["reduced_chi2"], rms_residual=out["rms_residual"],
-        collapse_rms=float(np.sqrt(np.mean(collapse**2))), n_points=out["n_points"],
-        dof=out["dof"], stderr=out["stderr"], param_names=["a_W", "b_W", "c_W", "beta"],
-        covariance=out["cov"],
-        method=(f"weighted least squares on ln W_H/R (sigma_lnW = max(stderr, {floor:g}) / W), "
-                f"f_W(lam) = a_W + b_W/(1 + exp(-(ln lam + c_W))) fitted with beta (not the "
-                f"position law's f); starts: per-lam prefactors with a common beta, then the "
-                f"logistic fitted to them ({_N_STARTS} best local minima of a c_W grid), "
-                f"lowest cost wins; points: {rule}; intervals: covariance x max(1, reduced "
-                f"chi2), Student t with {out['dof']} dof; beta_per_lambda: weighted log-log "
-                f"line per lam over the kept points"),
-        extra={"exclusion_rule": rule, "kappa": exclusion, "H_star": h_star,
-               "left_out": left_out, "kappa_sensitivity": sensitivity,
-               "beta_per_lambda": per, "f_W_per_lambda": f_per})
+
+
+def _method(floor: float, rule: str, dof: int) -> str:
+    """The result's method paragraph."""
+    return (f"weighted least squares on ln W_H/R (sigma_lnW = max(stderr, {floor:g}) / W), "
+            f"f_W(lam) = a_W + b_W/(1 + exp(-(ln lam + c_W))) fitted with beta (not the "
+            f"position law's f); starts: per-lam prefactors with a common beta, then the "
+            f"logistic fitted to them ({_N_STARTS} best local minima of a c_W grid), "
+            f"lowest cost wins; points: {rule}; intervals: covariance x max(1, reduced "
+            f"chi2), Student t with {dof} dof; beta_per_lambda: weighted log-log "
+            f"line per lam over the kept points")
