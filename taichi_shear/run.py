@@ -342,7 +342,7 @@ def _refine_transitions(scenario, rundir, stop, threads, show_progress) -> dict:
 
 
 def _row_counts(case, threads):
-    from .transition import _simulate_counts
+    from .transition import simulate_counts as _simulate_counts
 
     return _simulate_counts(case, threads)
 

@@ -41,7 +41,7 @@ from .case import Case
 from .physics import format_lam
 
 __all__ = ["FinderSettings", "RowCounts", "find_transition", "find_transitions", "row_case",
-           "clopper_pearson"]
+           "clopper_pearson", "simulate_counts"]
 
 
 @dataclass(frozen=True)
@@ -149,7 +149,8 @@ def row_case(base: Case, lam: float, row: int, pass_: int = 0, bands: int | None
                       **({"bands": bands} if bands is not None else {}))
 
 
-def _simulate_counts(case: Case, threads=None) -> dict:
+def simulate_counts(case: Case, threads=None) -> dict:
+    """The default runner: simulate the case and count its open bands per replica."""
     from .lattice import KIND_OPEN
     from .simulate import simulate
 
@@ -300,7 +301,7 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
         curve, by row), cost {cases, bands_computed, nodes_settled, seconds}, uniform_grid
         {rows, cases, bands_computed}, settings.
     """
-    runner = runner or _simulate_counts
+    runner = runner or simulate_counts
     sp = _Sampler(base, lam, settings, runner, cache, on_case, stop)
     Rd = base.R_over_d
     top = int(round(10 * Rd))            # H/R <= 10: the largest layer a case accepts
@@ -309,14 +310,24 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
 
         start_row = int(round(open_threshold(lam) * Rd))
     r0 = min(max(start_row, 1), top)
-    # 1. bracket: down to a plateau row, up to a tail row (doubling steps)
+    _bracket(sp, r0, top)
+    _fill(sp)
+    rows = [sp.rows[r].to_json(settings.confidence) for r in sorted(sp.rows)]
+    return _report(base, lam, settings, sp, rows)
+
+
+def _bracket(sp: _Sampler, r0: int, top: int):
+    """Step 1, bracket: from r0 down to a plateau row, up to a tail row (doubling steps)."""
     lo, step = r0, 1
     while not sp.plateau(lo) and lo > 1:
         lo, step = max(1, lo - step), 2 * step
     hi, step = r0, 1
     while not sp.tail(hi) and hi < top:
         hi, step = min(top, hi + step), 2 * step
-    # 2. fill: every gap whose ends are not both plateau or both tail
+
+
+def _fill(sp: _Sampler):
+    """Step 2, fill: bisect every gap whose ends are not both plateau or both tail."""
     changed = True
     while changed:
         changed = False
@@ -326,30 +337,38 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
                 sp.row((a + b) // 2)
                 changed = True
                 break
-    rows = [sp.rows[r].to_json(settings.confidence) for r in sorted(sp.rows)]
-    # H*: the curve, and the curves of the interval bounds (jackknife where it exists,
-    # else binomial), crossing 1/2
-    def bound(side):
-        def key(r):
-            iv = r["jackknife_interval"] or r["binomial_interval"]
-            return iv[side]
-        return key
 
+
+def _bound(side):
+    """Key of the curve of an interval bound (jackknife where it exists, else binomial)."""
+    def key(r):
+        iv = r["jackknife_interval"] or r["binomial_interval"]
+        return iv[side]
+    return key
+
+
+def _h_star(rows, exact: bool):
+    """H*: where the curve, and the curves of its interval bounds, cross 1/2 (None if never)."""
     star = _crossing(rows, 0.5)
     H_star = None
     if star is not None:
         a, b = star[2]
-        if sp.exact:        # no statistics: the step is somewhere between the two rows
+        if exact:           # no statistics: the step is somewhere between the two rows
             interval = [a["H_over_R"], b["H_over_R"]]
         else:
-            star_lo = _crossing(rows, 0.5, bound(0))      # the lower curve crosses 1/2 first
-            star_hi = _crossing(rows, 0.5, bound(1))
+            star_lo = _crossing(rows, 0.5, _bound(0))     # the lower curve crosses 1/2 first
+            star_hi = _crossing(rows, 0.5, _bound(1))
             lo_h = star_lo[0] if star_lo is not None else rows[0]["H_over_R"]
             hi_h = star_hi[0] if star_hi is not None else rows[-1]["H_over_R"]
             interval = [min(lo_h, star[0]), max(hi_h, star[0])]
             if star[1] == "between_rows":
                 interval = [min(interval[0], a["H_over_R"]), max(interval[1], b["H_over_R"])]
         H_star = {"value": star[0], "how": star[1], "interval": interval}
+    return H_star
+
+
+def _report(base: Case, lam: float, settings: FinderSettings, sp: _Sampler, rows) -> dict:
+    """The JSON-ready result: H*, the decay's range, the curve, the cost, the uniform grid."""
     d99 = _crossing(rows, settings.plateau)
     dfl = _crossing(rows, settings.floor)
     bands = [r["n_bands"] for r in rows]
@@ -357,8 +376,8 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
     span = rows[-1]["row"] - rows[0]["row"] + 1
     return {
         "lam": format_lam(lam),
-        "R_over_d": Rd,
-        "H_star": H_star,
+        "R_over_d": base.R_over_d,
+        "H_star": _h_star(rows, sp.exact),
         "decay": {"H_plateau": None if d99 is None else {"value": d99[0], "how": d99[1]},
                   "H_floor": None if dfl is None else {"value": dfl[0], "how": dfl[1]},
                   "plateau": settings.plateau, "floor": settings.floor},

@@ -240,7 +240,7 @@ def test_threshold_command_interrupted_says_how_to_resume(tmp_path, capsys, monk
     def killed(case, threads=None):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(transition, "_simulate_counts", killed)
+    monkeypatch.setattr(transition, "simulate_counts", killed)
     out = tmp_path / "thr"
     assert main(["threshold", "--lam", "inf", "--set", "lattice.R_over_d=12", "--out", str(out),
                  "--quiet"]) == 130
