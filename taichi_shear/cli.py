@@ -338,6 +338,14 @@ def _threshold_into(sc, settings, out, args):
 
 
 def _cmd_bench(args):
+    if args.breakdown:
+        from .bench import bench_breakdown, format_breakdown
+
+        outs = [bench_breakdown(R_over_d=R, replicas=args.replicas, threads=args.threads,
+                                bands=150 if R <= 100 else 30, warm_up=20 if R <= 100 else 10)
+                for R in (100, 400)]
+        print(json.dumps(outs) if args.json else "\n".join(map(format_breakdown, outs)))
+        return 0
     from .bench import bench_engine
 
     out = bench_engine(seconds=args.seconds, replicas=args.replicas, threads=args.threads)
@@ -351,6 +359,12 @@ def _cmd_bench(args):
               f"{out['threads']} threads; {out['bands_per_s_with_maps']:.0f} with maps)")
         print(f"  scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
         print(f"  ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
+        for row in out.get("scaling", {}).get("sizes", []):
+            print(f"  R/d {row['R_over_d']}: {row['bands_per_s']:.0f} vs "
+                  f"{row['scipy_bands_per_s']:.0f} bands/s, ratio {row['ratio']:.1f}x")
+        if "scaling" in out:
+            print(f"  time per band ~ N^{out['scaling']['exponent_100_400']:.2f} from R/d 100 "
+                  f"to 400 (scipy N^{out['scaling']['scipy_exponent_100_400']:.2f})")
         for o in out["others"]:
             print(f"{o['name']}: {o['bands_per_s']:.0f} vs {o['scipy_bands_per_s']:.0f} bands/s, "
                   f"ratio {o['ratio']:.1f}x")
@@ -434,6 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time per measurement (default 5)")
     p.add_argument("--replicas", type=_positive_int("--replicas"), default=None)
     p.add_argument("--threads", type=_positive_int("--threads"), default=None)
+    p.add_argument("--breakdown", action="store_true",
+                   help="time each step of a band (relax, invalidate, trace, record, refresh, "
+                        "reseed) at R/d 100 and 400 instead")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -8,9 +8,9 @@ A case is plain data and its random numbers are a counter hash of (seed, replica
 so it gives the same numbers on any worker: the arrays and summary entries are those of the
 serial run, number for number. The division of labour:
 
-* a worker runs one case at a time (`compute_case`: engine -> observables -> the arrays of
-  cases/NNN.npz and the summary entry) and sends them back; it never touches the run
-  directory, so workers need no shared filesystem. Taichi lives in the worker *process* (one
+* a worker runs one case at a time (`compute_on_worker`, i.e. compute.compute_case: engine ->
+  observables -> the arrays of cases/NNN.npz and the summary entry) and sends them back; it
+  never touches the run directory, so workers need no shared filesystem. Taichi lives in the worker *process* (one
   `ti.init` each, spawned, never forked) and is not thread-safe, so a process runs its cases
   one after another whatever its Dask thread count;
 * the client (the process that owns the run directory, rundir.RunDir) writes each case as
@@ -32,7 +32,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import datetime
-import json
 import logging
 import os
 import queue
@@ -42,11 +41,9 @@ import threading
 import time
 import uuid
 
-import numpy as np
-
 from . import __version__
 
-__all__ = ["compute_case", "run_cases", "client_for", "local_client", "open_client",
+__all__ = ["compute_on_worker", "run_cases", "client_for", "local_client", "open_client",
            "simulate_many", "case_work", "default_threads", "check_workers_memory",
            "ClusterError", "WORKER_POLL_S"]
 
@@ -89,59 +86,44 @@ def case_work(case, model: str) -> float:
     return float(case.replicas * (case.bands + case.burn_in)) * lat.n_r * lat.n_h * case.stencil
 
 
-def compute_case(k: int, case, model: str, keep_bands: int = 0, threads: int | None = None,
-                 topic: str | None = None, version: str = __version__) -> dict:
-    """Run case k where this is called (a Dask worker) and return what the client writes.
+def compute_on_worker(k: int, case, model: str, keep: int = 0, threads: int | None = None,
+                      topic: str | None = None, version: str = __version__) -> dict:
+    """`compute.compute_case` where this is called (a Dask worker), with progress events and
+    where and when it ran.
 
     Args:
-        k: the case's index in the scenario; case: the Case; model: the scenario's model.
-        keep_bands: animation bands to keep (the serial runner's rule).
+        k, case, model, keep: as compute_case.
         threads: Taichi CPU threads of this process, if Taichi is not started here yet.
         topic: Dask event topic for progress ({"case": k, "steps": bands per replica}).
         version: the client's taichi_shear version; another version here is refused (it
             could give other numbers).
     Returns:
-        {"case": k, "arrays": the arrays of cases/NNN.npz (None for the narrow model),
-        "record": {"entry", "arch", "timing"} as the serial runner records them, the timing
-        with worker, host, pid, started, finished and wall_seconds added}.
+        compute_case's {"arrays", "record"} plus "case": k, the timing with worker, host,
+        pid, started, finished and wall_seconds added.
     """
     if version != __version__:
         raise RuntimeError(f"this worker runs taichi_shear {__version__}, the client "
                            f"{version}; install the same version on every worker")
+    from .compute import compute_case
+    from .runtime import active_arch
+
     where, worker = _where()
     started, t0 = _now(), time.perf_counter()
+    last = [0.0]
+
+    def progress(steps):
+        now = time.monotonic()
+        if worker is not None and topic and (now - last[0] >= PROGRESS_EVERY_S):
+            last[0] = now
+            worker.log_event(topic, {"case": k, "steps": int(steps)})
+
     with _TAICHI:
         waited = time.perf_counter() - t0
-        if model == "narrow":
-            from .run import narrow_summary
-
-            entry = narrow_summary(case)
-            arrays = None
-            record = {"entry": entry, "arch": "none",
-                      "timing": {"case": k, "seconds": entry["seconds"]}}
-        else:
-            from .results import case_arrays
-            from .run import run_case
-            from .runtime import active_arch
-
-            last = [0.0]
-
-            def progress(steps):
-                now = time.monotonic()
-                if worker is not None and topic and (now - last[0] >= PROGRESS_EVERY_S):
-                    last[0] = now
-                    worker.log_event(topic, {"case": k, "steps": int(steps)})
-
-            result = run_case(case, keep_bands=keep_bands, progress=progress,
-                              threads=threads if active_arch() is None else None)
-            arrays = case_arrays(result)
-            record = {"entry": result.summary(), "arch": result.arch,
-                      "timing": {"case": k, "seconds": result.seconds,
-                                 "setup_seconds": result.compile_seconds,
-                                 "bands_per_s": result.bands_per_s}}
-    record["timing"].update(where, started=started, finished=_now(),
-                            wall_seconds=time.perf_counter() - t0 - waited)
-    return {"case": k, "arrays": arrays, "record": record}
+        out = compute_case(k, case, model, keep, progress,
+                           threads if active_arch() is None else None)
+    out["record"]["timing"].update(where, started=started, finished=_now(),
+                                   wall_seconds=time.perf_counter() - t0 - waited)
+    return dict(out, case=k)
 
 
 def _killed_worker():
@@ -174,7 +156,7 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
     """
     from distributed import wait
 
-    from .results import case_file
+    from .compute import keep_bands, target_message, weight
 
     settings = scenario.settings
     model = settings["model"]
@@ -190,9 +172,6 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
     events = queue.SimpleQueue()
     client.subscribe_topic(topic, lambda event: events.put(event[1]))
 
-    def weight(case):
-        return case.replicas * (case.bands + case.burn_in) if model != "narrow" else 1
-
     shown = {k: 0 for k in todo}        # bands shown on the bar per case (all replicas)
 
     def show(k, bands):
@@ -203,8 +182,8 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
     futures = {}
     for k in todo:
         case = cases[k]
-        keep = anim["bands"] if anim is not None and anim["case"] == k else 0
-        fut = client.submit(compute_case, k, case, model, keep, threads, topic, __version__,
+        fut = client.submit(compute_on_worker, k, case, model, keep_bands(anim, k), threads,
+                            topic, __version__,
                             key=f"taichi-shear-{scenario.name}-{k:03d}-{token}", pure=False,
                             priority=int(min(case_work(case, model), 2 ** 62) // 1000))
         futures[fut] = k
@@ -241,17 +220,12 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
                 fut.release()
                 if rundir.done(k) or out["case"] != k:   # never twice, never another's
                     continue
-                arrays = out["arrays"]
-                rundir.keep_case(k, None if arrays is None else
-                                 case_file(arrays, cases[k].to_json()), out["record"])
+                rundir.keep_case(k, out["arrays"], out["record"])
                 computed.append(k)
-                show(k, weight(cases[k]))
-                entry = out["record"]["entry"]
-                if bar is not None and model != "narrow" and cases[k].target_stderr:
-                    met = "met" if entry.get("target_met") else "not met (cap reached)"
-                    bar.write(f"taichi-shear: case {k}: {entry.get('bands_used')} of "
-                              f"{cases[k].bands} bands per replica, target {met}",
-                              file=sys.stderr)
+                show(k, weight(cases[k], model))
+                message = target_message(k, cases[k], out["record"]["entry"])
+                if bar is not None and message:
+                    bar.write(message, file=sys.stderr)
             if failed is not None:      # the cases that finished with it are written first
                 raise failed
             text = f"{len(cases) - len(todo) + len(computed)}/{len(cases)} cases done on the cluster"

@@ -3,7 +3,7 @@
 Bands within one replica are correlated (each grows from the last), replicas are not; so every
 error bar is a leave-one-replica-out jackknife of the pooled estimate.
 
-Definitions (MODEL.md): omega(r, h)/Omega is the fraction of bands for which (r, h) is on the
+Definitions (README.md, "The model"): omega(r, h)/Omega is the fraction of bands for which (r, h) is on the
 rotating side. At height h the shear rate is s = -d omega / dr, sampled between columns
 (r = (i + 1/2) d). R_h: where s peaks (parabolic refinement of the largest sample); W_h: the
 standard deviation of s around R_h. Both are None at heights crossed by fewer than

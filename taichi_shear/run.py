@@ -1,7 +1,6 @@
 """Scenario runner: scenario -> cases -> (engine | continuum) -> results on disk -> renders.
 
-`run_case` runs one case anywhere (it needs only the Case); `run_scenario` checks everything
-first (preflight.py), then sequences the cases of a scenario with a progress bar, keeping each
+`run_scenario` checks everything first (preflight.py), then sequences the cases of a scenario with a progress bar, keeping each
 finished case and checkpointing the running one in the run directory's stage (checkpoint.py),
 so that running it again after a kill resumes where it stopped. Renders come last; a failing
 figure is reported, and the numbers are written all the same.
@@ -20,14 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .case import Case
 from .checkpoint import CHECKPOINT_SECONDS, notice
 from .physics import format_lam
-from .results import case_arrays, case_file, read_summary
+from .compute import compute_case, keep_bands, target_message, weight
+from .results import read_summary
 from .rundir import RunDir
 from .scenario import Scenario, figures_for
 
-__all__ = ["run_case", "run_scenario", "narrow_summary", "RunReport", "RunInterrupted"]
+__all__ = ["run_scenario", "RunReport", "RunInterrupted"]
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -57,37 +56,6 @@ class RunReport:
     kept: list = field(default_factory=list)
     computed: list = field(default_factory=list)
     figure_errors: dict = field(default_factory=dict)
-
-
-def narrow_summary(case: Case) -> dict:
-    """summary.json entry of a case solved by the continuum narrow band (no statistics: the
-    band is exact, so every stderr is 0)."""
-    from .narrow import narrow_band
-
-    t0 = time.perf_counter()
-    band = narrow_band(case.H_over_R, case.lam)
-    exact = lambda v: {"value": float(v), "stderr": 0.0}  # noqa: E731
-    is_open = band.kind == "open"
-    return {
-        "H_over_R": case.H_over_R, "g": case.g, "P": case.P, "lam": format_lam(case.lam),
-        "R_over_d": None, "stencil": None, "bands": 1, "replicas": 1,
-        "R_H_over_R": exact(band.R_H_over_R) if is_open else None,
-        "W_H_over_R": exact(0.0) if is_open else None,
-        "Omega_H0": exact(1.0 if is_open and band.R_H_over_R > 0 else 0.0),
-        "fraction_open": float(is_open), "fraction_closed": float(band.kind == "closed"),
-        "fraction_bottom": float(band.kind == "bottom"),
-        "h_axis_over_R": exact(band.h_axis_over_R) if band.kind == "closed" else None,
-        "dissipation": band.dissipation,
-        "seconds": time.perf_counter() - t0,
-    }
-
-
-def run_case(case: Case, keep_bands: int = 0, progress=None, threads=None, checkpoint=None):
-    """Run one lattice case (fluctuating or deterministic); returns a simulate.Result."""
-    from .simulate import simulate
-
-    return simulate(case, progress=progress, threads=threads, keep_bands=keep_bands,
-                    checkpoint=checkpoint)
 
 
 def _provenance(scenario: Scenario, timings, arch, fingerprint):
@@ -196,12 +164,9 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
         notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
                + _checkpoint_text(rundir, cases, anim, checkpoint_seconds))
 
-    def weight(case):
-        return case.replicas * (case.bands + case.burn_in) if model != "narrow" else 1
-
-    bar = tqdm(total=sum(weight(c) for c in cases), unit="band", disable=not show_progress,
+    bar = tqdm(total=sum(weight(c, model) for c in cases), unit="band", disable=not show_progress,
                file=sys.stderr, dynamic_ncols=True, desc=scenario.name)
-    bar.update(sum(weight(cases[k]) for k in kept))
+    bar.update(sum(weight(cases[k], model) for k in kept))
     stop = {"requested": False}
     computed = []
     try:
@@ -223,7 +188,7 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
                 again = rundir.reverify()
                 if not again:
                     break
-                bar.total += sum(weight(cases[k]) for k in again)
+                bar.total += sum(weight(cases[k], model) for k in again)
             bar.close()
             transitions = None
             if settings["transitions"] is not None:
@@ -259,11 +224,6 @@ def _redraw(scenario, out_dir) -> dict:
     return errors
 
 
-def _keep_bands(anim, k) -> int:
-    """Bands of case k kept for the animation (0: none)."""
-    return anim["bands"] if anim is not None and anim["case"] == k else 0
-
-
 def _checkpoint_text(rundir, cases, anim, checkpoint_seconds) -> str:
     """What a resume says of the running case: only a checkpoint it can continue from."""
     info = rundir.checkpoint_info()
@@ -271,7 +231,7 @@ def _checkpoint_text(rundir, cases, anim, checkpoint_seconds) -> str:
             or not 0 <= info["case"] < len(cases):
         return ""
     k = info["case"]
-    steps = rundir.checkpoint(k, cases[k], _keep_bands(anim, k), checkpoint_seconds,
+    steps = rundir.checkpoint(k, cases[k], keep_bands(anim, k), checkpoint_seconds,
                               {}).saved_steps()
     if steps is None:
         return f"; case {k} starts over (its checkpoint is unreadable or not this case's)"
@@ -281,33 +241,22 @@ def _checkpoint_text(rundir, cases, anim, checkpoint_seconds) -> str:
 def _run_one(k, case, rundir, bar, stop, model, anim, threads, checkpoint_seconds):
     """Compute case k here and keep it in the run directory."""
     bar.set_postfix_str(f"case {k}: {case.label()}")
-    if model == "narrow":
-        entry = narrow_summary(case)
-        bar.update(1)
-        rundir.keep_case(k, None, {"entry": entry, "arch": "none",
-                                   "timing": {"case": k, "seconds": entry["seconds"]}})
-        return
     done = [0]
 
     def progress(steps):
         bar.update(case.replicas * (steps - done[0]))
         done[0] = steps
 
-    keep = _keep_bands(anim, k)
-    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop)
-    result = run_case(case, keep_bands=keep, progress=progress, threads=threads, checkpoint=cp)
-    if case.target_stderr:
-        # a case stopped by its target: say so, and count its unused bands as done so the
-        # bar's total stays right
-        bar.update(case.replicas * (case.burn_in + case.bands - done[0]))
-        met = "met" if result.target_met() else "not met (cap reached)"
-        bar.write(f"taichi-shear: case {k}: {result.n_bands} of {case.bands} bands per "
-                  f"replica, target {met}", file=sys.stderr)
-    rundir.keep_case(k, case_file(case_arrays(result), case.to_json()),
-                     {"entry": result.summary(), "arch": result.arch,
-                      "timing": {"case": k, "seconds": result.seconds,
-                                 "setup_seconds": result.compile_seconds,
-                                 "bands_per_s": result.bands_per_s}})
+    keep = keep_bands(anim, k)
+    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop) if model != "narrow" else None
+    out = compute_case(k, case, model, keep, progress, threads, cp)
+    # a case stopped by its target: count its unused bands as done (the bar's total stays
+    # right), and say so
+    bar.update(weight(case, model) - case.replicas * done[0])
+    message = target_message(k, case, out["record"]["entry"])
+    if message:
+        bar.write(message, file=sys.stderr)
+    rundir.keep_case(k, out["arrays"], out["record"])
 
 
 def _first_line(err) -> str:

@@ -17,7 +17,7 @@ def taichi_cpu():
 def interrupt_case(monkeypatch, n):
     """Make the runner's n-th case (1-based) raise KeyboardInterrupt, as Ctrl-C would;
     returns the list of cases the runner was given."""
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     real = run_module.run_case
     calls = []

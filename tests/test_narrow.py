@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from taichi_shear import narrow as nb
+from taichi_shear import narrow_geodesic as geo
 from taichi_shear.cli import main
 from taichi_shear.narrow import (NarrowBand, band_radius_at, narrow_band, open_threshold,
                                  uniform_height, uniform_open_height)
@@ -81,7 +81,7 @@ def test_internal_pressure_matches_physics():
     for lam in LAMS:
         for H in (0.3, 2.0):
             for h in (0.0, 0.5 * H, 0.99 * H):
-                p, dlogp = nb._p_dlogp(h, H, lam)
+                p, dlogp = geo.p_dlogp(h, H, lam)
                 assert p == pytest.approx(float(pressure(h, H, lam)), rel=1e-14)
                 eps = 1e-6 * H
                 dp = (float(pressure(h + eps, H, lam)) - float(pressure(h - eps, H, lam))) / (2 * eps)
@@ -184,7 +184,7 @@ def test_free_surface_position_is_plausible():
 
 
 def test_gravity_pushes_open_band_outward():
-    # MODEL.md: R_H grows with g at fixed P_ext, i.e. with lam.
+    # README "The model": R_H grows with g at fixed P_ext, i.e. with lam.
     rh = [narrow_band(0.3, lam).R_H_over_R for lam in (0.0, 0.01, 1.0, 100.0, math.inf)]
     assert all(b > a for a, b in zip(rh, rh[1:]))
 

@@ -135,7 +135,7 @@ def test_sigkill_in_the_middle_of_a_case_resumes_to_identical_results(tmp_path, 
     killed_at = json.loads((stage / "checkpoint.json").read_text())
     assert killed_at["case"] == 1 and killed_at["steps"] < killed_at["total_steps"]
 
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     calls = []
     real = run_module.run_case
@@ -155,7 +155,7 @@ def test_sigkill_in_the_middle_of_a_case_resumes_to_identical_results(tmp_path, 
 
 def test_ctrl_c_keeps_the_work_says_how_to_resume_and_resumes_identically(
         tmp_path, reference, capsys, monkeypatch):
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     real = run_module.run_case
 
@@ -182,7 +182,7 @@ def test_ctrl_c_keeps_the_work_says_how_to_resume_and_resumes_identically(
 
 def test_a_case_interrupted_before_its_first_checkpoint_restarts_and_the_rest_is_kept(
         tmp_path, monkeypatch, capsys):
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     real = run_module.run_case
     calls = []
@@ -209,7 +209,7 @@ def test_finished_run_is_not_recomputed(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     before = snapshot(out)
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     monkeypatch.setattr(run_module, "run_case", lambda *a, **k: pytest.fail("recomputed"))
     capsys.readouterr()
@@ -466,7 +466,7 @@ def test_cli_narrow_at_extreme_inputs(capsys):
 # --- one line, never a traceback (--debug shows it) ---------------------------------------
 def test_an_unexpected_failure_is_one_line_and_debug_shows_the_traceback(tmp_path, capsys,
                                                                          monkeypatch):
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     def boom(*a, **k):
         raise RuntimeError("Virtual memory allocation failed\nmore detail")

@@ -145,7 +145,7 @@ def interrupted(tmp_path, monkeypatch):
 
 
 def counting_runs(monkeypatch):
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     calls, real = [], run_module.run_case
 
@@ -177,7 +177,7 @@ def test_a_kept_case_with_missing_or_damaged_arrays_is_computed_again(
 
 def test_damage_after_the_last_case_is_caught_before_the_results_move_in(
         tmp_path, monkeypatch, reference, capsys):
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     out = tmp_path / "out"
     real = run_module.run_case
@@ -224,7 +224,7 @@ def test_a_missing_fingerprint_is_recovered_and_nothing_is_recomputed(
 
 def test_a_damaged_checkpoint_is_announced_as_a_restart(tmp_path, capsys, monkeypatch, reference):
     """Finding 9: it was announced as 'continues from band N', then started over."""
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     real = run_module.run_case
 
@@ -286,7 +286,7 @@ def test_target_messages_count_cases_like_the_files(tmp_path, capsys):
 def staged(tmp_path_factory):
     """An interrupted run with kept cases and a checkpoint of the running case, and a finished
     run; each with a file the tool did not write."""
-    import taichi_shear.run as run_module
+    import taichi_shear.compute as run_module
 
     tmp = tmp_path_factory.mktemp("rd_staged")
     real = run_module.run_case
