@@ -9,22 +9,12 @@ under the whole pile). It minimises the dissipation
 
 with p from `taichi_shear.physics.pressure` (exact at lam = 0 and lam = inf).
 
-Method. E is the length of the curve in the conformal metric w |dx|, so extremals are its
-geodesics: with tangent (cos t, sin t), dt/ds = d(ln w)/dn = -2 sin t / r + (p'/p) cos t
-(n is the left normal). The ODE holds for either direction of travel, which lets every family be
-shot *from its singular / free end*, where the wanted solution is the stable one:
-
-* open: start on the top at r = R_H heading straight down (natural boundary condition: the band
-  meets a loaded top surface at a right angle; for a free surface, p(H) = 0, the regular
-  solution is also vertical, with tilt ~ depth / R_H, every other solution turns horizontal
-  before reaching the surface). Shoot on R_H until the curve passes through (1, 0).
-* closed: start on the axis at height h_a heading outward horizontally (a smooth surface of
-  revolution; the other solutions blow up like 1/r^2 as they approach the axis). Shoot on h_a.
-* bottom: the straight segment h = 0, E = p(0)/3; no shooting.
-
-Integrating forward from the split instead would need to hit both singular ends exactly, which
-is a far worse conditioned problem. Each family is scanned on a grid of the shooting parameter,
-every sign change is refined with brentq, and the candidate with the smallest E wins.
+This module compares the three families and reports the band: the open and closed candidates
+are geodesics of the metric w |dx|, shot from their free end (`taichi_shear.narrow_geodesic`,
+which also holds the closed form at uniform pressure); the bottom band is the straight segment
+h = 0, E = p(0)/3, with no shooting; a layer thinner than 1e-5 R gets the exact thin-layer
+limit of the open band. The candidate with the smallest E wins (`narrow_band`), and
+`open_threshold` is the height at which the open band stops winning.
 """
 from __future__ import annotations
 
@@ -32,11 +22,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.interpolate import PchipInterpolator
-from scipy.optimize import brentq, minimize_scalar
-from scipy.special import gamma, hyp2f1
+from scipy.optimize import brentq
 
+from .narrow_geodesic import (N_PROFILE, closed_candidates, open_candidates, profile_from,
+                              shoot_closed, shoot_open, uniform_height, uniform_open_height)
 from .physics import LID_OVERBURDEN, format_lam, pressure
 
 __all__ = [
@@ -46,257 +36,12 @@ __all__ = [
     "band_radius_at",
     "uniform_height",
     "uniform_open_height",
-    "KINDS",
 ]
 
-#: The three kinds of band, in the order open -> closed -> bottom.
-KINDS = ("open", "closed", "bottom")
-
-# Integrate(0 .. inf) dt / sqrt(t^4 - 1) = Gamma(1/4)^2 / (4 sqrt(2 pi)) ~ 1.31103.
-_J_INF = gamma(0.25) ** 2 / (4.0 * math.sqrt(2.0 * math.pi))
-
-# ODE tolerances: the shooting residual must be resolved far below the 1e-8 level at which
-# results are compared, so integrate tightly (the problems are small and smooth).
-_RTOL = 1e-10
-_ATOL = 1e-13
-# Domes lower than this (in units of R; lam below ~1e-11) are reported as the bottom band:
-# their dissipation differs from p(0)/3 by far less than 1e-12 relative.
-_DOME_MIN = 1e-12
-# Number of points in a reported profile.
-_N_PROFILE = 241
 # Layers thinner than this (in units of R) get the thin-layer limit of the open band (see
 # `_thin_open`): there 1 - R_H/R ~ H^2 falls below the finest shooting grid point (1e-12) and
 # below what a float next to 1 resolves, while the limit is exact to O(H^2) ~ 1e-10 relative.
 _H_THIN = 1e-5
-
-
-# --------------------------------------------------------------------------------------------
-# Uniform pressure: the paper's closed form
-# --------------------------------------------------------------------------------------------
-def uniform_height(r_over_R, A: float):
-    """Height of the uniform-pressure band at radius r: h(r) = int_r^1 dr' / sqrt(r'^4/A^2 - 1).
-
-    The paper writes the antiderivative as r sqrt(z - 1) 2F1(3/4, 1; 5/4; z), z = r^4/A^2 > 1,
-    i.e. on the branch cut of 2F1. Continued with the principal branch it equals
-    (A/r) 2F1(1/2, 1/4; 5/4; A^2/r^4) minus the complex constant (1 + i) sqrt(A) J_inf, where
-    J_inf = int_1^inf dt/sqrt(t^4 - 1); the constant cancels in h(r) = Phi(1) - Phi(r). We
-    evaluate the real form, whose argument A^2/r^4 lies in [0, 1] and which is finite at the
-    turning point r = sqrt(A) (there c - a - b = 1/2 > 0, so Gauss's sum applies).
-
-    Args:
-        r_over_R: radius (scalar or array), sqrt(A) <= r <= 1.
-        A: the Euler-Lagrange constant, 0 < A <= 1 (A = R_H^2: the band is vertical where
-            r = sqrt(A)).
-    Returns:
-        h(r)/R, float or array like `r_over_R`.
-    Raises:
-        ValueError: A outside (0, 1] or r outside [sqrt(A), 1].
-    """
-    if not (0.0 < A <= 1.0):
-        raise ValueError(f"A must be in (0, 1] (got {A})")
-    r = np.asarray(r_over_R, dtype=np.float64)
-    rmin = math.sqrt(A)
-    if np.any(r < rmin * (1 - 1e-14)) or np.any(r > 1.0 + 1e-14) or np.any(np.isnan(r)):
-        raise ValueError(f"r must be in [sqrt(A), 1] = [{rmin}, 1] (got {r_over_R})")
-    r = np.clip(r, rmin, 1.0)
-
-    def phi(x):  # int_x^inf dr'/sqrt(r'^4/A^2 - 1)
-        return (A / x) * hyp2f1(0.5, 0.25, 1.25, np.minimum(A * A / x ** 4, 1.0))
-
-    out = phi(r) - phi(1.0)
-    return float(out) if np.ndim(out) == 0 else out
-
-
-def uniform_open_height(R_H_over_R: float) -> float:
-    """Layer height H/R whose uniform-pressure open band reaches the top at R_H/R.
-
-    H = h(R_H) with A = R_H^2 = R_H (J_inf - R_H 2F1(1/2, 1/4; 5/4; R_H^4)). It rises from 0,
-    has a maximum (beyond it no open band exists at lam = 0) and falls back to 0 at R_H = 1.
-
-    Args:
-        R_H_over_R: in (0, 1].
-    Returns:
-        H/R.
-    Raises:
-        ValueError: outside (0, 1].
-    """
-    a = float(R_H_over_R)
-    if not (0.0 < a <= 1.0):
-        raise ValueError(f"R_H_over_R must be in (0, 1] (got {R_H_over_R})")
-    return a * _J_INF - a * a * float(hyp2f1(0.5, 0.25, 1.25, a ** 4))
-
-
-# --------------------------------------------------------------------------------------------
-# Pressure and the geodesic ODE
-# --------------------------------------------------------------------------------------------
-def _p_dlogp(h: float, H: float, lam: float):
-    """p(h) (same normalisation as physics.pressure) and p'(h)/p(h), scalar and fast."""
-    depth = H - h
-    if depth < 0.0:
-        depth = 0.0
-    if lam <= 1.0:
-        slope = lam
-        p = slope * depth + LID_OVERBURDEN
-    else:
-        slope = 1.0
-        p = depth + (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
-    # Above the free surface (trial steps only) keep the log-derivative finite: the step is then
-    # rejected by the error control or cut by the h = H event, never used.
-    return p, -slope / max(p, 1e-12)
-
-
-def _rhs(H: float, lam: float):
-    def f(_s, y):
-        r, h, t, _e = y
-        p, g = _p_dlogp(h, H, lam)
-        c, s = math.cos(t), math.sin(t)
-        return [c, s, -2.0 * s / r + g * c, r * r * p]
-    return f
-
-
-def _event(fun, direction):
-    fun.terminal = True
-    fun.direction = direction
-    return fun
-
-
-def _integrate(y0, H, lam, events, s_max, dense=False):
-    return solve_ivp(_rhs(H, lam), (0.0, s_max), y0, method="DOP853", rtol=_RTOL, atol=_ATOL,
-                     events=events, dense_output=dense)
-
-
-@dataclass(frozen=True)
-class _Shot:
-    """One integrated trial curve: residual g (0 when it passes through the split point)."""
-    g: float
-    E: float
-    sol: object = field(repr=False, default=None)
-    start: tuple = ()      # (r, h) of the exact free end (top point or apex)
-
-
-def _shoot_open(R_H: float, H: float, lam: float, dense=False) -> _Shot:
-    """Shoot down from (R_H, H); g = r(h=0) - 1 if the bottom comes first, else h at r = 1."""
-    p_top, _ = _p_dlogp(H, H, lam)
-    E0 = 0.0
-    if p_top > 0.0:
-        y0 = [R_H, H, -0.5 * math.pi, 0.0]
-    else:
-        # Free surface: start a little below the top on the regular solution, tilt = depth/R_H
-        # (the other solutions carry a C/depth term that decays going down, so the error from
-        # the truncated series dies out; the cost of the skipped piece is ~ R_H^2 d^2/2).
-        d = min(1e-7 * H, 1e-5 * R_H)
-        y0 = [R_H + d * d / (2 * R_H), H - d, -0.5 * math.pi + d / R_H, 0.0]
-        E0 = 0.5 * R_H ** 2 * d * d
-    bottom = _event(lambda s, y: y[1], -1)
-    split = _event(lambda s, y: y[0] - 1.0, +1)
-    axis = _event(lambda s, y: y[0] - 1e-9, -1)
-    up = _event(lambda s, y: y[1] - H - 1e-12, +1)
-    sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
-    g, E = _residual(sol)
-    if math.isnan(g):
-        return _Shot(math.nan, math.nan)
-    return _Shot(g, E + E0, sol if dense else None, (R_H, H))
-
-
-def _residual(sol):
-    """(miss, dissipation) of a shot that came back to the bottom (miss = r - 1 there) or to
-    the split radius (miss = h there); (nan, nan) if it hit neither."""
-    if sol.t_events[0].size:
-        return sol.y_events[0][0][0] - 1.0, sol.y_events[0][0][3]
-    if sol.t_events[1].size:
-        return sol.y_events[1][0][1], sol.y_events[1][0][3]
-    return math.nan, math.nan
-
-
-def _shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
-    """Shoot outward from the axis at height h_a; same residual convention as _shoot_open."""
-    p_a, g_a = _p_dlogp(h_a, H, lam)
-    if not (p_a > 0.0) or g_a == 0.0:
-        return _Shot(math.nan, math.nan)
-    # Regular solution near the axis: t ~ k r, k = (p'/p)/3, h ~ h_a + k r^2 / 2.
-    k = g_a / 3.0
-    d = min(1e-6, 1e-3 / abs(k))   # keep the series in its range when the apex nears p = 0
-    y0 = [d, h_a + 0.5 * k * d * d, k * d, p_a * d ** 3 / 3.0]
-    bottom = _event(lambda s, y: y[1], -1)
-    split = _event(lambda s, y: y[0] - 1.0, +1)
-    axis = _event(lambda s, y: y[0] - 0.5 * d, -1)
-    up = _event(lambda s, y: y[1] - H, +1)
-    sol = _integrate(y0, H, lam, [bottom, split, axis, up], 20.0 * (H + 2.0), dense)
-    g, E = _residual(sol)
-    if math.isnan(g):
-        return _Shot(math.nan, math.nan)
-    return _Shot(g, E, sol if dense else None, (0.0, h_a))
-
-
-def _roots(shoot, grid):
-    """All parameters on `grid` (increasing) where the residual changes sign, refined."""
-    shots = [shoot(x) for x in grid]
-    gs = np.array([s.g for s in shots])
-    roots = []
-    for i in range(len(grid) - 1):
-        a, b = gs[i], gs[i + 1]
-        if np.isnan(a) or np.isnan(b):
-            continue
-        if a == 0.0:
-            roots.append(grid[i])
-        elif a * b < 0.0:
-            roots.append(brentq(lambda x: shoot(x).g, grid[i], grid[i + 1],
-                                xtol=1e-15, rtol=1e-14, maxiter=200))
-    return roots, gs
-
-
-def _open_grid():
-    # R_H close to 1 (shallow layers: 1 - R_H ~ H^2 or H^2.5) and close to 0 both matter.
-    u = np.concatenate([np.logspace(-12, -1.2, 16), np.linspace(0.1, 0.9, 9),
-                        1.0 - np.logspace(-1.2, -6, 8)])
-    return np.sort(1.0 - u)
-
-
-def _closed_grid(H):
-    # Small lam gives domes of height ~ (p'/p)/6, down to ~1e-7 H; lam = inf packs them below H.
-    u = np.concatenate([np.logspace(-11, -1.2, 14), np.linspace(0.1, 0.9, 9),
-                        1.0 - np.logspace(-1.2, -6, 6)])
-    return np.sort(H * u)
-
-
-def _open_candidates(H, lam):
-    shoot = lambda a: _shoot_open(a, H, lam)
-    grid = _open_grid()
-    roots, gs = _roots(shoot, grid)
-    if not roots:
-        # Near the fold of the open family the negative window of g can slip between grid
-        # points: look for it at the grid minimum before declaring that no open band exists.
-        finite = np.where(np.isfinite(gs))[0]
-        if finite.size:
-            i = finite[np.argmin(gs[finite])]
-            lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-            res = minimize_scalar(lambda a: _nan_big(shoot(a).g), bounds=(lo, hi),
-                                  method="bounded", options={"xatol": 1e-13})
-            # A window only if g is positive on both sides of the negative minimum (at the
-            # grid's edge, or when every residual is negative, there is nothing to bracket).
-            if res.fun < 0.0 and shoot(lo).g > 0.0 and shoot(hi).g > 0.0:
-                roots = [brentq(lambda x: shoot(x).g, lo, res.x, xtol=1e-15, rtol=1e-14),
-                         brentq(lambda x: shoot(x).g, res.x, hi, xtol=1e-15, rtol=1e-14)]
-    return roots
-
-
-def _nan_big(x):
-    return 1e3 if math.isnan(x) else x
-
-
-def _closed_candidates(H, lam):
-    if lam == 0.0:
-        return []  # uniform p: r^2 sin t is conserved, so no curve reaches the axis above h = 0
-    # A weak gradient G = |p'/p| lifts the bottom band into a dome of height ~ G/6 (from the
-    # axis series h = h_a - G r^2/6 through (1, 0)). Put grid points around that estimate; a
-    # dome lower than _DOME_MIN is the bottom band to every digit we report.
-    h_est = -_p_dlogp(0.0, H, lam)[1] / 6.0
-    if h_est < _DOME_MIN:
-        return []
-    grid = np.concatenate([_closed_grid(H), h_est * np.logspace(-1.5, 1.5, 7)])
-    grid = np.unique(grid[(grid > 0.0) & (grid < H)])
-    roots, _ = _roots(lambda ha: _shoot_closed(ha, H, lam), grid)
-    return [x for x in roots if 0.0 < x < H]
 
 
 # --------------------------------------------------------------------------------------------
@@ -370,18 +115,6 @@ def _check_args(H_over_R, lam):
     return H, lm
 
 
-def _profile_from(shot: _Shot, end_point) -> np.ndarray:
-    sol = shot.sol
-    s_end = sol.t[-1]
-    s = np.linspace(s_end, 0.0, _N_PROFILE)       # reversed: from the split to the free end
-    pts = sol.sol(s)[:2].T.copy()
-    pts[0] = (1.0, 0.0)                          # the residual is ~1e-14: pin it exactly
-    end = np.asarray(end_point, dtype=np.float64)
-    if np.hypot(*(pts[-1] - end)) < 1e-13:      # shot started exactly there: no duplicate
-        pts = pts[:-1]
-    return np.vstack([pts, end])
-
-
 def _thin_open(H, lam):
     """The open band of a layer thinner than _H_THIN: the linearised problem, solved exactly.
 
@@ -397,7 +130,7 @@ def _thin_open(H, lam):
         a, b = lam, LID_OVERBURDEN
     else:
         a, b = 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
-    z = np.linspace(H, 0.0, _N_PROFILE)              # depth, from the split (h = 0) up
+    z = np.linspace(H, 0.0, N_PROFILE)              # depth, from the split (h = 0) up
     if b == 0.0:
         x_prime = z
     else:
@@ -427,7 +160,7 @@ def _thin_open(H, lam):
 
 def _bottom(H, lam):
     p0 = float(pressure(0.0, H, lam))
-    prof = np.column_stack([np.linspace(1.0, 0.0, _N_PROFILE), np.zeros(_N_PROFILE)])
+    prof = np.column_stack([np.linspace(1.0, 0.0, N_PROFILE), np.zeros(N_PROFILE)])
     return NarrowBand("bottom", H, lam, None, None, p0 / 3.0, prof)
 
 
@@ -439,10 +172,10 @@ def _solve(H, lam, want_profile=True):
         band = _thin_open(H, lam)
         return band, band.dissipation, float(pressure(0.0, H, lam)) / 3.0
     cands = []   # (E, kind, parameter)
-    for a in _open_candidates(H, lam):
-        cands.append((_shoot_open(a, H, lam).E, "open", a))
-    for ha in _closed_candidates(H, lam):
-        cands.append((_shoot_closed(ha, H, lam).E, "closed", ha))
+    for a in open_candidates(H, lam):
+        cands.append((shoot_open(a, H, lam).E, "open", a))
+    for ha in closed_candidates(H, lam):
+        cands.append((shoot_closed(ha, H, lam).E, "closed", ha))
     E_bottom = float(pressure(0.0, H, lam)) / 3.0
     cands.append((E_bottom, "bottom", None))
     cands = [c for c in cands if math.isfinite(c[0])]
@@ -453,13 +186,13 @@ def _solve(H, lam, want_profile=True):
         return None, E_open, E_other
     E, kind, x = cands[0]
     if kind == "open":
-        shot = _shoot_open(x, H, lam, dense=True)
+        shot = shoot_open(x, H, lam, dense=True)
         band = NarrowBand("open", H, lam, float(x), None, float(shot.E),
-                          _profile_from(shot, (x, H)))
+                          profile_from(shot, (x, H)))
     elif kind == "closed":
-        shot = _shoot_closed(x, H, lam, dense=True)
+        shot = shoot_closed(x, H, lam, dense=True)
         band = NarrowBand("closed", H, lam, None, float(x), float(shot.E),
-                          _profile_from(shot, (0.0, x)))
+                          profile_from(shot, (0.0, x)))
     else:
         band = _bottom(H, lam)
     return band, E_open, E_other
