@@ -24,9 +24,7 @@ from matplotlib import ticker
 from ..results import read_summary
 from .common import _close, _estimate, _fmt, _lam_value, _png, plt
 
-__all__ = ["render_fits", "draw_fits", "FIT_FIGURES"]
-
-FIT_FIGURES = ("fig4c_collapse", "fig4d_width", "fig4e_axial", "fig4f_collapse")
+__all__ = ["render_fits", "draw_fits"]
 
 
 def _key_lookup(d: dict, lam: float):
