@@ -9,7 +9,6 @@ run directory around it is rundir.py's.
 from __future__ import annotations
 
 import json
-import sys
 import time
 import zipfile
 from pathlib import Path
@@ -17,18 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from .results import save_npz, write_json
+from .texts import notice
 
-__all__ = ["CaseCheckpoint", "CHECKPOINT_SECONDS", "notice"]
+__all__ = ["CaseCheckpoint", "CHECKPOINT_SECONDS"]
 
 #: Default seconds between two checkpoints of the running case. Time, not chunks: a chunk takes
 #: from milliseconds (R/d = 20) to seconds (R/d = 400), and a checkpoint costs a copy of the
 #: engine's arrays (a few ms to ~0.1 s), so at most this much compute is lost to a kill.
 CHECKPOINT_SECONDS = 30.0
-
-
-def notice(message: str):
-    """One line for the user on stderr (stdout is for results)."""
-    print(f"taichi-shear: {message}", file=sys.stderr, flush=True)
 
 
 # --- the running case's checkpoint ------------------------------------------------------------

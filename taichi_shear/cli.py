@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from .reports import describe_fits, describe_transitions
+from .texts import first_line
 
 __all__ = ["main", "UsageError", "EXIT_FAILED", "EXIT_REFUSED", "EXIT_RENDER_FAILED",
            "EXIT_INTERRUPTED"]
@@ -88,16 +89,14 @@ def _cmd_narrow(args):
     return 0
 
 
-def _load(args, check=True):
-    """The scenario, validated: the schema, then (check) the figures, arch and memory."""
+def _load(args):
+    """The scenario, validated: the schema, then the figures, arch and memory (preflight)."""
     from .scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(args.scenario, args.set or ())
         for note in sc.notes:
             print(f"taichi-shear: {note}", file=sys.stderr)
-        if not check:
-            return sc, None
         from .preflight import check_scenario
 
         return sc, check_scenario(sc)
@@ -114,10 +113,10 @@ def _size(n):
 def _cmd_validate(args):
     sc, found = _load(args)
     cases = sc.cases()
-    renders = ", ".join(sc.settings["renders"]) or "none (numbers only)"
-    text = (f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.settings['model']}, "
+    renders = ", ".join(sc.renders) or "none (numbers only)"
+    text = (f"{args.scenario}: ok: scenario {sc.name!r}, model {sc.model}, "
             f"{len(cases)} cases, renders {renders}")
-    if sc.settings["transitions"] is not None:
+    if sc.transitions is not None:
         text += f", transitions refined at {len(sc.transition_lams())} lam"
     big = found["largest_case"]
     if big is not None:
@@ -129,13 +128,11 @@ def _cmd_validate(args):
 
 
 def _cmd_run(args):
-    from pathlib import Path
-
     from .rundir import RunDirError
     from .run import run_scenario
     from .scenario import ScenarioError
 
-    sc, _ = _load(args, check=False)       # run_scenario makes the other checks itself
+    sc, _ = _load(args)        # the preflight, once: before any cluster starts
     out = Path(args.out) if args.out else Path("renders") / sc.name
     t0 = time.perf_counter()
     from .cluster import ClusterError, client_for
@@ -149,7 +146,7 @@ def _cmd_run(args):
             report = run_scenario(sc, out, show_progress=not args.quiet,
                                   overwrite=args.overwrite,
                                   checkpoint_seconds=args.checkpoint_seconds,
-                                  check=client is None, client=client,
+                                  client=client,
                                   worker_threads=worker_threads)
     except (ScenarioError, RunDirError) as err:
         raise UsageError(str(err)) from None
@@ -165,7 +162,7 @@ def _cmd_run(args):
             raise _Failed(f"{len(report.figure_errors)} figure(s) of {out} could not be drawn "
                           f"again ({failed})", EXIT_RENDER_FAILED)
         return 0
-    drew = "" if not sc.settings["renders"] else f" and {out}/renders/"
+    drew = "" if not sc.renders else f" and {out}/renders/"
     print(f"wrote {out}/summary.json ({len(summary['cases'])} cases){drew} "
           f"in {time.perf_counter() - t0:.1f} s"
           + (f" ({len(report.kept)} cases kept from the interrupted run)" if report.kept else ""))
@@ -184,8 +181,6 @@ def _cmd_run(args):
 
 
 def _run_dir_arg(command, path):
-    from pathlib import Path
-
     run_dir = Path(path)
     if not (run_dir / "summary.json").is_file():
         raise UsageError(f"{command}: {run_dir}: not a run directory (no summary.json)")
@@ -210,7 +205,7 @@ def _cmd_render(args):
         paths, errors = write_into_run(run_dir, lambda tmp: draw_figures(
             run_dir, out_dir=tmp / "renders", figures=figures))
     except ValueError as err:
-        raise UsageError(f"render: {_one_line(err)}") from None
+        raise UsageError(f"render: {first_line(err)}") from None
     print(f"wrote {len(paths)} images to {run_dir / 'renders'}")
     if errors:
         failed = "; ".join(f"{k}: {v}" for k, v in errors.items())
@@ -235,7 +230,7 @@ def _cmd_fit(args):
     try:
         fits = write_into_run(run_dir, fit_and_draw)
     except FitError as err:
-        raise UsageError(f"fit: {_one_line(err)}") from None
+        raise UsageError(f"fit: {first_line(err)}") from None
     print(json.dumps(fits, indent=2) if args.json else describe_fits(fits))
     failed = [law for law in ("position", "width", "axial")
               if "error" in (fits.get(law) or {"error": "absent"})]
@@ -256,8 +251,6 @@ renders: []
 
 
 def _cmd_threshold(args):
-    from pathlib import Path
-
     from .scenario import ScenarioError, load_scenario
 
     sets = list(args.set or ())
@@ -269,72 +262,28 @@ def _cmd_threshold(args):
             sc = load_scenario(args.scenario, sets)
         else:
             sc = load_scenario("threshold (built in)", sets, text=_THRESHOLD_DEFAULT)
-        if sc.settings["transitions"] is None:
+        if sc.transitions is None:
             raise UsageError(f"threshold: {args.scenario}: has no 'transitions' section; "
                              "give --lam or --set transitions.lam=[...]")
         settings = sc.finder_settings()
     except ScenarioError as err:
         raise UsageError(str(err)) from None
     except ValueError as err:          # FinderSettings' own check
-        raise UsageError(f"threshold: {_one_line(err)}") from None
+        raise UsageError(f"threshold: {first_line(err)}") from None
     for note in sc.notes:
         print(f"taichi-shear: {note}", file=sys.stderr)
     default = "threshold" if not args.scenario else f"{sc.name}-threshold"
     out = Path(args.out) if args.out else Path("renders") / default
-    result = _threshold_into(sc, settings, out, args)
-    print(json.dumps(result, indent=2) if args.json else describe_transitions(result, out))
-    return 0
-
-
-def _threshold_into(sc, settings, out, args):
-    """Run (or replay) the finder into `out`: row cases cached in out/.rows, the result in
-    out/transitions.json; a folder holding another setting's result is refused."""
-    import hashlib
-
-    from .results import read_json, write_json
-    from .transition import RowCache, find_transitions
-
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"threshold: --out {out}: exists and is not a folder")
-    base = sc.cases()[0]
-    lams = sc.transition_lams()
-    ident = {"base": {k: v for k, v in base.to_json().items()
-                      if k not in ("H_over_R", "g", "P", "lam")},
-             "lams": [str(x) for x in lams], "settings": settings.__dict__}
-    fp = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
-    target = out / "transitions.json"
-    if target.is_file() and not args.overwrite:
-        try:
-            old = read_json(target).get("fingerprint")
-        except ValueError:
-            old = None
-        if old != fp:
-            raise UsageError(f"threshold: {target} holds the transitions of other settings; "
-                             "choose another --out, or --overwrite to replace it")
-    from tqdm import tqdm
-
-    bar = tqdm(total=None, unit="case", disable=args.quiet, file=sys.stderr,
-               dynamic_ncols=True, desc="transitions")
-
-    def on_case(case, counts):
-        bar.set_postfix_str(f"lam={case.to_json()['lam']}, H/R={case.H_over_R:.3g}: "
-                            f"{sum(counts['k'])}/{sum(counts['n'])} open")
-        bar.update(1)
+    from .rundir import RunDirError
+    from .threshold import threshold_into
 
     try:
-        result = find_transitions(base, lams, settings, cache=RowCache(out / ".rows"),
-                                  on_case=on_case)
-    except KeyboardInterrupt:
-        from .run import RunInterrupted
-
-        raise RunInterrupted(f"interrupted; the finished row cases are kept in {out / '.rows'}: "
-                             "run the same command again to resume") from None
-    finally:
-        bar.close()
-    result["fingerprint"] = fp
-    result["scenario"] = sc.name
-    write_json(target, result)
-    return result
+        result = threshold_into(sc, settings, out, overwrite=args.overwrite,
+                                show_progress=not args.quiet)
+    except RunDirError as err:
+        raise UsageError(f"threshold: {err}") from None
+    print(json.dumps(result, indent=2) if args.json else describe_transitions(result, out))
+    return 0
 
 
 def _cmd_bench(args):
@@ -455,11 +404,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(err) -> str:
-    lines = str(err).strip().splitlines()
-    return lines[0] if lines else type(err).__name__
-
-
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # --debug anywhere on the line (before or after the subcommand)
@@ -481,10 +425,10 @@ def main(argv=None) -> int:
             args.checkpoint_seconds = CHECKPOINT_SECONDS
         return args.func(args)
     except UsageError as err:
-        say(_one_line(err))
+        say(first_line(err))
         return EXIT_REFUSED
     except _Failed as err:
-        say(f"taichi-shear: {_one_line(err)}")
+        say(f"taichi-shear: {first_line(err)}")
         return err.code
     except KeyboardInterrupt as err:
         # A run keeps what it finished and a checkpoint of the running case (RunInterrupted
@@ -497,10 +441,10 @@ def main(argv=None) -> int:
         return EXIT_FAILED
     except OSError as err:
         where = f"{err.filename}: " if getattr(err, "filename", None) else ""
-        say(f"taichi-shear: {where}{err.strerror or _one_line(err)}")
+        say(f"taichi-shear: {where}{err.strerror or first_line(err)}")
         return EXIT_FAILED
     except Exception as err:   # noqa: BLE001 - one line, never a traceback, unless --debug
-        say(f"taichi-shear: failed: {type(err).__name__}: {_one_line(err)} "
+        say(f"taichi-shear: failed: {type(err).__name__}: {first_line(err)} "
             "(--debug shows the traceback)")
         return EXIT_FAILED
 

@@ -49,6 +49,9 @@ __all__ = ["compute_on_worker", "run_cases", "client_for", "local_client", "open
 
 #: Seconds between two looks of the client at its futures, events and Ctrl-C.
 WORKER_POLL_S = 0.25
+#: Seconds to wait for a LocalCluster's workers to start, and for a running scheduler (and
+#: one of its workers) to answer.
+START_S, CONNECT_S = 120.0, 60.0
 #: Seconds between two progress events of a running case (a bar, not a log).
 PROGRESS_EVERY_S = 0.5
 
@@ -158,11 +161,10 @@ def run_cases(client, scenario, rundir, bar=None, stop=None, threads: int | None
 
     from .compute import keep_bands, target_message, weight
 
-    settings = scenario.settings
-    model = settings["model"]
+    model = scenario.model
     cases = scenario.cases()
-    anim = settings["animation"]
-    threads = threads if threads is not None else settings["numerics"]["threads"]
+    anim = scenario.animation
+    threads = threads if threads is not None else scenario.numerics.threads
     stop = stop if stop is not None else {"requested": False}
     todo = [k for k in range(len(cases)) if not rundir.done(k)]
     if not todo:
@@ -253,13 +255,12 @@ def _require_distributed():
 
 
 @contextlib.contextmanager
-def local_client(n_workers: int, timeout: float = 120.0):
+def local_client(n_workers: int):
     """A LocalCluster of `n_workers` spawned worker processes on 127.0.0.1 (one Dask thread
     each: a process runs one case at a time) and its Client; both closed on exit.
 
     Args:
         n_workers: worker processes.
-        timeout: seconds to wait for the workers to start.
     """
     _require_distributed()
     import dask
@@ -270,11 +271,11 @@ def local_client(n_workers: int, timeout: float = 120.0):
                           "distributed.scheduler.allowed-failures": 3}):
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None, memory_limit=0,
-                               silence_logs=logging.ERROR, timeout=timeout)
+                               silence_logs=logging.ERROR, timeout=START_S)
         try:
-            client = Client(cluster, timeout=timeout)
+            client = Client(cluster, timeout=START_S)
             try:
-                client.wait_for_workers(n_workers, timeout=timeout)
+                client.wait_for_workers(n_workers, timeout=START_S)
                 yield client
             finally:
                 client.close()
@@ -283,10 +284,9 @@ def local_client(n_workers: int, timeout: float = 120.0):
 
 
 @contextlib.contextmanager
-def open_client(workers: int | None = None, scheduler: str | None = None,
-                timeout: float = 60.0):
+def open_client(workers: int | None = None, scheduler: str | None = None):
     """The Client the command line runs on: a LocalCluster of `workers` processes, or the
-    running cluster at `scheduler` (it must have at least one worker within `timeout`)."""
+    running cluster at `scheduler` (it must have at least one worker within CONNECT_S)."""
     _require_distributed()
     if workers is not None:
         with local_client(workers) as client:
@@ -295,17 +295,17 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
     from distributed import Client
 
     try:
-        client = Client(scheduler, timeout=timeout)
+        client = Client(scheduler, timeout=CONNECT_S)
     except (OSError, TimeoutError, asyncio.TimeoutError) as err:
-        raise ClusterError(f"no Dask scheduler answers at {scheduler} within {timeout:g} s "
+        raise ClusterError(f"no Dask scheduler answers at {scheduler} within {CONNECT_S:g} s "
                            f"({type(err).__name__}); start one with `dask scheduler` and "
                            "workers with `dask worker ADDRESS --nthreads 1`") from None
     try:
         try:
-            client.wait_for_workers(1, timeout=timeout)
+            client.wait_for_workers(1, timeout=CONNECT_S)
         except (OSError, TimeoutError, asyncio.TimeoutError):
             raise ClusterError(f"the Dask scheduler at {scheduler} has no worker after "
-                               f"{timeout:g} s; start some with `dask worker {scheduler} "
+                               f"{CONNECT_S:g} s; start some with `dask worker {scheduler} "
                                "--nthreads 1`") from None
         yield client
     finally:
@@ -314,7 +314,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
 
 @contextlib.contextmanager
 def client_for(scenario, workers: int | None = None, scheduler: str | None = None,
-               threads_per_worker: int | None = None, timeout: float = 60.0):
+               threads_per_worker: int | None = None):
     """What `taichi-shear run` runs on: yields (client, worker_threads), or (None, None) for
     the in-process runner (neither `workers` nor `scheduler`). The scenario is checked first
     (preflight, and with `workers` its largest case times `workers` against the memory), so a
@@ -334,11 +334,11 @@ def client_for(scenario, workers: int | None = None, scheduler: str | None = Non
     from .preflight import check_scenario
 
     check_scenario(scenario)
-    threads = threads_per_worker or scenario.settings["numerics"]["threads"]
+    threads = threads_per_worker or scenario.numerics.threads
     if workers is not None:
         check_workers_memory(scenario, workers)
         threads = threads or default_threads(workers)
-    with open_client(workers, scheduler, timeout) as client:
+    with open_client(workers, scheduler) as client:
         yield client, threads
 
 
@@ -352,7 +352,7 @@ def check_workers_memory(scenario, n_workers: int):
     times into this machine's memory (a LocalCluster runs n_workers cases at once)."""
     from .preflight import available_memory, check_memory
 
-    if n_workers <= 1 or scenario.settings["model"] == "narrow":
+    if n_workers <= 1 or scenario.model == "narrow":
         return
     available = available_memory()
     if available is None:

@@ -74,8 +74,8 @@ def compute_case(k: int, case, model: str, keep: int = 0, progress=None, threads
 
 
 def keep_bands(animation, k: int) -> int:
-    """Bands of case k kept for the animation (the scenario's `animation` section; 0: none)."""
-    return animation["bands"] if animation is not None and animation["case"] == k else 0
+    """Bands of case k kept for the animation (the scenario's AnimationSection; 0: none)."""
+    return animation.bands if animation is not None and animation.case == k else 0
 
 
 def weight(case, model: str) -> int:

@@ -52,7 +52,7 @@ def filled(resolved: dict) -> dict:
 
 def table_digest(scenario) -> str:
     """sha256 of the scenario's strength table file ("" without one)."""
-    table = scenario.settings["fluctuations"]["table"]
+    table = scenario.fluctuations.table
     return hashlib.sha256(Path(table).read_bytes()).hexdigest() if table else ""
 
 

@@ -19,6 +19,7 @@ import os
 
 from .physics import format_lam
 from .scenario import Scenario, case_path, fail_at, figures_for
+from .texts import first_line
 
 __all__ = ["check_scenario", "check_figures", "check_arch", "check_memory", "available_memory",
            "INDEX_LIMIT", "MEMORY_FACTOR"]
@@ -41,20 +42,27 @@ def check_scenario(scenario: Scenario, available: int | None = None) -> dict:
         "largest"} or None for the narrow model, "available_bytes": int or None}.
     Raises:
         ScenarioError: one line, the first check that fails.
+
+    A scenario passes once: the result is kept on it, so the command line, the cluster client
+    and the runner may all ask, and the checks run once (with the default `available`).
     """
+    if available is None and "_preflight" in scenario.__dict__:
+        return scenario.__dict__["_preflight"]
     figures = check_figures(scenario)
     arch = check_arch(scenario)
     memory = check_memory(scenario, available)
-    return {"figures": figures, "arch": arch, **memory}
+    found = {"figures": figures, "arch": arch, **memory}
+    if available is None:
+        object.__setattr__(scenario, "_preflight", found)
+    return found
 
 
 def _standins(scenario: Scenario):
     """(cases, summary) as a finished run of this scenario would give them to the renders:
     each case's meta and the names of the arrays it will have; values are not needed."""
-    settings = scenario.settings
     cases = scenario.cases()
-    model = settings["model"]
-    anim = settings["animation"]
+    model = scenario.model
+    anim = scenario.animation
     entries = [{"H_over_R": c.H_over_R, "g": c.g, "P": c.P, "lam": format_lam(c.lam)}
                for c in cases]
     staged = []
@@ -65,7 +73,7 @@ def _standins(scenario: Scenario):
                 arrays.update(omega=None, R_h=None, W_h=None)
             if "occurrence" in c.accumulate:
                 arrays["occurrence"] = None
-            if anim is not None and anim["case"] == k:
+            if anim is not None and anim.case == k:
                 arrays["bands_sample"] = None
             staged.append((f"{k:03d}", arrays))
     return staged, {"scenario": scenario.name, "model": model, "cases": entries}
@@ -89,8 +97,8 @@ def check_figures(scenario: Scenario) -> list:
         try:
             select([name], cases, summary)
         except ValueError as err:
-            i = scenario.settings["renders"].index(name)
-            fail_at(scenario, ["renders", i], str(err).splitlines()[0])
+            i = scenario.renders.index(name)
+            fail_at(scenario, ["renders", i], first_line(err))
     return figures
 
 
@@ -100,10 +108,9 @@ def check_arch(scenario: Scenario) -> str:
     Returns:
         the arch asked for ("none" for the narrow model, which runs no kernels).
     """
-    settings = scenario.settings
-    if settings["model"] == "narrow":
+    if scenario.model == "narrow":
         return "none"
-    arch = settings["numerics"]["arch"]
+    arch = scenario.numerics.arch
     if arch == "cuda":
         from .runtime import cuda_available
 
@@ -161,7 +168,7 @@ def check_memory(scenario: Scenario, available: int | None = None) -> dict:
     Raises:
         ScenarioError: naming the case, its estimate and the limit it passes.
     """
-    if scenario.settings["model"] == "narrow":
+    if scenario.model == "narrow":
         return {"largest_case": None, "available_bytes": None}
     from .runtime import import_taichi
 

@@ -12,19 +12,19 @@ import platform
 import signal
 import sys
 import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .checkpoint import CHECKPOINT_SECONDS, notice
+from .checkpoint import CHECKPOINT_SECONDS
 from .physics import format_lam
 from .compute import compute_case, keep_bands, target_message, weight
 from .results import read_summary
 from .rundir import RunDir
 from .scenario import Scenario, figures_for
+from .texts import first_line, notice
 
 __all__ = ["run_scenario", "RunReport", "RunInterrupted"]
 
@@ -64,9 +64,9 @@ def _provenance(scenario: Scenario, timings, arch, fingerprint):
     prov = {"package": "taichi_shear", "version": __version__, "python": sys.version.split()[0],
             "platform": platform.platform(), "numpy": np.__version__, "scipy": scipy.__version__,
             "scenario_file": scenario.source, "scenario_fingerprint": fingerprint,
-            "seed": scenario.settings["sampling"]["seed"],
-            "model": scenario.settings["model"], "arch": arch, "timings": timings}
-    if scenario.settings["model"] != "narrow":
+            "seed": scenario.sampling.seed,
+            "model": scenario.model, "arch": arch, "timings": timings}
+    if scenario.model != "narrow":
         import taichi
 
         prov["taichi"] = ".".join(map(str, taichi.__version__))
@@ -107,20 +107,18 @@ def _interrupted(rundir: RunDir) -> RunInterrupted:
     return RunInterrupted(text + "; run the same command again to resume")
 
 
-def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render: bool = True,
+def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True,
                  overwrite: bool = False, checkpoint_seconds: float = CHECKPOINT_SECONDS,
-                 check: bool = True, client=None, worker_threads: int | None = None) -> RunReport:
+                 client=None, worker_threads: int | None = None) -> RunReport:
     """Run every case of a validated scenario into `out_dir`, resuming an interrupted run.
 
     Args:
         scenario: from load_scenario.
         out_dir: the run directory.
         show_progress: a progress bar on stderr.
-        render: draw the scenario's figures at the end.
         overwrite: replace the results of another scenario in out_dir once this run has
             completed (without it they are refused), and recompute this scenario's.
         checkpoint_seconds: seconds of compute between two checkpoints of the running case.
-        check: run preflight.check_scenario first (figures, arch, memory).
         client: a distributed.Client: the cases run on its cluster (cluster.py), this process
             writes the run directory (same files, same numbers; resumable case by case).
         worker_threads: with a client, Taichi CPU threads of each worker process (default:
@@ -132,33 +130,31 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True, render
         RunDirError: out_dir holds another scenario's results or interrupted run.
         RunInterrupted: Ctrl-C / SIGTERM; the finished cases and a checkpoint are kept.
     """
-    if check:
-        from .preflight import check_scenario
+    from .preflight import check_scenario
 
-        check_scenario(scenario)
+    check_scenario(scenario)            # once per scenario: a no-op if the caller ran it
     rundir = RunDir(out_dir, scenario, overwrite=overwrite)
     try:
         status = rundir.open()
         if status == "complete":
             report = RunReport("complete", Path(out_dir), read_summary(out_dir))
-            if rundir.stale_renders and render:
+            if rundir.stale_renders:
                 report.figure_errors = _redraw(scenario, Path(out_dir))
             return report
-        return _run(scenario, rundir, status, show_progress, render, checkpoint_seconds,
+        return _run(scenario, rundir, status, show_progress, checkpoint_seconds,
                     client, worker_threads)
     finally:
         rundir.close()
 
 
-def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, client=None,
+def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=None,
          worker_threads=None) -> RunReport:
     from tqdm import tqdm
 
-    settings = scenario.settings
     cases = scenario.cases()
-    model = settings["model"]
-    threads = settings["numerics"]["threads"]
-    anim = settings["animation"]
+    model = scenario.model
+    threads = scenario.numerics.threads
+    anim = scenario.animation
     kept = [k for k in range(len(cases)) if rundir.done(k)]
     if status == "resume":
         notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
@@ -191,14 +187,14 @@ def _run(scenario, rundir, status, show_progress, render, checkpoint_seconds, cl
                 bar.total += sum(weight(cases[k], model) for k in again)
             bar.close()
             transitions = None
-            if settings["transitions"] is not None:
+            if scenario.transitions is not None:
                 transitions = _refine_transitions(scenario, rundir, stop, threads, show_progress)
     except KeyboardInterrupt:
         raise _interrupted(rundir) from None
     finally:
         bar.close()        # before any message: the bar's line is not left half drawn
     try:
-        return _finish(scenario, rundir, status, render, kept, computed, transitions)
+        return _finish(scenario, rundir, status, kept, computed, transitions)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
 
@@ -220,7 +216,7 @@ def _redraw(scenario, out_dir) -> dict:
             write_into_run(out_dir, lambda tmp: render_fits(
                 out_dir, read_json(out_dir / "fits.json"), out_dir=tmp / "renders"))
         except Exception as err:        # noqa: BLE001 - one line, the numbers are intact
-            errors["laws"] = f"{type(err).__name__}: {_first_line(err)}"
+            errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
     return errors
 
 
@@ -259,11 +255,6 @@ def _run_one(k, case, rundir, bar, stop, model, anim, threads, checkpoint_second
     rundir.keep_case(k, out["arrays"], out["record"])
 
 
-def _first_line(err) -> str:
-    lines = str(err).splitlines()
-    return lines[0] if lines else ""
-
-
 def _refine_transitions(scenario, rundir, stop, threads, show_progress) -> dict:
     """The scenario's `transitions` section: each lam's crossover resolved to one row
     (transition.py). Each row case is kept in the stage as it finishes, so a rerun after a
@@ -296,9 +287,8 @@ def _row_counts(case, threads):
     return _simulate_counts(case, threads)
 
 
-def _finish(scenario, rundir, status, render, kept, computed, transitions=None) -> RunReport:
-    settings = scenario.settings
-    model = settings["model"]
+def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunReport:
+    model = scenario.model
     records = [rundir.record(k) for k in range(rundir.n_cases)]
     summary = {"scenario": scenario.name, "model": model, "cases": [r["entry"] for r in records]}
     if transitions is not None:
@@ -309,7 +299,7 @@ def _finish(scenario, rundir, status, render, kept, computed, transitions=None) 
                                                 archs[-1] if archs else "none",
                                                 rundir.fingerprint))
     figure_errors = {}
-    figures = figures_for(settings) if render else []
+    figures = figures_for(scenario.settings)
     if figures:
         from .renders import render_run
 
@@ -321,14 +311,13 @@ def _finish(scenario, rundir, status, render, kept, computed, transitions=None) 
             try:
                 fit_dir(rundir.stage)
             except Exception as err:       # noqa: BLE001 - the numbers are kept regardless
-                figure_errors["laws"] = f"{type(err).__name__}: {_first_line(err)}"
+                figure_errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
                 figures = [f for f in figures if f != "laws"]
         for name in figures:     # one at a time: a failing figure does not stop the others
             try:
                 render_run(rundir.stage, out_dir=rundir.stage / "renders", figures=[name])
             except Exception as err:
-                lines = str(err).splitlines()
-                figure_errors[name] = f"{type(err).__name__}: {lines[0] if lines else ''}"
+                figure_errors[name] = f"{type(err).__name__}: {first_line(err)}"
     rundir.commit()
     return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
                      kept=kept, computed=computed, figure_errors=figure_errors)

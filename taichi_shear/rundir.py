@@ -25,7 +25,6 @@ manifest; nothing else in DIR is ever deleted, and no folder is removed with wha
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import zipfile
@@ -34,12 +33,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .checkpoint import CaseCheckpoint, notice
+from .checkpoint import CaseCheckpoint
 from .identity import (case_count, differences, filled, fingerprint_of, identity, read_yaml,
                        table_digest)
 from .manifest import (MANIFEST, ManifestError, digest, install, legacy_files, read_manifest,
                        remove_files, vouched, write_manifest)
 from .results import atomic_write, read_json, save_npz, write_json
+from .texts import notice
 
 __all__ = ["RunDir", "RunDirError", "STAGE", "OUTPUTS", "check_out_dir", "is_run_dir",
            "write_into_run"]
@@ -145,7 +145,7 @@ class RunDir:
         self.fingerprint = fingerprint_of(self.resolved, self.table_digest)
         self.overwrite = overwrite
         self.n_cases = len(scenario.case_controls())
-        self.lattice_model = scenario.settings["model"] != "narrow"
+        self.lattice_model = scenario.model != "narrow"
         #: figures of complete results found missing or changed (`open`): to be drawn again
         self.stale_renders: list = []
         self._kept: set = set()

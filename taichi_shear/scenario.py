@@ -16,340 +16,27 @@ from __future__ import annotations
 import copy
 import itertools
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
-from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, LEVELS
-from .case import TARGET_OBSERVABLES, Case
-from .lattice import MOVE_COSTS, STENCILS
-from .strengths import DISTRIBUTIONS, read_table
+from .accuracy import LEVELS
+from .case import Case
+from .schema import (EXTRA_KINDS, FIGURE_NAMES, KNOB_SECTIONS, MODELS, SCHEMA, SECTIONS,
+                     WIDTH_UNUSED, AnimationSection, FluctuationsSection, LatticeSection,
+                     NumericsSection, SamplingSection, TransitionsSection)
+from .strengths import read_table
+from .texts import first_line
+from .yamlcheck import (CheckError, Ctx, DuplicateKey, check, check_num, deep_merge, key_lines,
+                        yaml_load)
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_path", "MODELS",
-           "FIGURE_NAMES"]
-
-MODELS = ("narrow", "deterministic", "fluctuating")
-FIGURE_NAMES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_path", "fail_at",
+           "MODELS", "FIGURE_NAMES", "SCHEMA"]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(CheckError):
     """A scenario that cannot run; the message is one line naming file, key and what is allowed."""
-
-
-# --- the schema: (kind, default, allowed) per key; "section" nests ---------------------------
-def _num(lo=None, hi=None, lo_open=False, integer=False, allow_inf=False):
-    return {"kind": "int" if integer else "num", "lo": lo, "hi": hi, "lo_open": lo_open,
-            "allow_inf": allow_inf}
-
-
-SCHEMA = {
-    "name": {"kind": "name", "required": True},
-    "description": {"kind": "str", "default": ""},
-    "model": {"kind": "enum", "values": MODELS, "default": "fluctuating"},
-    # the numerical knobs a scenario leaves out come from this level (accuracy.py)
-    "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL},
-    "lattice": {"kind": "section", "keys": {
-        "R_over_d": dict(_num(4, 2000, integer=True), default=40),
-        # default (null): the accuracy level's (32 at standard: converged, convergence.md)
-        "stencil": {"kind": "enum", "values": STENCILS, "default": None, "nullable": True},
-        "move_cost": {"kind": "enum", "values": MOVE_COSTS, "default": "grains"},
-        "margin": dict(_num(0, 10000, integer=True), default=0),
-    }},
-    "fluctuations": {"kind": "section", "keys": {
-        "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "uniform"},
-        # only "a number" here: the family checks its own range (uniform, core_tail: (0, 1),
-        # normal: (0, 1], lognormal/gamma/weibull: (0, 2]; see load_scenario and Strengths);
-        # constant and table do not use it and keep the generic range _WIDTH_UNUSED
-        "width": dict(_num(), default=0.1),    # see Case
-        "radius": dict(_num(0, 10), default=1.0),
-        "table": {"kind": "path", "default": None},
-        # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
-        "tail": dict(_num(0, 1), default=0.0),
-    }},
-    "sampling": {"kind": "section", "keys": {
-        # default (null): the accuracy level's
-        "replicas": dict(_num(1, 100000, integer=True), default=None, nullable=True),
-        "bands": dict(_num(1, 10**8, integer=True), default=None, nullable=True),
-        "burn_in": dict(_num(0, 10**8, integer=True), default=None, nullable=True),
-        "seed": dict(_num(0, 2**32 - 1, integer=True), default=1),
-        # sample each case until these jackknife stderrs are met (bands is then the cap)
-        "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
-            name: dict(_num(0, lo_open=True), default=None, nullable=True)
-            for name in TARGET_OBSERVABLES}},
-    }},
-    "numerics": {"kind": "section", "keys": {
-        "precision": {"kind": "enum", "values": ("f64", "f32"), "default": None,
-                      "nullable": True},
-        "arch": {"kind": "enum", "values": ("cpu", "cuda", "auto"), "default": "cpu"},
-        "threads": dict(_num(1, 1024, integer=True), default=None, nullable=True),
-    }},
-    "cases": {"kind": "cases", "default": []},
-    "grid": {"kind": "grid", "default": None},
-    # renders: [] is a numbers-only run (summary and arrays, no images).
-    "renders": {"kind": "enumlist", "values": FIGURE_NAMES, "default": ["cases"], "allow_empty": True},
-    "animation": {"kind": "section", "keys": {
-        "case": dict(_num(0, 10**6, integer=True), default=0),
-        "bands": dict(_num(1, 10000, integer=True), default=60),
-    }, "default": None},
-    # refine the open -> closed transition of each lam to one lattice row (transition.py);
-    # the run's summary.json then holds the curves under "transitions"
-    "transitions": {"kind": "section", "default": None, "nullable": True, "keys": {
-        # default (null): every lam of the scenario's cases
-        "lam": {"kind": "lams", "default": None, "nullable": True},
-        "plateau": dict(_num(0.5, 0.999999, lo_open=True), default=0.99),
-        "floor": dict(_num(0, 0.5, lo_open=True), default=1e-3),
-        "min_open_bands": dict(_num(1, 10**6, integer=True), default=20),
-        "max_bands": dict(_num(1, 10**9, integer=True), default=100_000),
-    }},
-    "preset": {"kind": "str", "default": None, "nullable": True},
-    "presets": {"kind": "presets", "default": {}},
-}
-
-#: The range of fluctuations.width where the distribution does not use it (constant, table).
-_WIDTH_UNUSED = _num(0, 2, lo_open=True)
-
-#: Where each numerical knob of an accuracy level lives in a scenario.
-_KNOB_SECTIONS = {"stencil": "lattice", "replicas": "sampling", "bands": "sampling",
-                  "burn_in": "sampling", "precision": "numerics"}
-
-CASE_KEYS = {
-    "H_over_R": dict(_num(0, 10, lo_open=True)),
-    "g": dict(_num(0)),
-    "P": dict(_num(0)),
-    "lam": dict(_num(0, allow_inf=True)),
-}
-
-
-# --- YAML with line numbers, duplicate keys refused ----------------------------------------
-class _DuplicateKey(yaml.YAMLError):
-    def __init__(self, key, line, first_line):
-        super().__init__(f"duplicate key {key!r} (first given at line {first_line})")
-        self.key, self.line, self.first_line = key, line, first_line
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a key given twice in one mapping (plain YAML keeps the last)."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for key_node, _ in node.value:
-                if key_node.tag == "tag:yaml.org,2002:merge":
-                    continue            # '<<' merges are overridden by design
-                key = self.construct_object(key_node, deep=True)
-                line = key_node.start_mark.line + 1
-                try:
-                    if key in seen:
-                        raise _DuplicateKey(key, line, seen[key])
-                    seen[key] = line
-                except TypeError:       # an unhashable key: the base class refuses it
-                    pass
-        return super().construct_mapping(node, deep=deep)
-
-
-def _yaml_load(text):
-    """yaml.safe_load that refuses duplicate keys (raises _DuplicateKey, a YAMLError)."""
-    return yaml.load(text, Loader=_UniqueKeyLoader)
-
-
-def _lines(node, prefix=(), out=None):
-    """Map key paths (tuples) to 1-based line numbers from a composed YAML node tree."""
-    out = {} if out is None else out
-    if isinstance(node, yaml.MappingNode):
-        for k, v in node.value:
-            key = prefix + (k.value,)
-            out[key] = k.start_mark.line + 1
-            _lines(v, key, out)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, v in enumerate(node.value):
-            out[prefix + (i,)] = v.start_mark.line + 1
-            _lines(v, prefix + (i,), out)
-    return out
-
-
-def _dotted(path):
-    s = ""
-    for p in path:
-        s += f"[{p}]" if isinstance(p, int) else (f".{p}" if s else str(p))
-    return s
-
-
-class _Ctx:
-    """Where a key came from: `lines` maps key paths of the file to their lines, `overrides`
-    the key paths a --set assigned to the --set's own key ("sampling.bands")."""
-
-    def __init__(self, file, lines, overrides=None):
-        self.file, self.lines = file, lines
-        self.overrides = {} if overrides is None else overrides
-
-    def set_at(self, path):
-        """(the --set key, its path length) whose value holds `path`, or None."""
-        for n in range(len(path), 0, -1):
-            key = self.overrides.get(tuple(path[:n]))
-            if key is not None:
-                return key, n
-        return None
-
-    def fail(self, path, message):
-        path = list(path)
-        by_set = self.set_at(path)            # a value from --set is blamed on the --set
-        if by_set is not None:
-            key, n = by_set
-            inner = f"{_dotted(path)}: " if n < len(path) else ""
-            raise ScenarioError(f"--set {key}: {inner}{message}")
-        line = None
-        for n in range(len(path), 0, -1):
-            line = self.lines.get(tuple(path[:n]))
-            if line:
-                break
-        where = f"{self.file}:{line}" if line else f"{self.file}"
-        raise ScenarioError(f"{where}: {_dotted(path)}: {message}")
-
-
-def _check_num(ctx, path, v, spec):
-    integer = spec["kind"] == "int"
-    if isinstance(v, str) and spec.get("allow_inf") and v.strip().lower() in ("inf", ".inf"):
-        v = math.inf
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-        ctx.fail(path, f"must be {'an integer' if integer else 'a number'}{_range_text(spec)} (got {v!r})")
-    if isinstance(v, float) and (math.isnan(v) or (math.isinf(v) and not spec.get("allow_inf"))):
-        ctx.fail(path, f"must be a finite number{_range_text(spec)} (got {v!r})")
-    lo, hi = spec.get("lo"), spec.get("hi")
-    if lo is not None and (v < lo or (spec.get("lo_open") and v == lo)):
-        ctx.fail(path, f"must be{_range_text(spec)} (got {v!r})")
-    if hi is not None and v > hi:
-        ctx.fail(path, f"must be{_range_text(spec)} (got {v!r})")
-    return float(v) if not integer else int(v)
-
-
-def _range_text(spec):
-    lo, hi = spec.get("lo"), spec.get("hi")
-    if lo is None and hi is None:
-        return ""
-    if hi is None:
-        return f" {'>' if spec.get('lo_open') else '>='} {lo}" + (" or inf" if spec.get("allow_inf") else "")
-    left = "(" if spec.get("lo_open") else "["
-    return f" in {left}{lo}, {hi}]"
-
-
-def _check(ctx, path, v, spec, base_dir):
-    kind = spec["kind"]
-    if v is None and spec.get("nullable"):
-        return None
-    if kind in ("num", "int"):
-        return _check_num(ctx, path, v, spec)
-    if kind == "enum":
-        if v not in spec["values"] or isinstance(v, bool):
-            ctx.fail(path, f"must be one of {', '.join(map(str, spec['values']))} (got {v!r})")
-        return v
-    if kind == "name":
-        # it names the run directory renders/<name>/: '.' and '..' would be renders/ itself
-        # or the working directory, so a name cannot start with a dot
-        if not isinstance(v, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", v):
-            ctx.fail(path, f"must be a name of letters, digits, '_', '-', '.', not starting "
-                     f"with '.' (got {v!r})")
-        return v
-    if kind == "str":
-        if not isinstance(v, str):
-            ctx.fail(path, f"must be a string (got {v!r})")
-        return v
-    if kind == "path":
-        if v is None:
-            return None
-        if not isinstance(v, str):
-            ctx.fail(path, f"must be a file path (got {v!r})")
-        p = (base_dir / v) if not Path(v).is_absolute() else Path(v)
-        if not p.is_file():
-            ctx.fail(path, f"file not found: {p}")
-        return str(p)
-    if kind == "enumlist":
-        if not isinstance(v, list) or not (v or spec.get("allow_empty")):
-            what = "a list" if spec.get("allow_empty") else "a non-empty list"
-            ctx.fail(path, f"must be {what} of {', '.join(spec['values'])} (got {v!r})")
-        for i, item in enumerate(v):
-            if item not in spec["values"]:
-                ctx.fail(path + [i], f"must be one of {', '.join(spec['values'])} (got {item!r})")
-        return list(v)
-    if kind == "section":
-        if not isinstance(v, dict):
-            ctx.fail(path, f"must be a mapping with keys {', '.join(spec['keys'])} (got {v!r})")
-        out = {}
-        for k in v:
-            if k not in spec["keys"]:
-                ctx.fail(path + [k], f"unknown key; allowed: {', '.join(spec['keys'])}")
-        for k, sub in spec["keys"].items():
-            out[k] = _check(ctx, path + [k], v[k], sub, base_dir) if k in v else sub.get("default")
-        return out
-    if kind == "cases":
-        if not isinstance(v, list):
-            ctx.fail(path, f"must be a list of cases like {{H_over_R: 0.5, g: 1, P: 1}} (got {v!r})")
-        return [_check_case(ctx, path + [i], c) for i, c in enumerate(v)]
-    if kind == "grid":
-        if v is None:
-            return None
-        if not isinstance(v, dict):
-            ctx.fail(path, f"must be a mapping of lists, e.g. {{H_over_R: [0.5], g: [1], P: [1]}} (got {v!r})")
-        out = {}
-        for k, vals in v.items():
-            if k not in CASE_KEYS:
-                ctx.fail(path + [k], f"unknown key; allowed: {', '.join(CASE_KEYS)}")
-            if not isinstance(vals, list) or not vals:
-                ctx.fail(path + [k], f"must be a non-empty list of numbers (got {vals!r})")
-            out[k] = [_check_num(ctx, path + [k, i], x, CASE_KEYS[k]) for i, x in enumerate(vals)]
-        _check_controls(ctx, path, out)
-        return out
-    if kind == "lams":
-        if not isinstance(v, list) or not v:
-            ctx.fail(path, f"must be a non-empty list of lam values (numbers >= 0 or inf) (got {v!r})")
-        return [_check_num(ctx, path + [i], x, CASE_KEYS["lam"]) for i, x in enumerate(v)]
-    if kind == "presets":
-        if not isinstance(v, dict):
-            ctx.fail(path, f"must map preset names to partial scenarios (got {v!r})")
-        for name, body in v.items():
-            if not isinstance(body, dict):
-                ctx.fail(path + [name], f"must be a mapping of scenario keys (got {body!r})")
-            for k in body:
-                if k not in SCHEMA or k in ("name", "presets", "preset"):
-                    ctx.fail(path + [name, k], "unknown or not overridable key; allowed: "
-                             + ", ".join(x for x in SCHEMA if x not in ("name", "presets", "preset")))
-        return v
-    raise AssertionError(kind)
-
-
-def _check_controls(ctx, path, d):
-    if "H_over_R" not in d:
-        ctx.fail(path, "needs H_over_R")
-    has_gp = "g" in d or "P" in d
-    if "lam" in d and has_gp:
-        ctx.fail(path, "give either g and P, or lam, not both")
-    if "lam" not in d and not ("g" in d and "P" in d):
-        ctx.fail(path, "needs both g and P (or lam instead)")
-
-
-def _check_case(ctx, path, c):
-    if not isinstance(c, dict):
-        ctx.fail(path, f"must be a mapping like {{H_over_R: 0.5, g: 1, P: 1}} (got {c!r})")
-    out = {}
-    for k, v in c.items():
-        if k not in CASE_KEYS:
-            ctx.fail(path + [k], f"unknown key; allowed: {', '.join(CASE_KEYS)}")
-        out[k] = _check_num(ctx, path + [k], v, CASE_KEYS[k])
-    _check_controls(ctx, path, out)
-    if "g" in out and out["g"] == 0 and out["P"] == 0:
-        ctx.fail(path, "g and P cannot both be 0 (no pressure at all)")
-    return out
-
-
-def _deep_merge(base, over):
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
 
 
 def _apply_set(raw, assignment, ctx):
@@ -362,8 +49,8 @@ def _apply_set(raw, assignment, ctx):
     if not text.strip():
         raise ScenarioError(f"--set {key}: empty value; give a YAML value after '='")
     try:
-        value = _yaml_load(text)
-    except _DuplicateKey as err:
+        value = yaml_load(text)
+    except DuplicateKey as err:
         raise ScenarioError(f"--set {key}: {err}") from None
     except yaml.YAMLError:
         raise ScenarioError(f"--set {key}: value {text!r} is not valid YAML") from None
@@ -399,6 +86,42 @@ class Scenario:
     def name(self) -> str:
         return self.settings["name"]
 
+    @property
+    def model(self) -> str:
+        return self.settings["model"]
+
+    def _section(self, key):
+        d = self.settings[key]
+        return None if d is None else SECTIONS[key](**d)
+
+    @property
+    def lattice(self) -> LatticeSection:
+        return self._section("lattice")
+
+    @property
+    def fluctuations(self) -> FluctuationsSection:
+        return self._section("fluctuations")
+
+    @property
+    def sampling(self) -> SamplingSection:
+        return self._section("sampling")
+
+    @property
+    def numerics(self) -> NumericsSection:
+        return self._section("numerics")
+
+    @property
+    def animation(self) -> AnimationSection | None:
+        return self._section("animation")
+
+    @property
+    def transitions(self) -> TransitionsSection | None:
+        return self._section("transitions")
+
+    @property
+    def renders(self) -> list:
+        return list(self.settings["renders"])
+
     def case_controls(self) -> list:
         """The cases' controls: the explicit list, then the grid (cartesian product)."""
         out = list(self.settings["cases"])
@@ -410,7 +133,13 @@ class Scenario:
         return out
 
     def cases(self) -> list:
-        """Case objects, in run order."""
+        """Case objects, in run order; built once (at load), so the strength table is read
+        once and every part of a run sees the same cases."""
+        if "_cases" not in self.__dict__:
+            object.__setattr__(self, "_cases", tuple(self._build_cases()))
+        return list(self.__dict__["_cases"])
+
+    def _build_cases(self) -> list:
         s = self.settings
         lat, fl, sa, nu = s["lattice"], s["fluctuations"], s["sampling"], s["numerics"]
         common = dict(R_over_d=lat["R_over_d"], stencil=lat["stencil"], margin=lat["margin"],
@@ -474,7 +203,7 @@ def case_path(scenario: Scenario, k: int) -> list:
 
 def fail_at(scenario: Scenario, path, message):
     """Raise the one-line ScenarioError "FILE:LINE: KEY: message" for a key of a loaded scenario."""
-    _Ctx(scenario.source, scenario.lines, scenario.overrides).fail(list(path), message)
+    Ctx(scenario.source, scenario.lines, scenario.overrides, ScenarioError).fail(list(path), message)
 
 
 def figures_for(settings) -> list:
@@ -520,23 +249,23 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
                                 f"({err.strerror or err})") from None
     try:
         node = yaml.compose(text)
-        raw = _yaml_load(text)
-    except _DuplicateKey as err:
+        raw = yaml_load(text)
+    except DuplicateKey as err:
         raise ScenarioError(f"{path}:{err.line}: {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f":{mark.line + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        problem = getattr(err, "problem", None) or first_line(err)
         raise ScenarioError(f"{path}{line}: not valid YAML: {problem}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: must be a YAML mapping with at least 'name' and cases or grid")
-    ctx = _Ctx(str(path), _lines(node) if node is not None else {})
+    ctx = Ctx(str(path), key_lines(node) if node is not None else {}, error=ScenarioError)
     for assignment in overrides:
         _apply_set(raw, assignment, ctx)
     for k in raw:
         if k not in SCHEMA:
             ctx.fail([k], f"unknown key; allowed: {', '.join(SCHEMA)}")
-    presets = _check(ctx, ["presets"], raw.get("presets", {}), SCHEMA["presets"], path.parent)
+    presets = check(ctx, ["presets"], raw.get("presets", {}), SCHEMA["presets"], path.parent, EXTRA_KINDS)
     preset = raw.get("preset")
     if preset is not None:
         if preset not in presets and preset != "paper":
@@ -544,22 +273,22 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
         if preset in presets:
             lattice = raw.get("lattice")
             grains_before = lattice.get("R_over_d") if isinstance(lattice, dict) else None
-            raw = _deep_merge(raw, presets[preset])
+            raw = deep_merge(raw, presets[preset])
             for assignment in overrides:    # explicit --set wins over the preset
                 if not assignment.startswith("preset="):
                     _apply_set(raw, assignment, ctx)
     settings = {}
     for k, spec in SCHEMA.items():
         if k in raw:
-            settings[k] = _check(ctx, [k], raw[k], spec, path.parent)
+            settings[k] = check(ctx, [k], raw[k], spec, path.parent, EXTRA_KINDS)
         elif spec.get("required"):
             ctx.fail([k], "missing (required)")
         else:
             # Absent sections get their defaults; an absent optional section (animation) is None.
-            settings[k] = _check(ctx, [k], {}, spec, path.parent) \
+            settings[k] = check(ctx, [k], {}, spec, path.parent, EXTRA_KINDS) \
                 if spec["kind"] == "section" and "default" not in spec \
                 else copy.deepcopy(spec.get("default"))
-    for knob, section in _KNOB_SECTIONS.items():
+    for knob, section in KNOB_SECTIONS.items():
         if settings[section][knob] is None:
             settings[section][knob] = LEVELS[settings["accuracy"]][knob]
     if settings["fluctuations"]["distribution"] == "table" and not settings["fluctuations"]["table"]:
@@ -572,14 +301,14 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
             Strengths(fl["distribution"], fl["width"], tail=fl["tail"])
         except ValueError as err:
             key = "tail" if str(err).startswith("tail") else "width"
-            ctx.fail(["fluctuations", key], str(err).splitlines()[0])
+            ctx.fail(["fluctuations", key], first_line(err))
     else:           # not used by these two: the generic range
-        _check_num(ctx, ["fluctuations", "width"], fl["width"], _WIDTH_UNUSED)
+        check_num(ctx, ["fluctuations", "width"], fl["width"], WIDTH_UNUSED)
     if fl["table"]:
         try:
             read_table(fl["table"])
         except ValueError as err:
-            ctx.fail(["fluctuations", "table"], str(err).splitlines()[0])
+            ctx.fail(["fluctuations", "table"], first_line(err))
     sa = settings["sampling"]
     if (settings["model"] == "fluctuating" and sa["replicas"] < 2
             and any(v is not None for v in (sa["target_stderr"] or {}).values())):
@@ -605,7 +334,7 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
     try:
         cases = sc.cases()
     except ValueError as err:   # anything Case itself refuses (e.g. too thin for R_over_d)
-        raise ScenarioError(f"{path}: {str(err).splitlines()[0]}") from None
+        raise ScenarioError(f"{path}: {first_line(err)}") from None
     anim = settings["animation"]
     if anim is not None and anim["case"] >= len(cases):
         ctx.fail(["animation", "case"], f"must be a case index in [0, {len(cases) - 1}] (got {anim['case']})")

@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from .case import Case
-from .lattice import KIND_OPEN
+
 from .observables import Estimate, axis_height, band_center_width, fractions, jackknife
 
 __all__ = ["simulate", "Result"]
@@ -150,11 +150,6 @@ class Result:
     def h_axis(self) -> Estimate | None:
         """Mean height h/R at which closed bands meet the axis."""
         return axis_height(self.records_kind, self.records_end, self.R_over_d)
-
-    def top_radius(self) -> np.ndarray:
-        """Per-band radius r/R where open bands meet the top (NaN-free: closed ones dropped)."""
-        open_ = self.records_kind == KIND_OPEN
-        return self.records_end[:, :, 0][open_] / self.R_over_d
 
     def summary(self) -> dict:
         """The case's entry of summary.json."""

@@ -141,10 +141,6 @@ class Strengths:
             raise ValueError(f"tail must be 0 unless distribution is core_tail (got {t!r} "
                              f"for {d})")
 
-    @property
-    def is_constant(self) -> bool:
-        return self.distribution == "constant"
-
     def quantile_table(self) -> np.ndarray:
         """Q(u) at u = k / (QUANTILE_POINTS - 1), float64, non-decreasing, all > 0."""
         u = np.linspace(0.0, 1.0, QUANTILE_POINTS)

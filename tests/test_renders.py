@@ -176,8 +176,8 @@ def test_fig4_needs_two_cases(runs, tmp_path):
 
 
 def test_transition_interpolates_half_crossing():
-    assert renders._transition([(0.5, 1.0), (0.7, 0.6), (0.9, 0.2)]) == pytest.approx(0.75)
-    assert math.isnan(renders._transition([(0.5, 1.0), (0.7, 0.9)]))
+    assert renders.phase._transition([(0.5, 1.0), (0.7, 0.6), (0.9, 0.2)]) == pytest.approx(0.75)
+    assert math.isnan(renders.phase._transition([(0.5, 1.0), (0.7, 0.9)]))
 
 
 def _paper_fits():

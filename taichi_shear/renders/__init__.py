@@ -27,15 +27,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..results import read_summary
+from ..results import FIGURES, read_summary
+from ..texts import first_line
 from .common import _load_cases
 from .maps import (_fig2, _fig5b, _fig_animation, _fig_cases, _select_animation, _select_cases,
                    _select_fig2, _select_fig5b)
-from .phase import _fig3, _fig4, _select_fig3, _select_fig4, _transition  # noqa: F401
+from .phase import _fig3, _fig4, _select_fig3, _select_fig4
 
 __all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 
-FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
 
 # name -> (select: picks the cases or raises ValueError saying what is missing, draw)
 _FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
@@ -162,8 +162,7 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
         try:
             paths += _FIGS[name][1](_FIGS[name][0](cases, summary), out_dir)
         except Exception as err:        # noqa: BLE001 - one line per figure, the rest go on
-            lines = str(err).splitlines()
-            text = f"{type(err).__name__}: {lines[0] if lines else ''}"
+            text = f"{type(err).__name__}: {first_line(err)}"
             errors[name] = text + (f" ({damaged})" if damaged else "")
     if damaged and "cases" in names and "cases" not in errors:
         # the per-case figure draws the readable cases; the others are named, not skipped

@@ -1,0 +1,210 @@
+"""YAML checked key by key, with line numbers: what a scenario file is read with.
+
+A document is composed twice, once for its values (duplicate keys refused: plain YAML keeps the
+last) and once for the line of every key, so that a refusal can say "FILE:LINE: KEY: what is
+allowed (got VALUE)". A spec is a dict {"kind", "default", "nullable", ...} per key; `check`
+knows the generic kinds and takes the others (a schema's own) from `extra`. Nothing here
+knows the scenario schema (schema.py).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import re
+from pathlib import Path
+
+import yaml
+
+__all__ = ["CheckError", "DuplicateKey", "yaml_load", "key_lines", "dotted", "Ctx", "num",
+           "check_num", "range_text", "check", "deep_merge"]
+
+
+class CheckError(ValueError):
+    """A value that fails its spec: one line naming file, line (or --set), key, what is
+    allowed."""
+
+
+def num(lo=None, hi=None, lo_open=False, integer=False, allow_inf=False):
+    """The spec of a number (an integer with integer=True) in [lo, hi] ((lo, hi] if lo_open)."""
+    return {"kind": "int" if integer else "num", "lo": lo, "hi": hi, "lo_open": lo_open,
+            "allow_inf": allow_inf}
+
+
+class DuplicateKey(yaml.YAMLError):
+    def __init__(self, key, line, first_line):
+        super().__init__(f"duplicate key {key!r} (first given at line {first_line})")
+        self.key, self.line, self.first_line = key, line, first_line
+
+
+class UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping (plain YAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue            # '<<' merges are overridden by design
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in seen:
+                        raise DuplicateKey(key, line, seen[key])
+                    seen[key] = line
+                except TypeError:       # an unhashable key: the base class refuses it
+                    pass
+        return super().construct_mapping(node, deep=deep)
+
+
+def yaml_load(text):
+    """yaml.safe_load that refuses duplicate keys (raises _DuplicateKey, a YAMLError)."""
+    return yaml.load(text, Loader=UniqueKeyLoader)
+
+
+def key_lines(node, prefix=(), out=None):
+    """Map key paths (tuples) to 1-based line numbers from a composed YAML node tree."""
+    out = {} if out is None else out
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            key = prefix + (k.value,)
+            out[key] = k.start_mark.line + 1
+            key_lines(v, key, out)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            out[prefix + (i,)] = v.start_mark.line + 1
+            key_lines(v, prefix + (i,), out)
+    return out
+
+
+def dotted(path):
+    s = ""
+    for p in path:
+        s += f"[{p}]" if isinstance(p, int) else (f".{p}" if s else str(p))
+    return s
+
+
+class Ctx:
+    """Where a key came from: `lines` maps key paths of the file to their lines, `overrides`
+    the key paths a --set assigned to the --set's own key ("sampling.bands")."""
+
+    def __init__(self, file, lines, overrides=None, error=None):
+        self.file, self.lines = file, lines
+        self.error = error or CheckError
+        self.overrides = {} if overrides is None else overrides
+
+    def set_at(self, path):
+        """(the --set key, its path length) whose value holds `path`, or None."""
+        for n in range(len(path), 0, -1):
+            key = self.overrides.get(tuple(path[:n]))
+            if key is not None:
+                return key, n
+        return None
+
+    def fail(self, path, message):
+        path = list(path)
+        by_set = self.set_at(path)            # a value from --set is blamed on the --set
+        if by_set is not None:
+            key, n = by_set
+            inner = f"{dotted(path)}: " if n < len(path) else ""
+            raise self.error(f"--set {key}: {inner}{message}")
+        line = None
+        for n in range(len(path), 0, -1):
+            line = self.lines.get(tuple(path[:n]))
+            if line:
+                break
+        where = f"{self.file}:{line}" if line else f"{self.file}"
+        raise self.error(f"{where}: {dotted(path)}: {message}")
+
+
+def check_num(ctx, path, v, spec):
+    integer = spec["kind"] == "int"
+    if isinstance(v, str) and spec.get("allow_inf") and v.strip().lower() in ("inf", ".inf"):
+        v = math.inf
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        ctx.fail(path, f"must be {'an integer' if integer else 'a number'}{range_text(spec)} (got {v!r})")
+    if isinstance(v, float) and (math.isnan(v) or (math.isinf(v) and not spec.get("allow_inf"))):
+        ctx.fail(path, f"must be a finite number{range_text(spec)} (got {v!r})")
+    lo, hi = spec.get("lo"), spec.get("hi")
+    if lo is not None and (v < lo or (spec.get("lo_open") and v == lo)):
+        ctx.fail(path, f"must be{range_text(spec)} (got {v!r})")
+    if hi is not None and v > hi:
+        ctx.fail(path, f"must be{range_text(spec)} (got {v!r})")
+    return float(v) if not integer else int(v)
+
+
+def range_text(spec):
+    lo, hi = spec.get("lo"), spec.get("hi")
+    if lo is None and hi is None:
+        return ""
+    if hi is None:
+        return f" {'>' if spec.get('lo_open') else '>='} {lo}" + (" or inf" if spec.get("allow_inf") else "")
+    left = "(" if spec.get("lo_open") else "["
+    return f" in {left}{lo}, {hi}]"
+
+
+def check(ctx, path, v, spec, base_dir, extra=None):
+    """The value `v` at key `path` checked against `spec` (returns it normalised: ints,
+    floats, resolved paths, sections with their defaults filled in), or ctx.fail. Kinds other
+    than num, int, enum, name, str, path, enumlist and section are checked by extra[kind]."""
+    extra = extra or {}
+    kind = spec["kind"]
+    if v is None and spec.get("nullable"):
+        return None
+    if kind in ("num", "int"):
+        return check_num(ctx, path, v, spec)
+    if kind == "enum":
+        if v not in spec["values"] or isinstance(v, bool):
+            ctx.fail(path, f"must be one of {', '.join(map(str, spec['values']))} (got {v!r})")
+        return v
+    if kind == "name":
+        # it names the run directory renders/<name>/: '.' and '..' would be renders/ itself
+        # or the working directory, so a name cannot start with a dot
+        if not isinstance(v, str) or not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*", v):
+            ctx.fail(path, f"must be a name of letters, digits, '_', '-', '.', not starting "
+                     f"with '.' (got {v!r})")
+        return v
+    if kind == "str":
+        if not isinstance(v, str):
+            ctx.fail(path, f"must be a string (got {v!r})")
+        return v
+    if kind == "path":
+        if v is None:
+            return None
+        if not isinstance(v, str):
+            ctx.fail(path, f"must be a file path (got {v!r})")
+        p = (base_dir / v) if not Path(v).is_absolute() else Path(v)
+        if not p.is_file():
+            ctx.fail(path, f"file not found: {p}")
+        return str(p)
+    if kind == "enumlist":
+        if not isinstance(v, list) or not (v or spec.get("allow_empty")):
+            what = "a list" if spec.get("allow_empty") else "a non-empty list"
+            ctx.fail(path, f"must be {what} of {', '.join(spec['values'])} (got {v!r})")
+        for i, item in enumerate(v):
+            if item not in spec["values"]:
+                ctx.fail(path + [i], f"must be one of {', '.join(spec['values'])} (got {item!r})")
+        return list(v)
+    if kind == "section":
+        if not isinstance(v, dict):
+            ctx.fail(path, f"must be a mapping with keys {', '.join(spec['keys'])} (got {v!r})")
+        out = {}
+        for k in v:
+            if k not in spec["keys"]:
+                ctx.fail(path + [k], f"unknown key; allowed: {', '.join(spec['keys'])}")
+        for k, sub in spec["keys"].items():
+            out[k] = check(ctx, path + [k], v[k], sub, base_dir, extra) if k in v \
+                else sub.get("default")
+        return out
+    if kind in extra:
+        return extra[kind](ctx, path, v, spec, base_dir)
+    raise AssertionError(kind)
+
+
+def deep_merge(base, over):
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
