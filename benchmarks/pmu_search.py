@@ -92,7 +92,7 @@ def base_case(s, accuracy, seed, **kw):
 
 def axial_fit(transition):
     from taichi_shear.laws import fit_axial
-    from taichi_shear.laws.common import FitError, FitResult
+    from taichi_shear.laws.result import FitError, FitResult
 
     pos = FitResult(law="position", params={"a": 1.0, "b": 0.0, "c": 0.0}, intervals={},
                     confidence=0.95, reduced_chi2=0.0, rms_residual=0.0, collapse_rms=0.0,

@@ -177,7 +177,12 @@ def _solve(H, lam, want_profile=True):
     for ha in closed_candidates(H, lam):
         cands.append((shoot_closed(ha, H, lam).E, "closed", ha))
     E_bottom = float(pressure(0.0, H, lam)) / 3.0
-    cands.append((E_bottom, "bottom", None))
+    # Any pressure gradient lifts the bottom band into a dome (NarrowBand.kind); for a nearly
+    # flat pressure the dome's gain is below the quadrature's rounding (at lam = 1e-9 the two
+    # differ by 1e-17 relative), so a dome within that rounding of the bottom band wins.
+    domes = [c[0] for c in cands if c[1] == "closed" and math.isfinite(c[0])]
+    if not domes or min(domes) > E_bottom * (1.0 + 1e-12):
+        cands.append((E_bottom, "bottom", None))
     cands = [c for c in cands if math.isfinite(c[0])]
     cands.sort(key=lambda c: c[0])
     E_open = min((c[0] for c in cands if c[1] == "open"), default=math.inf)
