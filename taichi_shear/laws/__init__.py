@@ -14,8 +14,7 @@ Laws (Shaebani, Toeroek et al., equations RHR, logistic, WHR, OmegaH), one modul
 
 What they share, one concept a module: ``logistic`` (lam and the logistic f(lam)), ``result``
 (FitResult, FitError, JSON without NaN), ``summary`` (reading the cases and transitions of
-summary.json) and ``least_squares`` (optimiser, covariance, intervals); ``common`` only
-re-exports the old public names. Choices that hold for every fit (each is also written into the
+summary.json) and ``least_squares`` (optimiser, covariance, intervals). Choices that hold for every fit (each is also written into the
 result's ``method``):
 
 * Weights. For the position and width fits every observable's stderr is raised to at least
