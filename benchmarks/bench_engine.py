@@ -11,7 +11,7 @@ benchmark lives in benchmarks/; results and commands are in benchmarks/engine.md
 import json
 import sys
 
-from taichi_shear.bench import bench_breakdown, bench_engine, format_breakdown
+from taichi_shear.study.bench import bench_breakdown, bench_engine, format_breakdown
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["breakdown"]:

@@ -4,7 +4,7 @@
 
 For every case, stencil (4, 8, 16, 32, 48) and resolution R/d (25 ... 400) it finds the single
 fluctuation-free lattice band (distribution "constant", mu = 1: one BandEngine step, one
-replica) and compares it with `taichi_shear.narrow.narrow_band`:
+replica) and compares it with `taichi_shear.model.narrow.narrow_band`:
 
 * where the band ends: R_H/R for an open band (end node (i, j_top): R_H/R = i / (R/d)), h_axis/R
   for a closed dome (end node (0, j): h_axis/R = j / (R/d));
@@ -56,7 +56,7 @@ def _lam_str(lam: float) -> str:
 @lru_cache(maxsize=None)
 def continuum(H_over_R: float, lam: float):
     """The continuum narrow band (cached: a few tenths of a second each)."""
-    from taichi_shear.narrow import narrow_band
+    from taichi_shear.model.narrow import narrow_band
 
     return narrow_band(H_over_R, lam)
 
@@ -65,16 +65,16 @@ def lattice_band(H_over_R: float, lam: float, R_over_d: int, stencil: int,
                  move_cost: str = "grains") -> dict:
     """The single lattice narrow band of one case.
 
-    Needs Taichi initialised (`taichi_shear.runtime.init_taichi`).
+    Needs Taichi initialised (`taichi_shear.model.runtime.init_taichi`).
 
     Returns:
         dict: kind ("open" / "closed" / "bottom"), end (i, j), R_H_over_R (open, else None),
         h_axis_over_R (closed: j/(R/d); bottom: 0.0; open: None), cost (lattice units),
         dissipation (cost / R_over_d, units of R), H_lat (the lattice's own H/R).
     """
-    from taichi_shear.engine import BandEngine
-    from taichi_shear.lattice import KIND_NAMES, Lattice
-    from taichi_shear.strengths import Strengths
+    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.lattice import KIND_NAMES, Lattice
+    from taichi_shear.model.strengths import Strengths
 
     lat = Lattice(H_over_R, R_over_d, stencil, lam, move_cost=move_cost)
     engine = BandEngine(lat, Strengths("constant"), 1, 1, 0, 0.0, 1, "f64",
@@ -202,7 +202,7 @@ def main(argv=None) -> int:
                     help="how a move pays (default grains, the package default)")
     args = ap.parse_args(argv)
 
-    from taichi_shear.runtime import init_taichi
+    from taichi_shear.model.runtime import init_taichi
 
     init_taichi("cpu")
     resolutions = tuple(args.resolutions or (QUICK_RESOLUTIONS if args.quick else RESOLUTIONS))

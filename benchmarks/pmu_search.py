@@ -3,6 +3,7 @@
     python benchmarks/pmu_search.py [--maxiter 2] [--popsize 2] [--budget-s 2400]
         [--confirm 3] [--out benchmarks/pmu_search.json]
     python benchmarks/pmu_search.py --report      # the tables of benchmarks/pmu_search.md
+    python benchmarks/pmu_search.py --pool RUN_DIR ...   # full-protocol runs pooled over seeds
 
 One evaluation of a setting (family, width, xi[, tail]) runs at the paper's R/d = 100 (the
 grain size is physics, never lowered), accuracy "draft" (32 neighbours, 4 replicas x 250 bands
@@ -15,7 +16,7 @@ after 200 burn-in), one fixed seed:
 * width: beta at lam = inf, log-log least squares of W_H/R against H/R over WIDTH_HEIGHTS;
   Misfit_W = (beta - 2/3) / (2/3);
 * axial: the transition finder at lam = inf (FinderSettings(max_bands=20000)) gives the open
-  counts row by row; taichi_shear.laws.fit_axial fits p = exp(-((H - H_c)/sigma)^alpha)
+  counts row by row; taichi_shear.study.laws.fit_axial fits p = exp(-((H - H_c)/sigma)^alpha)
   (f = 1 at a free surface: a hand-built position FitResult a = 1, b = c = 0);
   Misfit_A = ln(alpha / 2.8).
 
@@ -91,8 +92,8 @@ def base_case(s, accuracy, seed, **kw):
 
 
 def axial_fit(transition):
-    from taichi_shear.laws import fit_axial
-    from taichi_shear.laws.result import FitError, FitResult
+    from taichi_shear.study.laws import fit_axial
+    from taichi_shear.study.laws.result import FitError, FitResult
 
     pos = FitResult(law="position", params={"a": 1.0, "b": 0.0, "c": 0.0}, intervals={},
                     confidence=0.95, reduced_chi2=0.0, rms_residual=0.0, collapse_rms=0.0,
@@ -111,7 +112,7 @@ def axial_fit(transition):
 
 def evaluate(s, accuracy="draft", seed=SEED):
     from taichi_shear import simulate
-    from taichi_shear.transition import FinderSettings, find_transition
+    from taichi_shear.study.transition import FinderSettings, find_transition
 
     t0 = time.perf_counter()
     base = base_case(s, accuracy, seed)
@@ -257,10 +258,83 @@ def report(path):
     return "\n".join(out)
 
 
+#: The paper's constants the calibration is judged on, and where each sits in fits.json.
+PAPER = {"a": 2.7, "b": -1.7, "c": 1.5, "beta": 2.0 / 3.0, "alpha": 2.8}
+_LAW = {"a": "position", "b": "position", "c": "position", "beta": "width", "alpha": "axial"}
+
+
+def pool(run_dirs) -> dict:
+    """The full protocol's laws over seeds: per run (fits.json of `taichi-shear run
+    scenarios/laws.yaml --set sampling.seed=S ...`) a, b, c, beta (and its kappa table), alpha,
+    sigma and H_c; per P(mu) setting the seed mean, the seed-to-seed scatter (SD) next to the
+    fits' own standard errors (interval half-width / 1.96: are the intervals honest?), the
+    mean's offset from the paper and whether the paper's value lies in every run's interval."""
+    import yaml
+
+    groups = {}
+    for d in map(Path, run_dirs):
+        sc = yaml.safe_load((d / "scenario.yaml").read_text())
+        fits = json.loads((d / "fits.json").read_text())
+        fl = sc["fluctuations"]
+        name = f"{fl['distribution']} width {fl['width']:g} xi {fl['radius']:g}"
+        run = {"dir": str(d), "seed": sc["sampling"]["seed"], "values": {}, "intervals": {}}
+        for q, law in _LAW.items():
+            f = fits.get(law) or {}
+            if "error" in f or q not in f.get("params", {}):
+                continue
+            run["values"][q] = f["params"][q]
+            run["intervals"][q] = f["intervals"][q]
+        ax = fits.get("axial") or {}
+        run["sigma"] = ax.get("params", {}).get("sigma")
+        run["H_c"] = ax.get("params", {}).get("H_c")
+        run["kappa"] = (fits.get("width") or {}).get("extra", {}).get("kappa_sensitivity")
+        groups.setdefault(name, []).append(run)
+    out = {}
+    for name, runs in groups.items():
+        summary = {}
+        for q, ref in PAPER.items():
+            vals = [r["values"][q] for r in runs if q in r["values"]]
+            if not vals:
+                continue
+            mean = float(np.mean(vals))
+            se = [(r["intervals"][q][1] - r["intervals"][q][0]) / (2 * 1.96) for r in runs
+                  if q in r["intervals"]]
+            summary[q] = {"mean": mean, "n_seeds": len(vals),
+                          "seed_sd": float(np.std(vals, ddof=1)) if len(vals) > 1 else None,
+                          "fit_se_rms": float(np.sqrt(np.mean(np.square(se)))),
+                          "offset": (mean - ref) / abs(ref),
+                          "paper_in_every_interval": all(
+                              r["intervals"][q][0] <= ref <= r["intervals"][q][1]
+                              for r in runs if q in r["intervals"])}
+        out[name] = {"runs": sorted(runs, key=lambda r: r["seed"]), "pooled": summary}
+    return out
+
+
+def pool_report(pooled: dict) -> str:
+    lines = []
+    for name, g in pooled.items():
+        lines += [f"{name}: seeds {', '.join(str(r['seed']) for r in g['runs'])}", "",
+                  "| seed | a | b | c | beta | alpha |", "|---|---|---|---|---|---|"]
+        for r in g["runs"]:
+            cells = [f"{r['values'][q]:.3g} [{r['intervals'][q][0]:.3g}, "
+                     f"{r['intervals'][q][1]:.3g}]" if q in r["values"] else "not fitted"
+                     for q in PAPER]
+            lines.append(f"| {r['seed']} | " + " | ".join(cells) + " |")
+        m = g["pooled"]
+        lines.append("| mean | " + " | ".join(
+            f"{m[q]['mean']:.3g} ({100 * m[q]['offset']:+.0f} %)" if q in m else "" for q in PAPER)
+            + " |")
+        lines.append("| seed SD / fit se | " + " | ".join(
+            (f"{m[q]['seed_sd']:.2g} / {m[q]['fit_se_rms']:.2g}" if m[q]["seed_sd"] is not None
+             else f"- / {m[q]['fit_se_rms']:.2g}") if q in m else "" for q in PAPER) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     from scipy.optimize import differential_evolution
 
-    from taichi_shear.runtime import init_taichi
+    from taichi_shear.model.runtime import init_taichi
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="benchmarks/pmu_search.json")
@@ -273,7 +347,16 @@ def main(argv=None):
     ap.add_argument("--local", action="store_true",
                     help="no optimiser: evaluate LOCAL_GRID (around the best region) at standard "
                          "accuracy with the confirmation seed (section 'local')")
+    ap.add_argument("--pool", nargs="+", metavar="RUN_DIR",
+                    help="no compute: pool the full protocol's fits.json of these run "
+                         "directories (one per seed) by P(mu) setting; writes --pool-out")
+    ap.add_argument("--pool-out", default="benchmarks/calibration.json")
     args = ap.parse_args(argv)
+    if args.pool:
+        pooled = pool(args.pool)
+        Path(args.pool_out).write_text(json.dumps(pooled, indent=1) + "\n")
+        print(pool_report(pooled))
+        return 0
     if args.report:
         print(report(args.out))
         return 0

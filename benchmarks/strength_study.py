@@ -9,8 +9,8 @@ Case(H_over_R=H, g=1, P=0)) the paper's model should give the Fenistein-van Heck
 refresh radius xi, R/d) this script runs H/R in HEIGHTS and measures:
 
 * f: weighted least squares of 1 - R_H/R = f (H/R)^(5/2), f free, weights 1/stderr^2 (stderr
-  floored at 1e-3 R as in taichi_shear.laws); f_err is the 1-sigma error times
-  max(1, sqrt(reduced chi^2)) (Birge ratio, as in taichi_shear.laws);
+  floored at 1e-3 R as in taichi_shear.study.laws); f_err is the 1-sigma error times
+  max(1, sqrt(reduced chi^2)) (Birge ratio, as in taichi_shear.study.laws);
 * rms_rel: RMS over heights of (y - f x^(5/2)) / (f x^(5/2)), the relative deviation of the data
   from the fitted curve;
 * p: the free exponent, weighted straight-line fit of ln(1 - R_H/R) against ln(H/R)
@@ -130,7 +130,7 @@ def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, 
 
 def narrow_reference():
     """The continuum narrow band (no fluctuations), fitted like the others (R_H only)."""
-    from taichi_shear.narrow import narrow_band
+    from taichi_shear.model.narrow import narrow_band
 
     t0 = time.perf_counter()
     H = np.array(HEIGHTS)
@@ -214,7 +214,7 @@ def main(argv=None):
                          "ranking is noisy)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[5, 6, 7])
     args = ap.parse_args(argv)
-    from taichi_shear.runtime import init_taichi
+    from taichi_shear.model.runtime import init_taichi
 
     init_taichi("cpu")
     if args.quick:

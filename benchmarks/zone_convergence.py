@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=("grains", "endpoints"), help="one move cost only")
     args = ap.parse_args(argv)
 
-    from taichi_shear.runtime import init_taichi
+    from taichi_shear.model.runtime import init_taichi
 
     init_taichi("cpu")
     out = Path(args.json)

@@ -12,7 +12,7 @@ grid:
   lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]
 renders: [fig4, laws]            # laws: fits.json and Figs. 4c-f, fitted at the end of the run
 # Each lam's open -> closed crossover resolved to one lattice row (one grain), its tail sampled
-# to >= 20 open bands or a bound below 1e-3 (taichi_shear/transition.py): the axial law's data.
+# to >= 20 open bands or a bound below 1e-3 (taichi_shear/study/transition.py): the axial law's data.
 transitions: {min_open_bands: 20, floor: 1.0e-3}
 # The fast preset is a smoke test, not a cheaper version of the same answer: R/d is the grain
 # size, so R_over_d 30-40 is a layer of coarser grains (other W_H/R and crossover heights).

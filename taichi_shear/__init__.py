@@ -6,9 +6,9 @@ in Taichi, plus the fluctuation-free continuum band as an exact reference.
 """
 __version__ = "0.1.0"
 
-from .case import Case
-from .narrow import NarrowBand, narrow_band, open_threshold
-from .observables import Estimate
-from .simulate import Result, simulate
+from .model.case import Case
+from .model.narrow import NarrowBand, narrow_band, open_threshold
+from .model.observables import Estimate
+from .model.simulate import Result, simulate
 
 __all__ = ["Case", "simulate", "Result", "Estimate", "narrow_band", "open_threshold", "NarrowBand"]

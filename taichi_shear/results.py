@@ -8,7 +8,7 @@
 
 Every file is written atomically (a temporary file, flushed to disk, then renamed over the
 name), so a reader or a killed run never sees half a file. How a run stages, checkpoints,
-resumes and moves its files into DIR is checkpoint.py's job.
+resumes and moves its files into DIR is runs/rundir.py's job.
 """
 from __future__ import annotations
 

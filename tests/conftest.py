@@ -9,7 +9,7 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 @pytest.fixture(scope="session")
 def taichi_cpu():
     """One ti.init per test session (ti.init resets every field and kernel)."""
-    from taichi_shear.runtime import init_taichi
+    from taichi_shear.model.runtime import init_taichi
 
     return init_taichi("cpu")
 
@@ -17,7 +17,7 @@ def taichi_cpu():
 def interrupt_case(monkeypatch, n):
     """Make the runner's n-th case (1-based) raise KeyboardInterrupt, as Ctrl-C would;
     returns the list of cases the runner was given."""
-    import taichi_shear.compute as run_module
+    import taichi_shear.runs.compute as run_module
 
     real = run_module.run_case
     calls = []

@@ -47,7 +47,7 @@ _FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
 def _fig_laws(summary, out_dir: Path) -> list:
     # fitted here from the summary (a run also writes them to fits.json: the same numbers)
     from .laws import draw_fits
-    from ..laws import fit_laws
+    from ..study.laws import fit_laws
 
     return draw_fits(summary, fit_laws(summary), out_dir)
 

@@ -92,7 +92,7 @@ def _open_points(rows, obs, min_open):
 # --------------------------------------------------------------------------------------------
 
 def _fig4c(rows, fits, out_dir):
-    from ..laws import MIN_OPEN_FRACTION, logistic_f
+    from ..study.laws import MIN_OPEN_FRACTION, logistic_f
 
     p = fits["position"]["params"]
     a, b, c_ = p["a"], p["b"], p["c"]
@@ -155,7 +155,7 @@ def _width_kept(fits):
 
 
 def _fig4d(rows, fits, out_dir):
-    from ..laws import MIN_OPEN_FRACTION, logistic_f
+    from ..study.laws import MIN_OPEN_FRACTION, logistic_f
 
     w = fits["width"]["params"]
     aW, bW, cW, beta = w["a_W"], w["b_W"], w["c_W"], w["beta"]
@@ -262,7 +262,7 @@ def _fig4e(summary, fits, out_dir):
 
 
 def _fig4f(summary, fits, out_dir):
-    from ..laws import logistic_f
+    from ..study.laws import logistic_f
 
     p = fits["position"]["params"]
     ax_p = fits["axial"]["params"]
@@ -285,7 +285,7 @@ def _fig4f(summary, fits, out_dir):
                 label=f"λ = {_fmt(l)}, $H_c/R$ = {hc:.3g}")
         zero = on & (k == 0)
         if zero.any():
-            from ..transition import clopper_pearson   # the bound the finder stops on
+            from ..study.transition import clopper_pearson   # the bound the finder stops on
 
             ub = np.array([clopper_pearson(0, int(m))[1] for m in n[zero]])
             ax.plot(x[zero], ub, "v", ms=5, color=col[l], mfc="none")

@@ -131,7 +131,7 @@ def _groups(rows, key):
 
 
 def _errline(ax, x, rows, obs, **kw):
-    from ..laws import MIN_OPEN_FRACTION
+    from ..study.laws import MIN_OPEN_FRACTION
 
     v, e = zip(*[_estimate(c.get(obs)) for c in rows]) if rows else ((), ())
     x, v, e = np.array(x, float), np.array(v, float), np.array(e, float)

@@ -1,0 +1,474 @@
+"""The Taichi kernels of the engine: one fluctuating-band step, replica per thread.
+
+Each replica keeps its own strength field mu, node weights c, and the cost-to-go field T
+(minimal cost from a node to any target: top row or axis column) with successor pointers.
+A move m from node u costs sum_k w[m, k] * c(u + cell[m, k]) over the grains it pays for
+(`Lattice.cells`: every grain its segment crosses, weighted by the length inside it, or just
+its two ends for the "endpoints" convention); the kernels see only that table.
+One step (band) of one replica, one `ti.func` each, in this order:
+  1. relax: T (Bellman's equations, solved label-setting with a binary heap per replica),
+     warm-started from the previous step and stopped once the split node's value is final;
+  2. trace: the band from the split node along the successors to a target: every grain its
+     moves pay for, in order (the band is that chain);
+  3. record: it (accumulators, per-band records) once the burn-in is over;
+  4. refresh: redraw mu within the refresh radius xi of the band's grains;
+  5. invalidate: reset to infinity every node whose value ran through an increased weight;
+  6. requeue (the reset nodes) and reseed (what a decreased weight made cheaper): the
+     queue the next relaxation starts from.
+`advance` runs them all, band after band; with `phase` >= 0 it runs one step of one band,
+which is how the benchmark times each step (bench.bench_breakdown) with the same code.
+
+Why a warm start works: after a refresh only the nodes whose successor chain runs through a
+grain whose weight *increased* (at a move's start, end, or in between) hold a value that is
+too low; they are reset to infinity. Every
+other value is the cost of a real path under the new weights, hence an upper bound, and the
+relaxation from upper bounds converges to the exact field. Only the reset region and whatever
+a *decreased* weight improves are ever touched, instead of the whole lattice every step; and
+nodes dearer than the band are left queued (they cannot lie on it) for a later step.
+
+Random numbers are counter-based (a hash of seed, replica, step, node), so a replica's
+sequence of bands does not depend on which thread runs it, on the thread count, or on the
+other replicas; saving (seed, step) saves the whole RNG state.
+
+The outermost loop of each kernel runs over replicas, one replica per thread; this needs
+`ti.init(make_cpu_multithreading_loop=False)` plus `ti.loop_config(block_dim=1)` (see
+runtime.py), otherwise Taichi packs up to 512 iterations per thread and runs on one core.
+"""
+
+import taichi as ti
+
+from .heap import heap_funcs
+from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
+
+__all__ = ["kernels"]
+
+_KERNELS = {}
+
+
+def kernels(fp, want_occurrence, want_omega):
+    """Kernels specialised at compile time on precision and on which accumulators exist.
+
+    Stencil moves and refresh offsets are data (small ndarrays), not unrolled code: unrolling
+    the 32-neighbour stencil made one compile take minutes, for no measurable gain.
+    """
+    key = (fp, want_occurrence, want_omega)
+    if key in _KERNELS:
+        return _KERNELS[key]
+
+    INF = float("inf")
+    nd = ti.types.ndarray
+
+    @ti.func
+    def mix32(x):
+        # lowbias32 integer hash: full avalanche, so neighbouring counters give unrelated draws.
+        x ^= x >> ti.u32(16)
+        x *= ti.u32(0x7FEB352D)
+        x ^= x >> ti.u32(15)
+        x *= ti.u32(0x846CA68B)
+        x ^= x >> ti.u32(16)
+        return x
+
+    @ti.func
+    def draw_mu(qtab: ti.template(), seed: ti.u32, b: ti.i32, step: ti.i32, node: ti.i32):
+        h = mix32(seed ^ mix32(ti.u32(b) ^ mix32(ti.u32(step) * ti.u32(0x9E3779B9)
+                                                  ^ mix32(ti.u32(node) + ti.u32(0x632BE5AB)))))
+        u = (ti.cast(h >> ti.u32(8), fp) + 0.5) * (1.0 / 16777216.0)   # in (0, 1)
+        x = u * ti.cast(qtab.shape[0] - 1, fp)
+        k = ti.min(ti.cast(ti.floor(x), ti.i32), qtab.shape[0] - 2)
+        f = x - ti.cast(k, fp)
+        # in the engine's precision: Python literals are f64 (default_fp), and an f32 field
+        # assigned an f64 value makes Taichi warn at every compile
+        return ti.cast(qtab[k] * (1.0 - f) + qtab[k + 1] * f, fp)
+
+    @ti.func
+    def is_target(i, j, j_top):
+        return i == 0 or j == j_top
+
+    @ti.func
+    def edge_cost(b, i, j, m, c: ti.template(), mcell: ti.template(), mcw: ti.template(),
+                  mnc: ti.template()):
+        """Cost of move m from node (i, j): sum over the grains it pays for of weight * c.
+        Every such grain lies in the box spanned by the move's ends, so it is in the lattice
+        whenever both ends are."""
+        cost = ti.cast(0.0, fp)
+        for kc in range(mnc[m]):
+            cost += mcw[m, kc] * c[b, i + mcell[m, kc, 0], j + mcell[m, kc, 1]]
+        return cost
+
+    @ti.func
+    def best_out(b, i, j, c: ti.template(), T: ti.template(), mstep: ti.template(),
+                 mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), n_r, n_h):
+        """min over stencil moves of edge cost + T(neighbour), and the argmin move."""
+        best = ti.cast(INF, fp)
+        arg = -1
+        for m in range(mstep.shape[0]):
+            vi = i + mstep[m, 0]
+            vj = j + mstep[m, 1]
+            # costs are >= 0: a neighbour already dearer than the best cannot win, and its
+            # move's grains need not be summed (the same result, fewer loads)
+            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] < best:
+                cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
+                if cand < best:
+                    best = cand
+                    arg = m
+        return best, arg
+
+    # an indexed binary min-heap per replica (key == T of the node while it is queued)
+    heap_set, heap_pop = heap_funcs(fp)
+
+    @ti.func
+    def relax(b, c: ti.template(), T: ti.template(), succ: ti.template(), mstep: ti.template(),
+              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
+              hkey: ti.template(), hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
+              n_r, n_h, i_split, j_top):
+        """1. Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
+        split node's value is final: nodes dearer than the band cannot lie on it, so they
+        stay queued for a later step instead of being settled now (the pruning).
+        Returns the number of nodes settled."""
+        n_settled = 0
+        while hsize[b] > 0 and hkey[b, 0] < T[b, i_split, 0]:
+            x = heap_pop(b, hkey, hnode, hpos, hsize)
+            n_settled += 1
+            xi = x // n_h
+            xj = x % n_h
+            Tx = T[b, xi, xj]
+            for m in range(mstep.shape[0]):
+                yi = xi - mstep[m, 0]
+                yj = xj - mstep[m, 1]
+                if 0 <= yi < n_r and 0 <= yj < n_h:
+                    if not is_target(yi, yj, j_top) and Tx < T[b, yi, yj]:
+                        cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
+                        if cand < T[b, yi, yj]:
+                            T[b, yi, yj] = cand
+                            succ[b, yi, yj] = m
+                            heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
+        return n_settled
+
+    @ti.func
+    def trace(b, succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
+              mnc: ti.template(), path: ti.template(), path_len: ti.template(), err: ti.template(),
+              n_nodes, i_split, j_top):
+        """2. The band from the split node along the successors: every grain its moves pay
+        for, in order (a move's first grain is the previous move's last, listed once).
+        The last entry of the path is the target the band ends on."""
+        i, j = i_split, 0
+        path[b, 0, 0] = i
+        path[b, 0, 1] = j
+        n_path = 1
+        n_moves = 0
+        while not is_target(i, j, j_top) and n_moves < n_nodes:
+            m = succ[b, i, j]
+            if m < 0:
+                err[b] = 1          # no path to a target: cannot happen on a valid lattice
+                break
+            for kc in range(1, mnc[m]):
+                path[b, n_path, 0] = i + mcell[m, kc, 0]
+                path[b, n_path, 1] = j + mcell[m, kc, 1]
+                n_path += 1
+            i += mstep[m, 0]
+            j += mstep[m, 1]
+            n_moves += 1
+        path_len[b] = n_path
+
+    @ti.func
+    def count_occurrence(b, path: ti.template(), n_path, flag: ti.template(),
+                         occurrence: ti.template()):
+        """A grain the band crosses twice (two moves touching it) counts once: bit 4 of flag
+        marks it while counting."""
+        for q in range(n_path):
+            pi, pj = path[b, q, 0], path[b, q, 1]
+            if (flag[b, pi, pj] & 4) == 0:
+                flag[b, pi, pj] |= ti.i8(4)
+                occurrence[b, pi, pj] += 1
+        for q in range(n_path):
+            flag[b, path[b, q, 0], path[b, q, 1]] = ti.i8(0)
+
+    @ti.func
+    def count_omega(b, path: ti.template(), n_path, i_end, j_end, scratch: ti.template(),
+                    omega: ti.template(), n_r, n_h, j_top):
+        """Rotating side = inside the curve band + axis + disk: parity of band crossings of
+        the ray from a node towards +r (half-open in h); the band's own nodes count one half
+        (omega is kept in halves)."""
+        for q in range(n_path - 1):
+            i1, j1 = path[b, q, 0], path[b, q, 1]
+            i2, j2 = path[b, q + 1, 0], path[b, q + 1, 1]
+            if j1 != j2:
+                lo = ti.min(j1, j2)
+                hi = ti.max(j1, j2)
+                for jr in range(lo, hi):
+                    r = ti.cast(i1, ti.f64) + ti.cast(i2 - i1, ti.f64) * \
+                        ti.cast(jr - j1, ti.f64) / ti.cast(j2 - j1, ti.f64)
+                    kk = ti.cast(ti.ceil(r), ti.i32) - 1
+                    if kk >= 0:
+                        scratch[b, kk, jr] ^= ti.i8(1)
+        if j_end == j_top and i_end >= 1:   # an open band closes along the top
+            scratch[b, i_end - 1, j_top] ^= ti.i8(1)
+        for q in range(n_path):
+            scratch[b, path[b, q, 0], path[b, q, 1]] |= ti.i8(2)
+        for jr in range(n_h):
+            par = 0
+            for ii in range(n_r):
+                ir = n_r - 1 - ii
+                t = ti.cast(scratch[b, ir, jr], ti.i32)
+                par ^= t & 1
+                if t & 2:
+                    omega[b, ir, jr] += 1
+                else:
+                    omega[b, ir, jr] += 2 * par
+                scratch[b, ir, jr] = ti.i8(0)
+
+    @ti.func
+    def record(b, k, T: ti.template(), path: ti.template(), path_len: ti.template(),
+               flag: ti.template(), occurrence: ti.template(), omega: ti.template(),
+               scratch: ti.template(), rec_kind: ti.template(), rec_end: ti.template(),
+               rec_cost: ti.template(), n_r, n_h, i_split, j_top):
+        """3. Record band k (k >= 0: past the burn-in): its kind, end and cost, and the
+        accumulators this case asked for (compiled in or out)."""
+        n_path = path_len[b]
+        i, j = path[b, n_path - 1, 0], path[b, n_path - 1, 1]
+        kind = KIND_CLOSED
+        if j == j_top:
+            kind = KIND_OPEN
+        elif j == 0:
+            kind = KIND_BOTTOM
+        rec_kind[b, k] = ti.i8(kind)
+        rec_end[b, k, 0] = i
+        rec_end[b, k, 1] = j
+        rec_cost[b, k] = T[b, i_split, 0]
+        if ti.static(want_occurrence):
+            count_occurrence(b, path, n_path, flag, occurrence)
+        if ti.static(want_omega):
+            count_omega(b, path, n_path, i, j, scratch, omega, n_r, n_h, j_top)
+
+    @ti.func
+    def refresh(b, new_step, seed, path: ti.template(), path_len: ti.template(),
+                offsets: ti.template(), qtab: ti.template(), w_r: ti.template(),
+                p_row: ti.template(), mu: ti.template(), c: ti.template(), flag: ti.template(),
+                n_r, n_h):
+        """4. Redraw mu within xi of the band (the draw is keyed on the step, so a grain
+        reached twice gets the same value twice) and classify each weight change in flag:
+        1 increased (values through it are too low), 2 decreased (upper bounds stay valid)."""
+        for q in range(path_len[b]):
+            for o in range(offsets.shape[0]):
+                ni = path[b, q, 0] + offsets[o, 0]
+                nj = path[b, q, 1] + offsets[o, 1]
+                if 0 <= ni < n_r and 0 <= nj < n_h:
+                    new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
+                    new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
+                    if new_c > c[b, ni, nj]:
+                        flag[b, ni, nj] = ti.i8(1)
+                    elif new_c < c[b, ni, nj]:
+                        flag[b, ni, nj] = ti.i8(2)
+                    mu[b, ni, nj] = new_mu
+                    c[b, ni, nj] = new_c
+
+    @ti.func
+    def push_invalid(b, yi, yj, top, flag: ti.template(), stack: ti.template()):
+        """Put (yi, yj) on the invalid list once (bit 8 of flag); returns the new length."""
+        t = top
+        if (flag[b, yi, yj] & 8) == 0:
+            flag[b, yi, yj] |= ti.i8(8)
+            stack[b, t, 0] = yi
+            stack[b, t, 1] = yj
+            t += 1
+        return t
+
+    @ti.func
+    def invalidate_seeds(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
+                         flag: ti.template(), succ: ti.template(), mstep: ti.template(),
+                         mcell: ti.template(), mnc: ti.template(), stack: ti.template(), n_r, n_h):
+        """5a. The nodes whose successor move pays for an increased grain: the grain itself
+        (its move starts there), and the starts of the moves that cross it between their
+        ends ("endpoints" moves have no interior: mnc = 2, nothing to do). The moves that
+        end on it are found by the walk (its predecessors). Bit 16 of flag: scan done.
+        Returns the length of the invalid list."""
+        top = 0
+        for q in range(path_len[b]):
+            for o in range(offsets.shape[0]):
+                ni = path[b, q, 0] + offsets[o, 0]
+                nj = path[b, q, 1] + offsets[o, 1]
+                if 0 <= ni < n_r and 0 <= nj < n_h:
+                    if (flag[b, ni, nj] & 3) == 1 and (flag[b, ni, nj] & 16) == 0:
+                        flag[b, ni, nj] |= ti.i8(16)
+                        top = push_invalid(b, ni, nj, top, flag, stack)
+                        for m in range(mstep.shape[0]):
+                            for kc in range(1, mnc[m] - 1):
+                                yi = ni - mcell[m, kc, 0]
+                                yj = nj - mcell[m, kc, 1]
+                                if 0 <= yi < n_r and 0 <= yj < n_h:
+                                    if succ[b, yi, yj] == m:
+                                        top = push_invalid(b, yi, yj, top, flag, stack)
+        return top
+
+    @ti.func
+    def invalidate(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
+                   flag: ti.template(), T: ti.template(), succ: ti.template(),
+                   mstep: ti.template(), mcell: ti.template(), mnc: ti.template(),
+                   stack: ti.template(), n_r, n_h, j_top):
+        """5. Invalidate every node whose value runs through an increase: the seeds (5a),
+        then their descendants in the successor tree, by a breadth-first walk over
+        predecessors, and reset them to infinity (their values were too low). Work is
+        O(|invalid| x stencil), not O(lattice). Returns the length of the invalid list."""
+        top = invalidate_seeds(b, path, path_len, offsets, flag, succ, mstep, mcell, mnc, stack,
+                               n_r, n_h)
+        head = 0
+        while head < top:
+            xi, xj = stack[b, head, 0], stack[b, head, 1]
+            head += 1
+            for m in range(mstep.shape[0]):
+                yi = xi - mstep[m, 0]
+                yj = xj - mstep[m, 1]
+                if 0 <= yi < n_r and 0 <= yj < n_h:
+                    if not is_target(yi, yj, j_top) and succ[b, yi, yj] == m:
+                        top = push_invalid(b, yi, yj, top, flag, stack)
+        for q in range(top):
+            xi, xj = stack[b, q, 0], stack[b, q, 1]
+            if not is_target(xi, xj, j_top):
+                T[b, xi, xj] = ti.cast(INF, fp)
+                succ[b, xi, xj] = -1
+        return top
+
+    @ti.func
+    def requeue_invalid(b, top, stack: ti.template(), flag: ti.template(), c: ti.template(),
+                        T: ti.template(), succ: ti.template(), mstep: ti.template(),
+                        mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
+                        hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
+                        hsize: ti.template(), n_r, n_h, j_top):
+        """6a. Re-evaluate the reset nodes from their neighbours (the valid ones give a real
+        path, so an upper bound) and queue them; clear their walk bits (a refreshed grain
+        keeps its bits 1/2 for 6b)."""
+        for q in range(top):
+            xi, xj = stack[b, q, 0], stack[b, q, 1]
+            if not is_target(xi, xj, j_top):
+                best, arg = best_out(b, xi, xj, c, T, mstep, mcell, mcw, mnc, n_r, n_h)
+                T[b, xi, xj] = best
+                succ[b, xi, xj] = arg
+                heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
+            flag[b, xi, xj] &= ti.i8(3)
+
+    @ti.func
+    def improve_crossers(b, ni, nj, c: ti.template(), T: ti.template(), succ: ti.template(),
+                         mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
+                         mnc: ti.template(), hkey: ti.template(), hnode: ti.template(),
+                         hpos: ti.template(), hsize: ti.template(), n_r, n_h, j_top):
+        """The moves that cross a decreased grain (ni, nj) between their ends got cheaper:
+        relax each from its start, queueing any start that improves."""
+        for m in range(mstep.shape[0]):
+            for kc in range(1, mnc[m] - 1):
+                yi = ni - mcell[m, kc, 0]
+                yj = nj - mcell[m, kc, 1]
+                vi = yi + mstep[m, 0]
+                vj = yj + mstep[m, 1]
+                if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
+                        and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
+                        and T[b, vi, vj] < T[b, yi, yj]:
+                    cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
+                    if cand < T[b, yi, yj]:
+                        T[b, yi, yj] = cand
+                        succ[b, yi, yj] = m
+                        heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
+
+    @ti.func
+    def reseed(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
+               flag: ti.template(), c: ti.template(), T: ti.template(),
+               succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
+               mcw: ti.template(), mnc: ti.template(), hkey: ti.template(),
+               hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), n_r, n_h, j_top):
+        """6b. Seed the next relaxation with what a decreased grain made cheaper, from upper
+        bounds: the grain's own moves (best_out), the moves into it (the grain is queued:
+        relax visits its predecessors when it settles; its own value almost always falls, its
+        cell being the start of all its moves), and the moves that cross it between their
+        ends. Leaves flag all zero."""
+        for q in range(path_len[b]):
+            for o in range(offsets.shape[0]):
+                ni = path[b, q, 0] + offsets[o, 0]
+                nj = path[b, q, 1] + offsets[o, 1]
+                if 0 <= ni < n_r and 0 <= nj < n_h:
+                    if flag[b, ni, nj] == 2:
+                        if not is_target(ni, nj, j_top):
+                            best, arg = best_out(b, ni, nj, c, T, mstep, mcell, mcw, mnc, n_r,
+                                                 n_h)
+                            if best < T[b, ni, nj]:
+                                T[b, ni, nj] = best
+                                succ[b, ni, nj] = arg
+                        heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
+                        improve_crossers(b, ni, nj, c, T, succ, mstep, mcell, mcw, mnc, hkey,
+                                         hnode, hpos, hsize, n_r, n_h, j_top)
+                    flag[b, ni, nj] = ti.i8(0)
+
+    @ti.kernel
+    def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+                      hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
+                      w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
+                      mnc: nd(), work: nd(), seed: ti.u32,
+                      i_split: ti.i32, j_top: ti.i32):
+        """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
+        B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
+        ti.loop_config(block_dim=1)
+        for b in range(B):
+            hsize[b] = 0
+            for i, j in ti.ndrange(n_r, n_h):
+                mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
+                c[b, i, j] = w_r[i] * p_row[j] * mu[b, i, j]
+                flag[b, i, j] = ti.i8(0)
+                hpos[b, i * n_h + j] = -1
+                succ[b, i, j] = -1
+                T[b, i, j] = ti.cast(INF, fp)
+            for i, j in ti.ndrange(n_r, n_h):
+                if is_target(i, j, j_top):
+                    T[b, i, j] = ti.cast(0.0, fp)
+                    heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
+            work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize,
+                                n_r, n_h, i_split, j_top)
+
+    # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
+    # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
+    # (bench.bench_breakdown). One kernel serves both, so the timed steps are the same code.
+    PH_RELAX, PH_TRACE, PH_RECORD, PH_REFRESH, PH_INVALIDATE, PH_REQUEUE, PH_RESEED = range(7)
+
+    @ti.kernel
+    def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), ntop: nd(),
+                w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
+                offsets: nd(),
+                path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
+                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(), work: nd(),
+                seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32,
+                phase: ti.i32):
+        """n_steps bands for every replica (phase < 0); bands past the burn-in are recorded.
+        phase >= 0: only that step of the current band (n_steps ignored)."""
+        B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
+        n_nodes = n_r * n_h
+        ti.loop_config(block_dim=1)
+        for b in range(B):
+            n_loop = n_steps if phase < 0 else 1
+            for _s in range(n_loop):
+                step = steps_done[b]
+                if phase < 0 or phase == PH_RELAX:
+                    work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos,
+                                        hsize, n_r, n_h, i_split, j_top)
+                if phase < 0 or phase == PH_TRACE:
+                    trace(b, succ, mstep, mcell, mnc, path, path_len, err, n_nodes, i_split, j_top)
+                if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
+                    record(b, step - burn_in, T, path, path_len, flag, occurrence, omega,
+                           scratch, rec_kind, rec_end, rec_cost, n_r, n_h, i_split, j_top)
+                if phase < 0 or phase == PH_REFRESH:
+                    refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
+                            flag, n_r, n_h)
+                if phase < 0 or phase == PH_INVALIDATE:
+                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, mstep, mcell,
+                                         mnc, stack, n_r, n_h, j_top)
+                    work[b, 1] += ntop[b]
+                if phase < 0 or phase == PH_REQUEUE:
+                    requeue_invalid(b, ntop[b], stack, flag, c, T, succ, mstep, mcell, mcw, mnc,
+                                    hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                if phase < 0 or phase == PH_RESEED:
+                    reseed(b, path, path_len, offsets, flag, c, T, succ, mstep, mcell, mcw, mnc,
+                           hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                    steps_done[b] = step + 1
+
+    kernels = {"init": init_replicas, "advance": advance,
+               "phases": ("relax", "trace", "record", "refresh", "invalidate", "requeue",
+                          "reseed")}
+    _KERNELS[key] = kernels
+    return kernels

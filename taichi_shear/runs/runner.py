@@ -1,0 +1,336 @@
+"""Scenario runner: scenario -> cases -> (engine | continuum) -> results on disk -> renders.
+
+`run_scenario` checks everything first (preflight.py), then sequences the cases of a scenario
+with a progress bar, computing each (compute.py, or cluster.py on Dask), keeping each finished
+case and checkpointing the running one in the run directory's stage (rundir.py,
+checkpoint.py), so that running it again after a kill resumes where it stopped. Renders come last; a failing
+figure is reported, and the numbers are written all the same.
+"""
+from __future__ import annotations
+
+import contextlib
+import platform
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from .checkpoint import CHECKPOINT_SECONDS
+from ..model.physics import format_lam
+from .compute import compute_case, keep_bands, target_message, weight
+from ..results import read_summary
+from .rundir import RunDir
+from .scenario import Scenario, figures_for
+from ..texts import first_line, notice
+
+__all__ = ["run_scenario", "RunReport", "RunInterrupted"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a run: what is done is kept; `message` says how to resume."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.message = message
+
+
+@dataclass
+class RunReport:
+    """What `run_scenario` did.
+
+    Attributes:
+        status: "new" (ran from the start), "resumed" (continued an interrupted run) or
+            "complete" (out_dir already held this scenario's complete results: nothing ran).
+        out_dir: the run directory.
+        summary: the summary dict (as in out_dir/summary.json).
+        kept: indices of cases kept from an interrupted run; computed: cases computed now.
+        figure_errors: {figure: one-line reason} of figures that failed to draw (the numbers
+            are written all the same).
+    """
+    status: str
+    out_dir: Path
+    summary: dict
+    kept: list = field(default_factory=list)
+    computed: list = field(default_factory=list)
+    figure_errors: dict = field(default_factory=dict)
+
+
+def _provenance(scenario: Scenario, timings, arch, fingerprint):
+    import scipy
+
+    prov = {"package": "taichi_shear", "version": __version__, "python": sys.version.split()[0],
+            "platform": platform.platform(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "scenario_file": scenario.source, "scenario_fingerprint": fingerprint,
+            "seed": scenario.sampling.seed,
+            "model": scenario.model, "arch": arch, "timings": timings}
+    if scenario.model != "narrow":
+        import taichi
+
+        prov["taichi"] = ".".join(map(str, taichi.__version__))
+    return prov
+
+
+@contextlib.contextmanager
+def _deferred_stop(stop: dict):
+    """During the compute, Ctrl-C and SIGTERM ask for a stop instead of raising at once: the
+    running case finishes its chunk and saves a checkpoint first. A second one stops at once."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _interrupted(rundir: RunDir) -> RunInterrupted:
+    done = rundir.n_done()
+    text = f"interrupted; {done} of {rundir.n_cases} cases are kept in {rundir.stage}"
+    info = rundir.checkpoint_info()
+    if info is not None and not rundir.done(info["case"]):
+        text += (f", case {info['case']} from its checkpoint at band {info['steps']} of "
+                 f"{info['total_steps']}")
+    rows = rundir.stage / "transitions"
+    if rows.is_dir():
+        text += f", and {len(list(rows.glob('*.json')))} row cases of the transitions"
+    return RunInterrupted(text + "; run the same command again to resume")
+
+
+def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True,
+                 overwrite: bool = False, checkpoint_seconds: float = CHECKPOINT_SECONDS,
+                 client=None, worker_threads: int | None = None) -> RunReport:
+    """Run every case of a validated scenario into `out_dir`, resuming an interrupted run.
+
+    Args:
+        scenario: from load_scenario.
+        out_dir: the run directory.
+        show_progress: a progress bar on stderr.
+        overwrite: replace the results of another scenario in out_dir once this run has
+            completed (without it they are refused), and recompute this scenario's.
+        checkpoint_seconds: seconds of compute between two checkpoints of the running case.
+        client: a distributed.Client: the cases run on its cluster (cluster.py), this process
+            writes the run directory (same files, same numbers; resumable case by case).
+        worker_threads: with a client, Taichi CPU threads of each worker process (default:
+            numerics.threads, else all the cores of the worker's machine).
+    Returns:
+        RunReport.
+    Raises:
+        ScenarioError: a preflight check failed (nothing was written).
+        RunDirError: out_dir holds another scenario's results or interrupted run.
+        RunInterrupted: Ctrl-C / SIGTERM; the finished cases and a checkpoint are kept.
+    """
+    from .preflight import check_scenario
+
+    check_scenario(scenario)            # once per scenario: a no-op if the caller ran it
+    rundir = RunDir(out_dir, scenario, overwrite=overwrite)
+    try:
+        status = rundir.open()
+        if status == "complete":
+            report = RunReport("complete", Path(out_dir), read_summary(out_dir))
+            if rundir.stale_renders:
+                report.figure_errors = _redraw(scenario, Path(out_dir))
+            return report
+        return _run(scenario, rundir, status, show_progress, checkpoint_seconds,
+                    client, worker_threads)
+    finally:
+        rundir.close()
+
+
+def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=None,
+         worker_threads=None) -> RunReport:
+    from tqdm import tqdm
+
+    cases = scenario.cases()
+    model = scenario.model
+    threads = scenario.numerics.threads
+    anim = scenario.animation
+    kept = [k for k in range(len(cases)) if rundir.done(k)]
+    if status == "resume":
+        notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
+               + _checkpoint_text(rundir, cases, anim, checkpoint_seconds))
+
+    bar = tqdm(total=sum(weight(c, model) for c in cases), unit="band", disable=not show_progress,
+               file=sys.stderr, dynamic_ncols=True, desc=scenario.name)
+    bar.update(sum(weight(cases[k], model) for k in kept))
+    stop = {"requested": False}
+    computed = []
+    try:
+        with _deferred_stop(stop):
+            while True:
+                if client is not None:       # on a Dask cluster; this process writes each case
+                    from .cluster import run_cases
+
+                    computed += run_cases(client, scenario, rundir, bar, stop, worker_threads)
+                for k, case in enumerate(cases):
+                    if rundir.done(k):
+                        continue
+                    if stop["requested"]:
+                        raise KeyboardInterrupt
+                    _run_one(k, case, rundir, bar, stop, model, anim, threads,
+                             checkpoint_seconds)
+                    computed.append(k)
+                # verified again before the results move in: a damaged case is computed again
+                again = rundir.reverify()
+                if not again:
+                    break
+                bar.total += sum(weight(cases[k], model) for k in again)
+            bar.close()
+            transitions = None
+            if scenario.transitions is not None:
+                transitions = _refine_transitions(scenario, rundir, stop, threads, show_progress,
+                                                  client, worker_threads)
+    except KeyboardInterrupt:
+        raise _interrupted(rundir) from None
+    finally:
+        bar.close()        # before any message: the bar's line is not left half drawn
+    try:
+        return _finish(scenario, rundir, status, kept, computed, transitions)
+    except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
+        raise _interrupted(rundir) from None
+
+
+def _redraw(scenario, out_dir) -> dict:
+    """Draw a complete run's figures again (some were missing or changed); returns the
+    {figure: reason} of those that failed."""
+    from ..renders import draw_figures
+    from .folders import write_into_run
+
+    figures = [f for f in figures_for(scenario.settings) if f != "laws"]
+    _, errors = write_into_run(out_dir, lambda tmp: draw_figures(
+        out_dir, out_dir=tmp / "renders", figures=figures))
+    if "laws" in figures_for(scenario.settings):
+        from ..renders.laws import render_fits
+        from ..results import read_json
+
+        try:
+            write_into_run(out_dir, lambda tmp: render_fits(
+                out_dir, read_json(out_dir / "fits.json"), out_dir=tmp / "renders"))
+        except Exception as err:        # noqa: BLE001 - one line, the numbers are intact
+            errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
+    return errors
+
+
+def _checkpoint_text(rundir, cases, anim, checkpoint_seconds) -> str:
+    """What a resume says of the running case: only a checkpoint it can continue from."""
+    info = rundir.checkpoint_info()
+    if info is None or not isinstance(info.get("case"), int) or rundir.done(info["case"]) \
+            or not 0 <= info["case"] < len(cases):
+        return ""
+    k = info["case"]
+    steps = rundir.checkpoint(k, cases[k], keep_bands(anim, k), checkpoint_seconds,
+                              {}).saved_steps()
+    if steps is None:
+        return f"; case {k} starts over (its checkpoint is unreadable or not this case's)"
+    return f"; case {k} continues from band {steps} of {cases[k].burn_in + cases[k].bands}"
+
+
+def _run_one(k, case, rundir, bar, stop, model, anim, threads, checkpoint_seconds):
+    """Compute case k here and keep it in the run directory."""
+    bar.set_postfix_str(f"case {k}: {case.label()}")
+    done = [0]
+
+    def progress(steps):
+        bar.update(case.replicas * (steps - done[0]))
+        done[0] = steps
+
+    keep = keep_bands(anim, k)
+    cp = rundir.checkpoint(k, case, keep, checkpoint_seconds, stop) if model != "narrow" else None
+    out = compute_case(k, case, model, keep, progress, threads, cp)
+    # a case stopped by its target: count its unused bands as done (the bar's total stays
+    # right), and say so
+    bar.update(weight(case, model) - case.replicas * done[0])
+    message = target_message(k, case, out["record"]["entry"])
+    if message:
+        bar.write(message, file=sys.stderr)
+    rundir.keep_case(k, out["arrays"], out["record"])
+
+
+def _refine_transitions(scenario, rundir, stop, threads, show_progress, client=None,
+                        worker_threads=None) -> dict:
+    """The scenario's `transitions` section: each lam's crossover resolved to one row
+    (study/transition.py). Each row case is kept in the stage as it finishes, so a rerun after a
+    kill replays them and continues where it stopped."""
+    from tqdm import tqdm
+
+    from ..study.transition import RowCache, find_transitions
+
+    lams = scenario.transition_lams()
+    bar = tqdm(total=None, unit="case", disable=not show_progress, file=sys.stderr,
+               dynamic_ncols=True, desc=f"{scenario.name}: transitions")
+
+    def on_case(case, counts):
+        bar.set_postfix_str(f"lam={format_lam(case.lam)}, H/R={case.H_over_R:.3g}: "
+                            f"{sum(counts['k'])}/{sum(counts['n'])} open")
+        bar.update(1)
+
+    cache = RowCache(rundir.stage / "transitions")
+    try:
+        if client is not None:          # one task per lam on the cluster
+            from .cluster import transitions_on_cluster
+
+            def on_lam(lam, result):
+                bar.set_postfix_str(f"lam={format_lam(lam)} done on the cluster")
+                bar.update(result["cost"]["cases"])
+
+            return transitions_on_cluster(client, scenario.cases()[0], lams,
+                                          scenario.finder_settings(), cache,
+                                          threads=worker_threads, stop=stop, on_lam=on_lam)
+        return find_transitions(scenario.cases()[0], lams, scenario.finder_settings(),
+                                runner=lambda case: _row_counts(case, threads),
+                                cache=cache, on_case=on_case, stop=lambda: stop["requested"])
+    finally:
+        bar.close()
+
+
+def _row_counts(case, threads):
+    from ..study.transition import simulate_counts as _simulate_counts
+
+    return _simulate_counts(case, threads)
+
+
+def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunReport:
+    model = scenario.model
+    records = [rundir.record(k) for k in range(rundir.n_cases)]
+    summary = {"scenario": scenario.name, "model": model, "cases": [r["entry"] for r in records]}
+    if transitions is not None:
+        summary["transitions"] = transitions
+    archs = [r["arch"] for r in records if r["arch"] != "none"]
+    rundir.write("summary.json", summary)
+    rundir.write("provenance.json", _provenance(scenario, [r["timing"] for r in records],
+                                                archs[-1] if archs else "none",
+                                                rundir.fingerprint))
+    figure_errors = {}
+    figures = figures_for(scenario.settings)
+    if figures:
+        from ..renders import render_run
+
+        (rundir.stage / "renders").mkdir(exist_ok=True)
+        if "laws" in figures:
+            # the fits are results, not only a figure: fits.json is written with the run
+            from ..study.laws import fit_dir
+
+            try:
+                fit_dir(rundir.stage)
+            except Exception as err:       # noqa: BLE001 - the numbers are kept regardless
+                figure_errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
+                figures = [f for f in figures if f != "laws"]
+        for name in figures:     # one at a time: a failing figure does not stop the others
+            try:
+                render_run(rundir.stage, out_dir=rundir.stage / "renders", figures=[name])
+            except Exception as err:
+                figure_errors[name] = f"{type(err).__name__}: {first_line(err)}"
+    rundir.commit()
+    return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
+                     kept=kept, computed=computed, figure_errors=figure_errors)

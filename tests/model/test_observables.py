@@ -1,0 +1,80 @@
+"""Observables on hand-built accumulators with known answers."""
+import numpy as np
+import pytest
+
+from taichi_shear.model.observables import MIN_CROSSING, band_center_width, fractions, jackknife
+
+
+def omega_rows(ends_per_replica, n_r=20):
+    """omega in halves for one row from bands crossing it at the given columns."""
+    B = len(ends_per_replica)
+    om = np.zeros((B, n_r, 1), dtype=np.int64)
+    for b, ends in enumerate(ends_per_replica):
+        for e in ends:
+            if e is None:          # this band does not cross the row
+                continue
+            om[b, :e, 0] += 2      # inside
+            om[b, e, 0] += 1       # on the band: one half
+    return om
+
+
+def test_identical_bands_give_the_band_position_and_zero_error():
+    om = omega_rows([[7] * 10] * 4)
+    R, W = band_center_width(om, n_bands=10, R_over_d=10, j=0)
+    assert R.value == pytest.approx(0.7) and R.stderr == pytest.approx(0.0)
+    assert W.value == pytest.approx(0.05)      # a one-grain band: half a grain either side
+
+
+def test_symmetric_spread_is_centred_and_has_the_right_width():
+    ends = [5, 6, 6, 7] * 25                     # columns 5, 6, 6, 7: mean 6, sd sqrt(1/2)
+    R, W = band_center_width(omega_rows([ends, ends]), n_bands=100, R_over_d=1, j=0)
+    assert R.value == pytest.approx(6.0)
+    assert W.value == pytest.approx(np.sqrt(0.5 + 0.25), rel=1e-9)   # plus the band's own half-grain
+
+
+def test_rows_crossed_by_too_few_bands_have_no_position():
+    n = 1000
+    few = int(0.5 * MIN_CROSSING * n)
+    ends = [8] * few + [None] * (n - few)
+    R, W = band_center_width(omega_rows([ends, ends]), n_bands=n, R_over_d=10, j=0)
+    assert R is None and W is None
+    many = int(3 * MIN_CROSSING * n)
+    ends = [8] * many + [None] * (n - many)
+    R, _ = band_center_width(omega_rows([ends, ends]), n_bands=n, R_over_d=10, j=0)
+    assert R.value == pytest.approx(0.8)
+
+
+def test_jackknife_of_a_mean_is_the_standard_error():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=12)
+    per = np.stack([x, np.ones_like(x)], axis=1)
+    est = jackknife(lambda t: t[0] / t[1], per)
+    assert est.value == pytest.approx(x.mean())
+    assert est.stderr == pytest.approx(x.std(ddof=1) / np.sqrt(len(x)))
+    assert jackknife(lambda t: t[0], per[:1]).stderr is None      # one replica: no error
+
+
+def test_fractions_add_up():
+    kinds = np.array([[0, 0, 1, 2], [0, 1, 1, 1]], dtype=np.int8)
+    f = fractions(kinds)
+    assert f["open"].value == pytest.approx(3 / 8) and f["closed"].value == pytest.approx(4 / 8)
+    assert sum(v.value for v in f.values()) == pytest.approx(1.0)
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_error_bars_match_the_scatter_between_independent_runs():
+    """The jackknife stderr of one run predicts how much independent runs (other seeds) differ.
+
+    Measured: sd across 48 seeds / rms stderr = 0.98 for R_H (R/d 40, H/R 0.3, lam 1), 1.05 at
+    H/R 0.5, lam 100, 0.97 at R/d 100. With 48 runs the sd is known to about 10 %, the jackknife
+    of 6 replicas has heavier tails, hence the bounds.
+    """
+    from taichi_shear import Case, simulate
+
+    runs = [simulate(Case(H_over_R=0.3, lam=1.0, R_over_d=40, replicas=6, bands=200, burn_in=50,
+                          seed=seed, accumulate=("omega",))) for seed in range(1, 49)]
+    for name in ("R_H", "W_H"):
+        values = np.array([getattr(r, name).value for r in runs])
+        errors = np.array([getattr(r, name).stderr for r in runs])
+        ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
+        assert 0.6 < ratio < 1.6, (name, ratio)

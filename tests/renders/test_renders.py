@@ -1,0 +1,280 @@
+"""Figures redrawn from small real runs saved on disk (Agg only, no window)."""
+import json
+import math
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from taichi_shear import renders
+from taichi_shear.renders.laws import draw_fits, render_fits
+from taichi_shear.renders import FIGURES, render_run
+
+pytestmark = pytest.mark.usefixtures("taichi_cpu")
+
+R_OVER_D = 14
+FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
+FIG2_G = (0.01, 1.0, 100.0)
+
+
+def _case(**kw):
+    from taichi_shear.model.case import Case
+
+    base = dict(R_over_d=R_OVER_D, replicas=2, bands=20, burn_in=5, seed=3)
+    base.update(kw)
+    return Case(**base)
+
+
+def _simulate_with_sample(case):
+    """simulate(), but stepping one band at a time to keep replica 0's paths."""
+    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.simulate import Result
+
+    eng = BandEngine(case.lattice(), case.strengths(), case.replicas, case.bands, case.burn_in,
+                     case.radius, case.seed, case.precision)
+    sample = []
+    while eng.steps < eng.total_steps:
+        eng.advance(1)
+        if eng.steps > case.burn_in:
+            sample.append(eng.last_band(0))
+    out = eng.export()
+    res = Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
+                 records_cost=out["records_cost"], occurrence=out["occurrence"],
+                 omega_halves=out["omega_halves"], seconds=0.0, compile_seconds=0.0)
+    res.extra["bands_sample"] = sample
+    return res
+
+
+def _write_run(path, results, name="test", renders_list=None):
+    from taichi_shear.results import save_case, write_json
+
+    (path / "cases").mkdir(parents=True)
+    for k, r in enumerate(results):
+        save_case(path / "cases" / f"{k:03d}.npz", r, meta=r.case.to_json())
+    write_json(path / "summary.json", {"scenario": name, "cases": [r.summary() for r in results]})
+    if renders_list is not None:
+        (path / "scenario.yaml").write_text("name: test\nrenders: [" + ", ".join(renders_list)
+                                            + "]\n")
+    return path
+
+
+def build_runs(root):
+    """Two run directories under root: 'full' (every figure's cases) and 'small' (2 cases)."""
+    from taichi_shear.model.simulate import simulate
+
+    results = [simulate(_case(H_over_R=H, g=g, P=1.0)) for H in FIG2_H for g in FIG2_G]
+    # Fig. 5b: lam = 0.25, 0.5 (g~ at P~ = 1) and a free surface; the last keeps its bands.
+    results += [simulate(_case(H_over_R=0.55, g=0.25, P=1.0)),
+                simulate(_case(H_over_R=0.55, g=0.5, P=1.0)),
+                _simulate_with_sample(_case(H_over_R=0.55, g=1.0, P=0.0, bands=30))]
+    full = _write_run(root / "full", results, "full")
+    small = _write_run(root / "small", [results[3], results[4]], "small",
+                       renders_list=["cases"])
+    return full, small
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    return build_runs(tmp_path_factory.mktemp("runs"))
+
+
+def _check_png(path, min_w=900, max_w=2100):
+    img = iio.imread(path)
+    assert img.ndim == 3 and img.shape[2] in (3, 4)
+    h, w = img.shape[:2]
+    assert min_w <= w <= max_w and 400 <= h <= 2100, (path.name, img.shape)
+    rgb = img[..., :3].astype(float)
+    assert rgb.std() > 10.0, path.name                      # not blank
+    packed = (img[..., 0].astype(np.int32) << 16) | (img[..., 1].astype(np.int32) << 8) \
+        | img[..., 2]
+    assert np.unique(packed).size > 50, path.name           # more than a few flat colours
+    return img
+
+
+@pytest.fixture(scope="module")
+def rendered(runs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("renders")
+    return out, render_run(runs[0], out_dir=out, figures=list(FIGURES))
+
+
+def test_all_figures(rendered):
+    out, paths = rendered
+    names = {p.name for p in paths}
+    assert {"fig2.png", "fig3.png", "fig4.png", "fig5b.png", "animation.gif"} <= names
+    assert sum(n.startswith("case_") for n in names) == 18
+    for p in paths:
+        assert p.exists() and p.parent == out
+        if p.suffix == ".png":
+            _check_png(p)
+    frames = iio.imread(out / "animation.gif", index=None)
+    assert frames.shape[0] > 10
+    assert frames[-1].astype(float).std() > 10.0
+    assert not np.array_equal(frames[0], frames[-1])
+
+
+def test_redraw_is_reproducible(runs, rendered, tmp_path):
+    """Drawing again from the saved files gives the same pixels (and here the same bytes)."""
+    out, _ = rendered
+    figs = ["fig2", "fig3", "fig4", "fig5b"]
+    for p in render_run(runs[0], out_dir=tmp_path, figures=figs):
+        assert np.array_equal(iio.imread(p), iio.imread(out / p.name)), p.name
+        assert p.read_bytes() == (out / p.name).read_bytes(), p.name
+
+
+def test_default_figures_from_scenario_yaml(runs):
+    _, small = runs
+    paths = render_run(small)
+    assert [p.name for p in paths] == ["case_000.png", "case_001.png"]
+    assert all(p.parent == small / "renders" for p in paths)
+
+
+def test_default_without_scenario_is_cases(runs, tmp_path):
+    _, small = runs
+    import shutil
+
+    d = tmp_path / "run"
+    shutil.copytree(small, d)
+    (d / "scenario.yaml").unlink()
+    assert [p.name for p in render_run(d)] == ["case_000.png", "case_001.png"]
+
+
+def test_unknown_figure_name(runs):
+    _, small = runs
+    with pytest.raises(ValueError, match="allowed: cases, fig2, fig3, fig4, fig5b, animation"):
+        render_run(small, figures=["fig9"])
+
+
+@pytest.mark.parametrize("figure, needs", [
+    ("fig2", r"fig2 needs P~=1 cases .*missing: \(0\.48, 0\.01\)"),
+    ("fig5b", r"fig5b needs H/R=0.55 cases .* at lam 0.25, 0.5, inf; missing lam 0.25, 0.5, inf"),
+    ("fig3", r"fig3 needs cases at >= 2 values of g~"),
+    ("animation", r"animation needs a case saved with bands_sample"),
+])
+def test_missing_cases_say_what_is_needed(runs, figure, needs):
+    _, small = runs   # H/R = 0.55 at g~ = 0.01, 1 (P~ = 1): too few for these figures
+    with pytest.raises(ValueError, match=needs):
+        render_run(small, out_dir=small / "tmp", figures=[figure])
+
+
+def test_missing_cases_stop_before_any_file(runs, tmp_path):
+    _, small = runs
+    with pytest.raises(ValueError, match="fig5b needs"):
+        render_run(small, out_dir=tmp_path / "o", figures=["cases", "fig5b"])
+    out = tmp_path / "o"
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_fig4_needs_two_cases(runs, tmp_path):
+    _, small = runs
+    d = tmp_path / "one"
+    (d / "cases").mkdir(parents=True)
+    s = json.loads((small / "summary.json").read_text())
+    s["cases"] = s["cases"][:1]
+    (d / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(ValueError, match="fig4 needs >= 2 cases"):
+        render_run(d, figures=["fig4"])
+
+
+def test_transition_interpolates_half_crossing():
+    assert renders.phase._transition([(0.5, 1.0), (0.7, 0.6), (0.9, 0.2)]) == pytest.approx(0.75)
+    assert math.isnan(renders.phase._transition([(0.5, 1.0), (0.7, 0.9)]))
+
+
+def _paper_fits():
+    return {"position": {"params": {"a": 2.7, "b": -1.7, "c": 1.5},
+                         "extra": {"f_free_per_lambda": {"inf": {"value": 1.0, "stderr": 0.1}}}},
+            "width": {"params": {"a_W": 0.05, "b_W": -0.01, "c_W": 0.0, "beta": 2.0 / 3.0},
+                      "extra": {"kappa": 0.8, "left_out": {"inf": {"not_open": [],
+                                                                   "above_cutoff": [0.55]}}}},
+            "axial": {"params": {"alpha": 2.8, "sigma": 0.3,
+                                 "H_c": {"0.01": 0.4, "1.0": 0.5, "100.0": 0.6, "0.25": 0.45,
+                                         "0.5": 0.5, "inf": 0.6}},
+                      "intervals": {"H_c": {"0.01": [0.39, 0.41], "inf": [0.58, 0.62]}}}}
+
+
+FIT_NAMES = ["fig4c_collapse.png", "fig4d_width.png", "fig4e_axial.png", "fig4f_collapse.png"]
+
+
+def test_render_fits(runs, tmp_path):
+    full, _ = runs
+    paths = render_fits(full, _paper_fits(), out_dir=tmp_path)
+    assert [p.name for p in paths] == FIT_NAMES
+    for p in paths:
+        _check_png(p, min_w=800)
+    fits = _paper_fits()
+    fits["width"] = {"error": "width fit: too few points"}
+    assert [p.name for p in render_fits(full, fits, out_dir=tmp_path / "e")] == \
+        [n for n in FIT_NAMES if n != "fig4d_width.png"]
+    assert render_fits(full, {"position": {"error": "x"}, "width": {"error": "x"},
+                              "axial": {"error": "x"}}, out_dir=tmp_path / "n") == []
+
+
+def test_fig4f_draws_the_refined_rows_on_a_log_axis(tmp_path):
+    """Transition rows from the law itself (and a row with no open band) on Fig. 4f: the
+    points follow the dashed curve over three decades, the empty row is a bound marker."""
+    import matplotlib.pyplot as plt
+
+    fits = _paper_fits()
+    rows = []
+    for n in range(58, 72):
+        H = n / 100
+        x = 1.0 * max(H - 0.6, 0.0)           # f(inf) = a + b = 1
+        p = math.exp(-(x / 0.03) ** 2.8)
+        N = 100000
+        rows.append({"row": n, "H_over_R": H, "n_open": int(round(p * N)), "n_bands": N})
+    summary = {"cases": [], "transitions": {"lams": [{"lam": "inf", "rows": rows}]}}
+    fits["axial"]["params"]["sigma"] = 0.03
+    seen = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        seen[str(path).rsplit("/", 1)[-1]] = fig
+        return real_savefig(fig, path, **kw)
+
+    plt.Figure.savefig = spy
+    try:
+        paths = draw_fits(summary, {"position": fits["position"], "axial": fits["axial"]},
+                          tmp_path)
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert [p.name for p in paths] == ["fig4c_collapse.png", "fig4e_axial.png",
+                                       "fig4f_collapse.png"]
+    ax = seen["fig4f_collapse.png"].axes[0]
+    assert ax.get_yscale() == "log"
+    ys = np.concatenate([ln.get_ydata() for ln in ax.lines if ln.get_marker() == "o"])
+    assert ys.min() < 1e-3 and ys.max() > 0.9          # three decades of data are drawn
+    assert any(ln.get_marker() == "v" for ln in ax.lines)   # the empty rows: bounds
+    for p in paths:
+        _check_png(p, min_w=800)
+
+
+def test_render_fits_from_fit_laws(runs, tmp_path):
+    from taichi_shear.study.laws import fit_laws
+    from taichi_shear.results import read_summary
+
+    full, _ = runs
+    fits = fit_laws(read_summary(full))
+    paths = render_fits(full, fits, out_dir=tmp_path)
+    ok = {law: "error" not in fits[law] for law in ("position", "width", "axial")}
+    expected = [n for n, need in (("fig4c_collapse.png", ok["position"]),
+                                  ("fig4d_width.png", ok["width"]),
+                                  ("fig4e_axial.png", ok["axial"]),
+                                  ("fig4f_collapse.png", ok["axial"] and ok["position"]))
+                if need]
+    assert [p.name for p in paths] == expected
+    for p in paths:
+        _check_png(p, min_w=800)
+
+
+@pytest.mark.parametrize("module", ["renders", "renders.common", "renders.maps", "renders.phase",
+                                    "renders.laws"])
+def test_renders_does_not_import_taichi(module):
+    import ast
+    import importlib
+    import inspect
+
+    tree = ast.parse(inspect.getsource(importlib.import_module(f"taichi_shear.{module}")))
+    mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
+        {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not any(m and m.split(".")[0] == "taichi" for m in mods)
+    assert "engine" not in {m for m in mods if m}

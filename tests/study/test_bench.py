@@ -1,0 +1,59 @@
+"""The benchmark command runs and reports what it promises (speed itself is never asserted)."""
+import json
+
+import pytest
+
+from taichi_shear.cli import main
+
+pytestmark = pytest.mark.usefixtures("taichi_cpu")
+
+
+def test_bench_engine_json_has_the_contract_keys(capsys):
+    assert main(["bench", "engine", "--json", "--seconds", "0.2", "--replicas", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"bands_per_s", "scipy_bands_per_s", "ratio"} <= set(out)
+    assert out["bands_per_s"] > 0 and out["scipy_bands_per_s"] > 0
+    assert out["ratio"] == pytest.approx(out["bands_per_s"] / out["scipy_bands_per_s"])
+    assert out["lattice"]["R_over_d"] == 100 and out["lattice"]["stencil"] == 32
+    assert out["lattice"]["move_cost"] == "grains"
+    assert [o["move_cost"] for o in out["others"]] == ["grains", "endpoints"]
+    for o in out["others"]:
+        assert o["ratio"] == pytest.approx(o["bands_per_s"] / o["scipy_bands_per_s"])
+
+
+def test_bench_rejects_bad_arguments(capsys):
+    assert main(["bench", "engine", "--seconds", "-1"]) == 2
+    assert main(["bench", "gpu"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "--seconds" in err[0] and "engine" in err[1]
+
+
+def test_breakdown_steps_add_up_and_report_the_work():
+    """The breakdown times every step of a band and reports the engine's work per band; the
+    steps run one by one are the fused band exactly (the same records and field)."""
+    from taichi_shear.study.bench import bench_breakdown, format_breakdown
+    from taichi_shear.model.engine import BandEngine
+
+    out = bench_breakdown(R_over_d=24, replicas=2, bands=4, warm_up=2)
+    assert list(out["phases"]) == list(BandEngine.PHASES)
+    assert all(t >= 0 for t in out["phases"].values())
+    assert out["phase_sum"] == pytest.approx(sum(out["phases"].values()))
+    assert out["fused"] > 0 and out["same_as_fused"] is True
+    assert out["nodes_settled"] > 0 and out["nodes_reset"] > 0
+    text = format_breakdown(out)
+    assert "relax" in text and "settled" in text
+
+
+def test_bench_engine_reports_the_scaling_table():
+    """Every size gets its own scipy measurement and ratio; the exponent is the slope of time
+    per band against nodes (speed itself is not asserted)."""
+    from taichi_shear.study.bench import bench_engine
+
+    out = bench_engine(seconds=0.05, replicas=2, sizes=(20, 40))
+    rows = out["scaling"]["sizes"]
+    assert [r["R_over_d"] for r in rows] == [20, 40]
+    for r in rows:
+        assert r["bands_per_s"] > 0 and r["scipy_bands_per_s"] > 0
+        assert r["ratio"] == pytest.approx(r["bands_per_s"] / r["scipy_bands_per_s"])
+    assert rows[1]["n_nodes"] > rows[0]["n_nodes"]
+    assert "exponent_fit" in out["scaling"] and "exponent_100_400" not in out["scaling"]

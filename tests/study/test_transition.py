@@ -1,0 +1,249 @@
+"""The transition finder (transition.py): where it looks, how long it samples, what it reports.
+
+Most tests drive the finder with a synthetic runner (a known open fraction per row, binomial
+counts from a generator seeded by the row case's own seed), so they need no Taichi and know the
+truth; one test runs the deterministic lattice model against the continuum threshold.
+"""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from taichi_shear import Case, open_threshold
+from taichi_shear.cli import main
+from taichi_shear.study.transition import (FinderSettings, RowCache, clopper_pearson,
+                                     find_transition, find_transitions, row_case)
+
+BASE = Case(H_over_R=0.5, lam=1.0, R_over_d=100, replicas=8, bands=500, burn_in=200)
+ROW_C, WIDTH, ALPHA = 50, 5.0, 3.0          # the synthetic curve: plateau up to row 50
+
+
+def p_true(row):
+    return 1.0 if row <= ROW_C else math.exp(-((row - ROW_C) / WIDTH) ** ALPHA)
+
+
+class Runner:
+    """Counts from p_true, reproducible from the case's seed; records every call."""
+
+    def __init__(self, p=p_true, fail_after=None):
+        self.p, self.calls, self.fail_after = p, [], fail_after
+
+    def __call__(self, case):
+        if self.fail_after is not None and len(self.calls) >= self.fail_after:
+            raise KeyboardInterrupt
+        row = round(case.H_over_R * case.R_over_d)
+        rng = np.random.default_rng(case.seed)
+        k = rng.binomial(case.bands, self.p(row), size=case.replicas)
+        self.calls.append((row, case.bands, case.seed))
+        return {"k": k.tolist(), "n": [case.bands] * case.replicas, "nodes_settled": 7,
+                "seconds": 0.0}
+
+
+def test_clopper_pearson_bounds():
+    lo, hi = clopper_pearson(0, 3689)
+    assert lo == 0.0 and hi == pytest.approx(1e-3, rel=0.01)      # the "rule of three"
+    lo, hi = clopper_pearson(50, 100)
+    assert lo < 0.5 < hi and hi - lo == pytest.approx(0.2, abs=0.01)
+
+
+def test_finder_brackets_fills_and_samples_the_tail():
+    runner = Runner()
+    t = find_transition(BASE, 1.0, runner=runner, start_row=30)
+    rows = {r["row"]: r for r in t["rows"]}
+    s = FinderSettings()
+    frac = {n: r["fraction_open"] for n, r in rows.items()}
+    # every row from the last plateau row to the first tail row is measured, one row apart
+    plateau = [n for n in rows if frac[n] >= s.plateau]
+    tail = [n for n in rows if clopper_pearson(rows[n]["n_open"], rows[n]["n_bands"])[1] < s.floor
+            or frac[n] < s.floor]
+    edge, first_tail = max(plateau), min(n for n in tail if n > max(plateau))
+    assert all(n in rows for n in range(edge, first_tail + 1))
+    # and the plateau below was not sampled row by row (bisection skipped it)
+    assert len([n for n in rows if n < edge]) <= 6
+    # the tail rule: each row has >= 20 open bands, or a bound below 1e-3, or is not a tail
+    for r in t["rows"]:
+        k, n = r["n_open"], r["n_bands"]
+        assert (k >= s.min_open_bands or clopper_pearson(k, n)[1] < s.floor
+                or k / n > 0.5 or n >= s.max_bands), r
+    # rows with small fractions needed more than one pass, high ones did not
+    assert any(r["passes"] > 1 for r in t["rows"])
+    assert all(r["passes"] == 1 for r in t["rows"] if r["fraction_open"] > 0.05)
+    # H* is where p_true = 1/2, inside the reported interval, within a fraction of a row
+    h_true = (ROW_C + WIDTH * math.log(2) ** (1 / ALPHA)) / 100
+    lo, hi = t["H_star"]["interval"]
+    assert lo <= h_true <= hi and abs(t["H_star"]["value"] - h_true) < 0.3 / 100
+    # the decay range brackets the 0.99 and 1e-3 heights
+    h99 = (ROW_C + WIDTH * (-math.log(0.99)) ** (1 / ALPHA)) / 100
+    h3 = (ROW_C + WIDTH * (-math.log(1e-3)) ** (1 / ALPHA)) / 100
+    assert abs(t["decay"]["H_plateau"]["value"] - h99) < 1.0 / 100
+    assert abs(t["decay"]["H_floor"]["value"] - h3) < 1.0 / 100
+    # cheaper than the uniform one-row grid over the same rows
+    assert t["cost"]["bands_computed"] < t["uniform_grid"]["bands_computed"]
+    assert t["cost"]["cases"] == len(runner.calls)
+
+
+def test_finder_is_reproducible_and_seeds_differ_per_row_and_pass():
+    a, b = Runner(), Runner()
+    ta = find_transition(BASE, 1.0, runner=a, start_row=45)
+    tb = find_transition(BASE, 1.0, runner=b, start_row=45)
+    assert ta == tb
+    seeds = [s for _, _, s in a.calls]
+    assert len(set(seeds)) == len(seeds)
+    # another scenario seed, other counts
+    tc = find_transition(BASE.with_(seed=2), 1.0, runner=Runner(), start_row=45)
+    assert [r["n_open"] for r in tc["rows"]] != [r["n_open"] for r in ta["rows"]]
+
+
+def test_a_killed_finder_resumes_from_its_cache(tmp_path):
+    whole = find_transition(BASE, 1.0, runner=Runner(), start_row=45)
+    cache = RowCache(tmp_path / "rows")
+    first = Runner(fail_after=5)
+    with pytest.raises(KeyboardInterrupt):
+        find_transition(BASE, 1.0, runner=first, start_row=45, cache=cache)
+    second = Runner()
+    resumed = find_transition(BASE, 1.0, runner=second, start_row=45, cache=cache)
+    assert resumed == whole
+    # the five cases done before the kill were not computed again
+    assert len(second.calls) == whole["cost"]["cases"] - 5
+    # a changed setting is another case: nothing of the cache is reused for it
+    third = Runner()
+    other = find_transition(BASE.with_(width=0.2), 1.0, runner=third, start_row=45, cache=cache)
+    assert len(third.calls) == other["cost"]["cases"]
+
+
+def test_a_step_is_found_between_two_rows_without_sampling():
+    step = Runner(p=lambda row: 1.0 if row < 40 else 0.0)
+    base = BASE.with_(distribution="constant", replicas=2, bands=1, burn_in=0)
+    t = find_transition(base, 1.0, runner=step, start_row=20)
+    assert t["H_star"]["how"] == "between_rows"
+    assert t["H_star"]["interval"] == [pytest.approx(0.39), pytest.approx(0.40)]
+    assert all(r["passes"] == 1 for r in t["rows"])
+
+
+def test_finder_settings_are_checked():
+    with pytest.raises(ValueError, match="transitions.floor"):
+        FinderSettings(floor=0.7)
+    with pytest.raises(ValueError, match="transitions.min_open_bands"):
+        FinderSettings(min_open_bands=0)
+
+
+def test_row_case_models_only_the_counts():
+    c = row_case(BASE, math.inf, 73, pass_=2, bands=900)
+    assert c.H_over_R == pytest.approx(0.73) and math.isinf(c.lam)
+    assert c.accumulate == () and c.bands == 900 and c.seed != BASE.seed
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_finder_locates_the_deterministic_threshold_within_one_row():
+    """The fluctuation-free lattice band changes kind at the continuum threshold
+    open_threshold(lam), to within one row (the lattice's resolution)."""
+    Rd = 30
+    for lam in (0.01, math.inf):
+        base = Case(H_over_R=0.5, lam=lam, R_over_d=Rd, distribution="constant", replicas=2,
+                    bands=1, burn_in=0)
+        t = find_transition(base, lam)
+        assert abs(t["H_star"]["value"] - open_threshold(lam)) <= 1.0 / Rd, (lam, t["H_star"])
+        assert t["cost"]["cases"] <= 4      # it starts at the continuum guess
+
+
+def test_threshold_command_refuses_bad_input(capsys, tmp_path):
+    assert main(["threshold", "--lam", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--lam" in err[0]
+    assert main(["threshold", "--lam", "1", "--set", "transitions.floor=0.8",
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "transitions.floor" in err[0]
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_threshold_command_writes_and_never_overwrites(capsys, tmp_path):
+    out = tmp_path / "thr"
+    args = ["threshold", "--lam", "inf", "--set", "lattice.R_over_d=12",
+            "--set", "sampling.bands=60", "--set", "sampling.replicas=4",
+            "--set", "sampling.burn_in=20", "--set", "transitions.max_bands=2000",
+            "--out", str(out), "--quiet", "--json"]
+    assert main(args) == 0
+    printed = json.loads(capsys.readouterr().out)
+    on_disk = json.loads((out / "transitions.json").read_text())
+    assert printed == on_disk and on_disk["lams"][0]["lam"] == "inf"
+    assert on_disk["lams"][0]["H_star"] is not None
+    # the same command again replays its cached rows: the same result
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out) == on_disk
+    # other settings into the same folder: refused, the file untouched
+    assert main(args[:-4] + ["--set", "sampling.seed=9"] + args[-4:]) == 2
+    assert "other settings" in capsys.readouterr().err
+    assert json.loads((out / "transitions.json").read_text()) == on_disk
+
+
+def test_find_transitions_totals():
+    out = find_transitions(BASE, [1.0, 3.0], runner=Runner(), start_row=45)
+    assert out["cost"]["cases"] == sum(t["cost"]["cases"] for t in out["lams"])
+    assert [t["lam"] for t in out["lams"]] == [1.0, 3.0]
+    json.dumps(out, allow_nan=False)
+
+
+LAWS_TINY = """\
+name: tiny_laws
+lattice: {R_over_d: 12}
+sampling: {replicas: 2, bands: 40, burn_in: 10, seed: 3}
+grid: {H_over_R: [0.25, 0.5], lam: [inf]}
+transitions: {max_bands: 400}
+renders: []
+"""
+
+
+def _curve(summary):
+    return [(t["lam"], t["H_star"], [(r["row"], r["n_open"], r["n_bands"]) for r in t["rows"]])
+            for t in summary["transitions"]["lams"]]
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkeypatch, capsys):
+    import taichi_shear.runs.runner as run_module
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(LAWS_TINY)
+    assert main(["run", str(path), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    whole = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert len(whole["cases"]) == 2 and whole["transitions"]["lams"][0]["lam"] == "inf"
+    # killed during the transitions: exit 130, the finished row cases are kept ...
+    real, calls = run_module._row_counts, []
+
+    def dying(case, threads):
+        calls.append(case)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(case, threads)
+
+    monkeypatch.setattr(run_module, "_row_counts", dying)
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 130
+    assert len(list((tmp_path / "b" / ".partial" / "transitions").glob("*.json"))) == 2
+    # ... and the rerun computes only the rest, and gets the same curve
+    monkeypatch.undo()
+    again = []
+    monkeypatch.setattr(run_module, "_row_counts",
+                        lambda case, threads: again.append(case) or real(case, threads))
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    resumed = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert _curve(resumed) == _curve(whole)
+    assert len(again) == whole["transitions"]["cost"]["cases"] - 2
+    assert not (tmp_path / "b" / ".partial").exists()
+
+
+def test_threshold_command_interrupted_says_how_to_resume(tmp_path, capsys, monkeypatch):
+    import taichi_shear.study.transition as transition
+
+    def killed(case, threads=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(transition, "simulate_counts", killed)
+    out = tmp_path / "thr"
+    assert main(["threshold", "--lam", "inf", "--set", "lattice.R_over_d=12", "--out", str(out),
+                 "--quiet"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run the same command again to resume" in err[0]
+    assert not (out / "transitions.json").exists()
