@@ -76,7 +76,7 @@ def cmd_run(args):
     sc, _ = _load(args)        # the preflight, once: before any cluster starts
     out = Path(args.out) if args.out else Path("renders") / sc.name
     t0 = time.perf_counter()
-    from ..runs.cluster import ClusterError, client_for
+    from ..runs.clients import ClusterError, client_for
 
     if args.threads_per_worker is not None and args.workers is None and args.scheduler is None:
         raise UsageError("run: --threads-per-worker needs --workers or --scheduler")
