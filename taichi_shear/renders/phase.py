@@ -32,6 +32,50 @@ def _edges(centres, log=False):
     return 10 ** e if log else e
 
 
+#: The lids whose open/closed thresholds Fig. 3a draws from refined transitions, as multiples
+#: of the maps' P~ (the paper: "the dotted lines represent the same threshold for other values
+#: of P_ext"; which values it does not say).
+FIG3_OTHER_LIDS = (0.25, 4.0)
+
+
+def _threshold_lines(summary, P_main, gs):
+    """{P~: (g~, H*/R)} from the run's refined transitions: H* depends on g~ and P~ only
+    through lam = g~/P~, so one set of transitions gives the threshold under every lid; drawn
+    where g~/P~ lies inside the refined lam (no extrapolation). {} without transitions."""
+    lams = [t for t in (summary.get("transitions") or {}).get("lams", [])
+            if isinstance(t, dict) and (t.get("H_star") or {}).get("value") is not None]
+    pts = sorted((_lam_value(t["lam"]), t["H_star"]["value"]) for t in lams)
+    pts = [(lam, h) for lam, h in pts if 0 < lam < math.inf]
+    if len(pts) < 2:
+        return {}
+    x = np.log([lam for lam, _ in pts])
+    y = np.array([h for _, h in pts])
+    g = np.geomspace(min(gs), max(gs), 200)
+    out = {}
+    for P in (P_main, *(f * P_main for f in FIG3_OTHER_LIDS)):
+        lx = np.log(g / P)
+        keep = (lx >= x[0]) & (lx <= x[-1])
+        if keep.sum() >= 2:
+            out[P] = (g[keep], np.interp(lx[keep], x, y))
+    return out
+
+
+def _draw_thresholds(ax, refined, line, Ps, P_main):
+    """Fig. 3's open/closed lines: dashed under the maps' lid, dotted under the others; from
+    the refined transitions when the run has them, else from the grid's cases (line(P))."""
+    lines = refined or {P: line(P) for P in Ps}
+    for P, (gl, Hl) in lines.items():
+        if not np.isfinite(Hl).any():
+            continue
+        main_lid = _close(P, P_main)
+        ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=_HALO,
+                label=rf"open/closed, $\tilde P$ = {P:g}")
+        if not main_lid:        # two dotted lines: each says its lid at its right end
+            end = np.flatnonzero(np.isfinite(Hl))[-1]
+            ax.annotate(rf"$\tilde P$={P:g}", (gl[end], Hl[end]), xytext=(3, 2),
+                        textcoords="offset points", fontsize=7, path_effects=_HALO)
+
+
 def _select_fig3(cases, summary):
     rows = [c for c in _summary_cases(summary) if c.get("g") is not None and c["g"] > 0
             and c.get("P") is not None]
@@ -45,11 +89,11 @@ def _select_fig3(cases, summary):
     if len(gs) < 2 or len(Hs) < 2:
         raise ValueError("fig3 needs cases at >= 2 values of g~ (> 0) and >= 2 values of H/R "
                          f"at one P~ (got g~ = {gs}, H/R = {Hs} at P~ = {P_main})")
-    return rows, Ps, P_main, main, gs, Hs
+    return rows, Ps, P_main, main, gs, Hs, summary.get("transitions")
 
 
 def _fig3(sel, out_dir: Path) -> list:
-    rows, Ps, P_main, main, gs, Hs = sel
+    rows, Ps, P_main, main, gs, Hs, transitions = sel
     keys = ("R_H_over_R", "W_H_over_R", "Omega_H0")
     maps = {k: np.full((len(Hs), len(gs)), np.nan) for k in keys}
     for c in main:
@@ -65,6 +109,7 @@ def _fig3(sel, out_dir: Path) -> list:
                                if _close(c["g"], g)]) for g in g_line]
         return np.array(g_line), np.array(H_line)
 
+    refined = _threshold_lines({"transitions": transitions}, P_main, gs)
     ge, He = _edges(gs, log=True), _edges(Hs)
     titles = ((r"a   $R_H/R$", "R_H_over_R", "viridis"),
               (r"b   $W_H/R$", "W_H_over_R", "plasma"),
@@ -75,15 +120,7 @@ def _fig3(sel, out_dir: Path) -> list:
         cm = plt.get_cmap(cmap).with_extremes(bad="0.85")
         mesh = ax.pcolormesh(ge, He, data, cmap=cm, shading="flat")
         fig.colorbar(mesh, ax=ax, label=title.split("   ")[1], shrink=0.9)
-        gl, Hl = line(P_main)
-        ax.plot(gl, Hl, "k--", lw=1.6, path_effects=_HALO,
-                label=rf"open/closed, $\tilde P$ = {P_main:g}")
-        for P in Ps:
-            if not _close(P, P_main):
-                gl, Hl = line(P)
-                if np.isfinite(Hl).any():
-                    ax.plot(gl, Hl, "k:", lw=1.6, path_effects=_HALO,
-                            label=rf"open/closed, $\tilde P$ = {P:g}")
+        _draw_thresholds(ax, refined, line, Ps, P_main)
         ax.set_xscale("log")
         ax.set_xlim(ge[0], ge[-1])
         ax.set_ylim(He[0], He[-1])
@@ -91,8 +128,10 @@ def _fig3(sel, out_dir: Path) -> list:
         ax.set_title(title)
     axes[0].set_ylabel("H/R")
     axes[0].legend(loc="upper left", fontsize=8, framealpha=0.8)
+    others = (f"; dotted: the same threshold under other lids ({'refined transitions' if refined else 'grid'})"
+              if (refined and len(refined) > 1) or len(Ps) > 1 else "")
     fig.suptitle(rf"Fig. 3: top-surface phase maps, $\tilde P$ = {P_main:g} "
-                 "(grey: undefined; dashed: fraction of open bands = 1/2)")
+                 f"(grey: undefined; dashed: half of the bands open{others})")
     return [_png(fig, out_dir / "fig3.png")]
 
 

@@ -278,3 +278,34 @@ def test_renders_does_not_import_taichi(module):
         {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert not any(m and m.split(".")[0] == "taichi" for m in mods)
     assert "engine" not in {m for m in mods if m}
+
+
+def test_fig3_threshold_lines_under_other_lids_follow_from_lam(tmp_path):
+    """H* depends on g~ and P~ only through lam = g~/P~ (the paper's Fig. 3a dotted lines):
+    under the lid P~ the line at g~ is the P~ = 1 line at g~/P~; no extrapolation beyond the
+    refined lam; the figure draws them."""
+    from taichi_shear.renders.phase import FIG3_OTHER_LIDS, _threshold_lines
+
+    lams = [0.01, 0.1, 1.0, 10.0, 100.0]
+    H = {lam: 0.4 + 0.08 * math.log10(lam) for lam in lams}
+    transitions = {"lams": [{"lam": lam, "H_star": {"value": H[lam]}} for lam in lams]
+                   + [{"lam": "inf", "H_star": {"value": 0.7}}]}
+    lines = _threshold_lines({"transitions": transitions}, 1.0, [0.01, 100.0])
+    assert sorted(lines) == sorted([1.0, *FIG3_OTHER_LIDS])
+    g1, h1 = lines[1.0]
+    assert np.allclose(h1, 0.4 + 0.08 * np.log10(g1))
+    for P in FIG3_OTHER_LIDS:
+        g, h = lines[P]
+        assert np.allclose(h, 0.4 + 0.08 * np.log10(g / P))        # the P~ = 1 line at g~/P~
+        assert (g / P).min() >= 0.01 * (1 - 1e-9) and (g / P).max() <= 100 * (1 + 1e-9)
+    assert _threshold_lines({"transitions": None}, 1.0, [0.01, 100.0]) == {}
+    # drawn: a P~ = 1 grid with those transitions
+    cases = [{"H_over_R": h, "g": g, "P": 1.0, "lam": g, "fraction_open": float(h < H[g]),
+              "R_H_over_R": {"value": 0.9, "stderr": 0.01}, "W_H_over_R": {"value": 0.1,
+              "stderr": 0.01}, "Omega_H0": {"value": 1.0, "stderr": 0.0}}
+             for g in lams for h in (0.2, 0.4, 0.6)]
+    summary = {"scenario": "s", "model": "fluctuating", "cases": cases,
+               "transitions": transitions}
+    sel = renders._FIGS["fig3"][0]([], summary)
+    (path,) = renders._FIGS["fig3"][1](sel, tmp_path)
+    assert iio.imread(path).shape[0] > 100
