@@ -16,6 +16,7 @@ import taichi as ti
 
 from .kernels import kernels
 from .lattice import Lattice
+from .stencil import host_tables
 
 __all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
 
@@ -125,6 +126,15 @@ class BandEngine:
         self.mcw.from_numpy(weight)
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
+        # the moves' cost bounds and the flat table of interior crossers (stencil.py)
+        mlb, G, xm, xcell = host_tables(lattice, float(np.min(strengths.quantile_table())))
+        self.mlb = self._upload(mlb)
+        self.G = ti.ndarray(self.fp, G.shape)
+        self.G.from_numpy(G.astype(self.np_fp))
+        self.xm = ti.ndarray(ti.i32, xm.shape)
+        self.xm.from_numpy(xm)
+        self.xcell = ti.ndarray(ti.i32, xcell.shape)
+        self.xcell.from_numpy(xcell)
         for arr in (self.occurrence, self.omega, self.steps_done, self.err, self.work):
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
@@ -132,7 +142,7 @@ class BandEngine:
         self.offsets = self._upload_int(refresh_offsets(xi))
         self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
                         self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mcell,
-                        self.mcw, self.mnc, self.work,
+                        self.mcw, self.mnc, self.mlb, self.G, self.work,
                         self.seed, lattice.i_split, lattice.j_top)
         self.steps = 0
 
@@ -180,7 +190,8 @@ class BandEngine:
         lat = self.lattice
         self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
                            self.hpos, self.hsize, self.stack, self.ntop, self.w_r, self.p_row,
-                           self.qtab, self.mstep, self.mcell, self.mcw, self.mnc, self.offsets,
+                           self.qtab, self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G,
+                           self.xm, self.xcell, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.steps_done, self.err, self.work, self.seed, n_steps,

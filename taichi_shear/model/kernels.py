@@ -15,6 +15,7 @@ One step (band) of one replica, one `ti.func` each, in this order:
   5. invalidate: reset to infinity every node whose value ran through an increased weight;
   6. requeue (the reset nodes) and reseed (what a decreased weight made cheaper): the
      queue the next relaxation starts from.
+Steps 5-6 live in repair.py, the move costs and best move in stencil.py, the queue in heap.py.
 `advance` runs them all, band after band; with `phase` >= 0 it runs one step of one band,
 which is how the benchmark times each step (bench.bench_breakdown) with the same code.
 
@@ -38,6 +39,8 @@ runtime.py), otherwise Taichi packs up to 512 iterations per thread and runs on 
 import taichi as ti
 
 from .heap import heap_funcs
+from .repair import repair_funcs
+from .stencil import stencil_funcs
 from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
 
 __all__ = ["kernels"]
@@ -80,50 +83,21 @@ def kernels(fp, want_occurrence, want_omega):
         # assigned an f64 value makes Taichi warn at every compile
         return ti.cast(qtab[k] * (1.0 - f) + qtab[k + 1] * f, fp)
 
-    @ti.func
-    def is_target(i, j, j_top):
-        return i == 0 or j == j_top
-
-    @ti.func
-    def edge_cost(b, i, j, m, c: ti.template(), mcell: ti.template(), mcw: ti.template(),
-                  mnc: ti.template()):
-        """Cost of move m from node (i, j): sum over the grains it pays for of weight * c.
-        Every such grain lies in the box spanned by the move's ends, so it is in the lattice
-        whenever both ends are."""
-        cost = ti.cast(0.0, fp)
-        for kc in range(mnc[m]):
-            cost += mcw[m, kc] * c[b, i + mcell[m, kc, 0], j + mcell[m, kc, 1]]
-        return cost
-
-    @ti.func
-    def best_out(b, i, j, c: ti.template(), T: ti.template(), mstep: ti.template(),
-                 mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), n_r, n_h):
-        """min over stencil moves of edge cost + T(neighbour), and the argmin move."""
-        best = ti.cast(INF, fp)
-        arg = -1
-        for m in range(mstep.shape[0]):
-            vi = i + mstep[m, 0]
-            vj = j + mstep[m, 1]
-            # costs are >= 0: a neighbour already dearer than the best cannot win, and its
-            # move's grains need not be summed (the same result, fewer loads)
-            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] < best:
-                cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
-                if cand < best:
-                    best = cand
-                    arg = m
-        return best, arg
-
     # an indexed binary min-heap per replica (key == T of the node while it is queued)
     heap_set, heap_pop = heap_funcs(fp)
+    is_target, edge_cost, best_out = stencil_funcs(fp)
+    invalidate, requeue_invalid, reseed = repair_funcs(fp, heap_set, is_target, edge_cost,
+                                                       best_out)
 
     @ti.func
     def relax(b, c: ti.template(), T: ti.template(), succ: ti.template(), mstep: ti.template(),
-              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
-              hkey: ti.template(), hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
-              n_r, n_h, i_split, j_top):
+              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), mlb: ti.template(),
+              G: ti.template(), hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
+              hsize: ti.template(), n_r, n_h, i_split, j_top):
         """1. Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
         split node's value is final: nodes dearer than the band cannot lie on it, so they
-        stay queued for a later step instead of being settled now (the pruning).
+        stay queued for a later step instead of being settled now (the pruning). A move
+        whose cost bound (stencil.py) cannot improve its start is not summed.
         Returns the number of nodes settled."""
         n_settled = 0
         while hsize[b] > 0 and hkey[b, 0] < T[b, i_split, 0]:
@@ -136,7 +110,7 @@ def kernels(fp, want_occurrence, want_omega):
                 yi = xi - mstep[m, 0]
                 yj = xj - mstep[m, 1]
                 if 0 <= yi < n_r and 0 <= yj < n_h:
-                    if not is_target(yi, yj, j_top) and Tx < T[b, yi, yj]:
+                    if not is_target(yi, yj, j_top) and Tx + mlb[m] * G[yi, yj] < T[b, yi, yj]:
                         cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                         if cand < T[b, yi, yj]:
                             T[b, yi, yj] = cand
@@ -262,145 +236,11 @@ def kernels(fp, want_occurrence, want_omega):
                     mu[b, ni, nj] = new_mu
                     c[b, ni, nj] = new_c
 
-    @ti.func
-    def push_invalid(b, yi, yj, top, flag: ti.template(), stack: ti.template()):
-        """Put (yi, yj) on the invalid list once (bit 8 of flag); returns the new length."""
-        t = top
-        if (flag[b, yi, yj] & 8) == 0:
-            flag[b, yi, yj] |= ti.i8(8)
-            stack[b, t, 0] = yi
-            stack[b, t, 1] = yj
-            t += 1
-        return t
-
-    @ti.func
-    def invalidate_seeds(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
-                         flag: ti.template(), succ: ti.template(), mstep: ti.template(),
-                         mcell: ti.template(), mnc: ti.template(), stack: ti.template(), n_r, n_h):
-        """5a. The nodes whose successor move pays for an increased grain: the grain itself
-        (its move starts there), and the starts of the moves that cross it between their
-        ends ("endpoints" moves have no interior: mnc = 2, nothing to do). The moves that
-        end on it are found by the walk (its predecessors). Bit 16 of flag: scan done.
-        Returns the length of the invalid list."""
-        top = 0
-        for q in range(path_len[b]):
-            for o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[o, 0]
-                nj = path[b, q, 1] + offsets[o, 1]
-                if 0 <= ni < n_r and 0 <= nj < n_h:
-                    if (flag[b, ni, nj] & 3) == 1 and (flag[b, ni, nj] & 16) == 0:
-                        flag[b, ni, nj] |= ti.i8(16)
-                        top = push_invalid(b, ni, nj, top, flag, stack)
-                        for m in range(mstep.shape[0]):
-                            for kc in range(1, mnc[m] - 1):
-                                yi = ni - mcell[m, kc, 0]
-                                yj = nj - mcell[m, kc, 1]
-                                if 0 <= yi < n_r and 0 <= yj < n_h:
-                                    if succ[b, yi, yj] == m:
-                                        top = push_invalid(b, yi, yj, top, flag, stack)
-        return top
-
-    @ti.func
-    def invalidate(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
-                   flag: ti.template(), T: ti.template(), succ: ti.template(),
-                   mstep: ti.template(), mcell: ti.template(), mnc: ti.template(),
-                   stack: ti.template(), n_r, n_h, j_top):
-        """5. Invalidate every node whose value runs through an increase: the seeds (5a),
-        then their descendants in the successor tree, by a breadth-first walk over
-        predecessors, and reset them to infinity (their values were too low). Work is
-        O(|invalid| x stencil), not O(lattice). Returns the length of the invalid list."""
-        top = invalidate_seeds(b, path, path_len, offsets, flag, succ, mstep, mcell, mnc, stack,
-                               n_r, n_h)
-        head = 0
-        while head < top:
-            xi, xj = stack[b, head, 0], stack[b, head, 1]
-            head += 1
-            for m in range(mstep.shape[0]):
-                yi = xi - mstep[m, 0]
-                yj = xj - mstep[m, 1]
-                if 0 <= yi < n_r and 0 <= yj < n_h:
-                    if not is_target(yi, yj, j_top) and succ[b, yi, yj] == m:
-                        top = push_invalid(b, yi, yj, top, flag, stack)
-        for q in range(top):
-            xi, xj = stack[b, q, 0], stack[b, q, 1]
-            if not is_target(xi, xj, j_top):
-                T[b, xi, xj] = ti.cast(INF, fp)
-                succ[b, xi, xj] = -1
-        return top
-
-    @ti.func
-    def requeue_invalid(b, top, stack: ti.template(), flag: ti.template(), c: ti.template(),
-                        T: ti.template(), succ: ti.template(), mstep: ti.template(),
-                        mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
-                        hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
-                        hsize: ti.template(), n_r, n_h, j_top):
-        """6a. Re-evaluate the reset nodes from their neighbours (the valid ones give a real
-        path, so an upper bound) and queue them; clear their walk bits (a refreshed grain
-        keeps its bits 1/2 for 6b)."""
-        for q in range(top):
-            xi, xj = stack[b, q, 0], stack[b, q, 1]
-            if not is_target(xi, xj, j_top):
-                best, arg = best_out(b, xi, xj, c, T, mstep, mcell, mcw, mnc, n_r, n_h)
-                T[b, xi, xj] = best
-                succ[b, xi, xj] = arg
-                heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
-            flag[b, xi, xj] &= ti.i8(3)
-
-    @ti.func
-    def improve_crossers(b, ni, nj, c: ti.template(), T: ti.template(), succ: ti.template(),
-                         mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
-                         mnc: ti.template(), hkey: ti.template(), hnode: ti.template(),
-                         hpos: ti.template(), hsize: ti.template(), n_r, n_h, j_top):
-        """The moves that cross a decreased grain (ni, nj) between their ends got cheaper:
-        relax each from its start, queueing any start that improves."""
-        for m in range(mstep.shape[0]):
-            for kc in range(1, mnc[m] - 1):
-                yi = ni - mcell[m, kc, 0]
-                yj = nj - mcell[m, kc, 1]
-                vi = yi + mstep[m, 0]
-                vj = yj + mstep[m, 1]
-                if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
-                        and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
-                        and T[b, vi, vj] < T[b, yi, yj]:
-                    cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
-                    if cand < T[b, yi, yj]:
-                        T[b, yi, yj] = cand
-                        succ[b, yi, yj] = m
-                        heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
-
-    @ti.func
-    def reseed(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
-               flag: ti.template(), c: ti.template(), T: ti.template(),
-               succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
-               mcw: ti.template(), mnc: ti.template(), hkey: ti.template(),
-               hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), n_r, n_h, j_top):
-        """6b. Seed the next relaxation with what a decreased grain made cheaper, from upper
-        bounds: the grain's own moves (best_out), the moves into it (the grain is queued:
-        relax visits its predecessors when it settles; its own value almost always falls, its
-        cell being the start of all its moves), and the moves that cross it between their
-        ends. Leaves flag all zero."""
-        for q in range(path_len[b]):
-            for o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[o, 0]
-                nj = path[b, q, 1] + offsets[o, 1]
-                if 0 <= ni < n_r and 0 <= nj < n_h:
-                    if flag[b, ni, nj] == 2:
-                        if not is_target(ni, nj, j_top):
-                            best, arg = best_out(b, ni, nj, c, T, mstep, mcell, mcw, mnc, n_r,
-                                                 n_h)
-                            if best < T[b, ni, nj]:
-                                T[b, ni, nj] = best
-                                succ[b, ni, nj] = arg
-                        heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
-                        improve_crossers(b, ni, nj, c, T, succ, mstep, mcell, mcw, mnc, hkey,
-                                         hnode, hpos, hsize, n_r, n_h, j_top)
-                    flag[b, ni, nj] = ti.i8(0)
-
     @ti.kernel
     def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
-                      mnc: nd(), work: nd(), seed: ti.u32,
+                      mnc: nd(), mlb: nd(), G: nd(), work: nd(), seed: ti.u32,
                       i_split: ti.i32, j_top: ti.i32):
         """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -418,8 +258,8 @@ def kernels(fp, want_occurrence, want_omega):
                 if is_target(i, j, j_top):
                     T[b, i, j] = ti.cast(0.0, fp)
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos, hsize,
-                                n_r, n_h, i_split, j_top)
+            work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode, hpos,
+                                hsize, n_r, n_h, i_split, j_top)
 
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
@@ -430,7 +270,7 @@ def kernels(fp, want_occurrence, want_omega):
     def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), ntop: nd(),
                 w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
-                offsets: nd(),
+                mlb: nd(), G: nd(), xm: nd(), xcell: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(), work: nd(),
                 seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32,
@@ -445,8 +285,8 @@ def kernels(fp, want_occurrence, want_omega):
             for _s in range(n_loop):
                 step = steps_done[b]
                 if phase < 0 or phase == PH_RELAX:
-                    work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, hkey, hnode, hpos,
-                                        hsize, n_r, n_h, i_split, j_top)
+                    work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode,
+                                        hpos, hsize, n_r, n_h, i_split, j_top)
                 if phase < 0 or phase == PH_TRACE:
                     trace(b, succ, mstep, mcell, mnc, path, path_len, err, n_nodes, i_split, j_top)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
@@ -456,15 +296,15 @@ def kernels(fp, want_occurrence, want_omega):
                     refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
                             flag, n_r, n_h)
                 if phase < 0 or phase == PH_INVALIDATE:
-                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, mstep, mcell,
-                                         mnc, stack, n_r, n_h, j_top)
+                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, mstep, xm,
+                                         xcell, stack, n_r, n_h, j_top)
                     work[b, 1] += ntop[b]
                 if phase < 0 or phase == PH_REQUEUE:
                     requeue_invalid(b, ntop[b], stack, flag, c, T, succ, mstep, mcell, mcw, mnc,
-                                    hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                                    mlb, G, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
                 if phase < 0 or phase == PH_RESEED:
                     reseed(b, path, path_len, offsets, flag, c, T, succ, mstep, mcell, mcw, mnc,
-                           hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                           mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
                     steps_done[b] = step + 1
 
     kernels = {"init": init_replicas, "advance": advance,
