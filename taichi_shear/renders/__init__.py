@@ -29,18 +29,18 @@ from pathlib import Path
 
 from ..results import FIGURES, read_summary
 from ..texts import first_line
-from .common import _load_cases
-from .maps import (_fig2, _fig5b, _fig_animation, _fig_cases, _select_animation, _select_cases,
-                   _select_fig2, _select_fig5b)
-from .phase import _fig3, _fig4, _select_fig3, _select_fig4
+from .common import load_cases
+from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
+                   select_fig2, select_fig5b)
+from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
 
 __all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 
 
 # name -> (select: picks the cases or raises ValueError saying what is missing, draw)
-_FIGS = {"cases": (_select_cases, _fig_cases), "fig2": (_select_fig2, _fig2),
-         "fig3": (_select_fig3, _fig3), "fig4": (_select_fig4, _fig4),
-         "fig5b": (_select_fig5b, _fig5b), "animation": (_select_animation, _fig_animation),
+_FIGS = {"cases": (select_cases, draw_cases), "fig2": (select_fig2, draw_fig2),
+         "fig3": (select_fig3, draw_fig3), "fig4": (select_fig4, draw_fig4),
+         "fig5b": (select_fig5b, draw_fig5b), "animation": (select_animation, draw_animation),
          "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out))}
 
 
@@ -79,7 +79,7 @@ def check_figures(names, cases, summary):
 
     Args:
         names: figure names.
-        cases: [(stem, arrays)] as `_load_cases` gives them; the selections read only each
+        cases: [(stem, arrays)] as `load_cases` gives them; the selections read only each
             case's "meta" and which arrays it has, so stand-ins with those keys suffice.
         summary: the summary dict (the selections read the controls of its cases).
     Raises:
@@ -109,7 +109,7 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     names = _figures_from_scenario(run_dir) if figures is None else list(figures)
     _check_names(names, FIGURES)
     summary = _read_summary(run_dir)
-    cases = _load_cases(run_dir)
+    cases = load_cases(run_dir)
     out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     # Every figure picks its cases first, so a missing case stops the call before any file
@@ -148,7 +148,7 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
     _check_names(names, FIGURES)
     summary = _read_summary(run_dir)
     unreadable = {}
-    cases = _load_cases(run_dir, unreadable)
+    cases = load_cases(run_dir, unreadable)
     if summary.get("model") != "narrow":
         have = {stem for stem, _ in cases} | {Path(p).stem for p in unreadable}
         for k in range(len(summary["cases"])):

@@ -23,13 +23,13 @@ DPI = 120
 # Occurrence probabilities span ~1 near the split down to ~1/bands at the fringe of the zone:
 # a square-root scale shows the fringe without saturating the core.
 _OCC_GAMMA = 0.5
-_OCC_CMAP = "magma"
-_OCC_LABEL = "occurrence probability"
+OCC_CMAP = "magma"
+OCC_LABEL = "occurrence probability"
 # A white halo keeps a thin line readable on any colour of a map.
-_HALO = [patheffects.withStroke(linewidth=3.5, foreground="w")]
+HALO = [patheffects.withStroke(linewidth=3.5, foreground="w")]
 
 
-def _lam_value(lam) -> float:
+def lam_value(lam) -> float:
     """lam as saved (float or "inf") -> float (math.inf for a free surface)."""
     if isinstance(lam, str):
         if lam.strip().lower() in ("inf", "+inf", "infinity"):
@@ -38,7 +38,7 @@ def _lam_value(lam) -> float:
     return float(lam)
 
 
-def _close(a, b) -> bool:
+def same_value(a, b) -> bool:
     if a is None or b is None:
         return False
     a, b = float(a), float(b)
@@ -47,14 +47,14 @@ def _close(a, b) -> bool:
     return abs(a - b) <= TOL
 
 
-def _fmt(x) -> str:
+def fmt(x) -> str:
     if x is None:
         return "—"
     x = float(x)
     return "∞" if math.isinf(x) else f"{x:g}"
 
 
-def _load_cases(run_dir: Path, unreadable: dict | None = None) -> list:
+def load_cases(run_dir: Path, unreadable: dict | None = None) -> list:
     """[(stem, arrays)] of every saved case, in file-name order.
 
     Args:
@@ -72,7 +72,7 @@ def _load_cases(run_dir: Path, unreadable: dict | None = None) -> list:
     return out
 
 
-def _estimate(obs):
+def estimate_of(obs):
     """(value, stderr) of a summary observable; NaN where it is null."""
     if obs is None:
         return math.nan, math.nan
@@ -88,57 +88,57 @@ def _narrow_profile(H_over_R: float, lam: float) -> np.ndarray:
     return narrow_band(H_over_R, lam).profile
 
 
-def _case_label(meta: dict) -> str:
-    lam = _lam_value(meta["lam"])
+def case_label(meta: dict) -> str:
+    lam = lam_value(meta["lam"])
     parts = [f"H/R = {meta['H_over_R']:g}"]
     if meta.get("g") is not None:
         parts.append(rf"$\tilde g$ = {meta['g']:g}")
     if meta.get("P") is not None:
         parts.append(rf"$\tilde P$ = {meta['P']:g}")
-    parts.append(f"λ = {_fmt(lam)}")
+    parts.append(f"λ = {fmt(lam)}")
     parts.append(f"R/d = {meta['R_over_d']}")
     parts.append(f"{meta['bands']} bands × {meta['replicas']} replicas")
     return ", ".join(parts)
 
 
-def _mirror(occ: np.ndarray):
+def mirror(occ: np.ndarray):
     """(n_r, n_h) map on r >= 0 -> (n_h, 2 n_r - 1) image on -r_max..r_max (row = height)."""
     return np.concatenate([occ[:0:-1], occ], axis=0).T
 
 
-def _extent(arrays):
+def extent(arrays):
     r, h = arrays["r_over_R"], arrays["h_over_R"]
     dr = r[1] - r[0] if r.size > 1 else 1.0
     dh = h[1] - h[0] if h.size > 1 else dr
     return [-r[-1] - dr / 2, r[-1] + dr / 2, -dh / 2, h[-1] + dh / 2]
 
 
-def _occ_norm(vmax: float):
+def occ_norm(vmax: float):
     return colors.PowerNorm(gamma=_OCC_GAMMA, vmin=0.0, vmax=max(vmax, 1e-12))
 
 
-def _draw_occurrence(ax, arrays, norm, labels=True):
+def draw_occurrence(ax, arrays, norm, labels=True):
     """Mirrored occurrence map on ax; returns the image (or None if not accumulated)."""
     if "occurrence" not in arrays:
         ax.text(0.5, 0.5, "occurrence not accumulated", ha="center", va="center",
                 transform=ax.transAxes)
         return None
-    im = ax.imshow(_mirror(arrays["occurrence"]), origin="lower", extent=_extent(arrays),
-                   aspect="equal", cmap=_OCC_CMAP, norm=norm, interpolation="nearest")
+    im = ax.imshow(mirror(arrays["occurrence"]), origin="lower", extent=extent(arrays),
+                   aspect="equal", cmap=OCC_CMAP, norm=norm, interpolation="nearest")
     if labels:
         ax.set_xlabel("r/R")
         ax.set_ylabel("h/R")
     return im
 
 
-def _png(fig, path: Path) -> Path:
+def save_png(fig, path: Path) -> Path:
     # Fixed metadata keeps the bytes of a redraw identical (no software/date stamp).
     fig.savefig(path, dpi=DPI, metadata={"Software": None})
     plt.close(fig)
     return path
 
 
-def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
+def draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
     """R_h(h) with its stderr band and the continuum narrow band (dashed)."""
     drew = False
     if "R_h" in arrays:
@@ -150,7 +150,7 @@ def _draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
         ax.fill_betweenx(h, np.clip(R - e0, 0.0, None), R + e0, where=np.isfinite(R),
                          color=color, alpha=0.25, lw=0)
         drew = bool(np.isfinite(R).any())
-    lam = _lam_value(meta["lam"])
+    lam = lam_value(meta["lam"])
     try:
         prof = _narrow_profile(float(meta["H_over_R"]), lam)
     except (ValueError, RuntimeError):   # no continuum band for these controls: draw none

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib import ticker
 
 from ..results import read_summary
-from .common import _close, _estimate, _fmt, _lam_value, _png, plt
+from .common import same_value, estimate_of, fmt, lam_value, save_png, plt
 
 __all__ = ["render_fits", "draw_fits"]
 
@@ -31,7 +31,7 @@ def _key_lookup(d: dict, lam: float):
     """Value of a dict keyed by str(lam) ("inf", "0.25", "1", ...) at lam; None if absent."""
     for k, v in (d or {}).items():
         try:
-            if _close(_lam_value(k if k == "inf" else float(k)), lam):
+            if same_value(lam_value(k if k == "inf" else float(k)), lam):
                 return v
         except (TypeError, ValueError):
             continue
@@ -80,7 +80,7 @@ def _ln_lam_axis(ins, lams, curve=None):
 def _open_points(rows, obs, min_open):
     out = []
     for c in rows:
-        v, e = _estimate(c.get(obs))
+        v, e = estimate_of(c.get(obs))
         fo = c.get("fraction_open")
         if math.isfinite(v) and v > 0 and (fo is None or fo >= min_open):
             out.append((c, v, e))
@@ -97,7 +97,7 @@ def _fig4c(rows, fits, out_dir):
     p = fits["position"]["params"]
     a, b, c_ = p["a"], p["b"], p["c"]
     data = _open_points(rows, "R_H_over_R", MIN_OPEN_FRACTION)
-    lams = [_lam_value(c["lam"]) for c, _, _ in data]
+    lams = [lam_value(c["lam"]) for c, _, _ in data]
     col = _lam_colours(lams)
     fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
     for l in sorted(set(lams)):
@@ -108,7 +108,7 @@ def _fig4c(rows, fits, out_dir):
         e = np.nan_to_num(np.array([e for _, _, e in sel])) / f
         ok = y > 0
         ax.errorbar(H[ok], y[ok], yerr=e[ok], fmt="o", ms=5, capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}")
+                    label=f"λ = {fmt(l)}")
     Hs = np.array([c["H_over_R"] for c, _, _ in data] or [0.1, 1.0])
     xx = np.geomspace(Hs.min() / 1.2, Hs.max() * 1.2, 100)
     ax.plot(xx, xx ** 2.5, "k--", label=r"$(H/R)^{5/2}$")
@@ -133,7 +133,7 @@ def _fig4c(rows, fits, out_dir):
     if any(math.isinf(l) for l in lams):
         ins.axhline(a + b, color="0.5", lw=0.8, ls=":")
     ins.set_ylabel("f(λ)", fontsize=9)
-    return _png(fig, out_dir / "fig4c_collapse.png")
+    return save_png(fig, out_dir / "fig4c_collapse.png")
 
 
 # --------------------------------------------------------------------------------------------
@@ -146,7 +146,7 @@ def _width_kept(fits):
     left = fits["width"].get("extra", {}).get("left_out", {}) or {}
     for key, hs in left.items():
         try:
-            l = _lam_value(key if key == "inf" else float(key))
+            l = lam_value(key if key == "inf" else float(key))
         except (TypeError, ValueError):
             continue
         above = hs.get("above_cutoff", []) if isinstance(hs, dict) else (hs or [])
@@ -160,7 +160,7 @@ def _fig4d(rows, fits, out_dir):
     w = fits["width"]["params"]
     aW, bW, cW, beta = w["a_W"], w["b_W"], w["c_W"], w["beta"]
     data = _open_points(rows, "W_H_over_R", MIN_OPEN_FRACTION)
-    lams = [_lam_value(c["lam"]) for c, _, _ in data]
+    lams = [lam_value(c["lam"]) for c, _, _ in data]
     col = _lam_colours(lams)
     left = _width_kept(fits)
     # the collapse (the paper's inset) is a panel of its own: inside it would cover points
@@ -175,7 +175,7 @@ def _fig4d(rows, fits, out_dir):
         fW = logistic_f(l, aW, bW, cW)
         ax.plot(H, W, "-", color=col[l], lw=0.8, alpha=0.6)
         ax.errorbar(H[~out], W[~out], yerr=e[~out], fmt="o", ms=5, capsize=2, color=col[l],
-                    label=f"λ = {_fmt(l)}")
+                    label=f"λ = {fmt(l)}")
         ax.plot(H[out], W[out], "o", ms=5, mfc="none", color=col[l])
         ins.plot(H[~out], W[~out] / fW, "o", ms=3.5, color=col[l])
         ins.plot(H[out], W[out] / fW, "o", ms=3.5, mfc="none", color=col[l])
@@ -200,7 +200,7 @@ def _fig4d(rows, fits, out_dir):
     ax.grid(alpha=0.3, which="both")
     _plain_log_ticks(ax)
     ax.legend(loc="upper left", fontsize=9)
-    return _png(fig, out_dir / "fig4d_width.png")
+    return save_png(fig, out_dir / "fig4d_width.png")
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,13 +212,13 @@ def _axial_points(summary):
     grid cases (k from the open fraction), sorted by H."""
     out = {}
     for t in (summary.get("transitions") or {}).get("lams", []):
-        l = _lam_value(t["lam"])
+        l = lam_value(t["lam"])
         out[l] = (np.array([r["H_over_R"] for r in t["rows"]], float),
                   np.array([r["n_open"] for r in t["rows"]], float),
                   np.array([r["n_bands"] for r in t["rows"]], float), "transitions")
     grid = {}
     for c in summary.get("cases", []):
-        l = _lam_value(c["lam"])
+        l = lam_value(c["lam"])
         if l in out or c.get("fraction_open") is None:
             continue
         n = float((c.get("bands_used") or c.get("bands") or 0) * (c.get("replicas") or 1))
@@ -241,7 +241,7 @@ def _fig4e(summary, fits, out_dir):
     for l in sorted(pts):
         H, k, n, src = pts[l]
         ax.plot(H, k / n, "o-", ms=4, lw=1.0, color=col[l],
-                label=f"λ = {_fmt(l)}" + (" (grid)" if src == "grid" else ""))
+                label=f"λ = {fmt(l)}" + (" (grid)" if src == "grid" else ""))
     ax.set(xlabel="H/R", ylabel=r"$\Omega_H(0)/\Omega$")
     ax.set_title("Fig. 4e: axial angular velocity at the top (= the fraction of open bands);\n"
                  "near each transition the rows are one lattice row (one grain) apart",
@@ -258,7 +258,7 @@ def _fig4e(summary, fits, out_dir):
     ins.set_ylabel(r"$H_c/R$ (95 % interval)")
     ins.set_title(r"inset of Fig. 4e: cutoff height $H_c(\lambda)$", fontsize=10)
     ins.grid(alpha=0.3)
-    return _png(fig, out_dir / "fig4e_axial.png")
+    return save_png(fig, out_dir / "fig4e_axial.png")
 
 
 def _fig4f(summary, fits, out_dir):
@@ -282,7 +282,7 @@ def _fig4f(summary, fits, out_dir):
         seen = on & (k > 0)
         y = k / n
         ax.plot(x[seen], y[seen], "o", ms=5, color=col[l],
-                label=f"λ = {_fmt(l)}, $H_c/R$ = {hc:.3g}")
+                label=f"λ = {fmt(l)}, $H_c/R$ = {hc:.3g}")
         zero = on & (k == 0)
         if zero.any():
             from ..study.transition import clopper_pearson   # the bound the finder stops on
@@ -305,7 +305,7 @@ def _fig4f(summary, fits, out_dir):
                  "▽: no open band counted, drawn at the 95 % upper bound")
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="lower left", fontsize=9)
-    return _png(fig, out_dir / "fig4f_collapse.png")
+    return save_png(fig, out_dir / "fig4f_collapse.png")
 
 
 def render_fits(run_dir, fits: dict, out_dir=None) -> list:

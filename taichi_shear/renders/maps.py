@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import (_OCC_CMAP, _OCC_LABEL, _case_label, _close, _draw_occurrence, _draw_profile,
-                     _extent, _fmt, _lam_value, _mirror, _occ_norm, _png, plt)
+from .common import (OCC_CMAP, OCC_LABEL, case_label, same_value, draw_occurrence, draw_profile,
+                     extent, fmt, lam_value, mirror, occ_norm, save_png, plt)
 
 #: The paper's Fig. 2 grid (P~ = 1).
 FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
@@ -21,24 +21,24 @@ MAX_FRAMES = 48
 FPS = 10
 
 
-def _select_cases(cases, summary):
+def select_cases(cases, summary):
     return cases
 
 
-def _fig_cases(cases, out_dir: Path) -> list:
+def draw_cases(cases, out_dir: Path) -> list:
     paths = []
     for stem, arr in cases:
         meta = arr["meta"]
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 5.2), layout="constrained",
                                        gridspec_kw={"width_ratios": [2.2, 1]})
         occ = arr.get("occurrence")
-        im = _draw_occurrence(ax0, arr, _occ_norm(1.0 if occ is None else float(occ.max())))
+        im = draw_occurrence(ax0, arr, occ_norm(1.0 if occ is None else float(occ.max())))
         if im is not None:
             # An inset in axes coordinates follows the box left after aspect="equal", so the
             # bar is as tall as the map (a plain colorbar would span the whole panel height).
-            fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=_OCC_LABEL)
+            fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=OCC_LABEL)
         ax0.set_title("occurrence probability P(r, h), mirrored section")
-        drew = _draw_profile(ax1, arr, meta)
+        drew = draw_profile(ax1, arr, meta)
         if not drew:
             ax1.text(0.5, 0.5, "no $R_h$ defined\n(omega not accumulated\nor no open band)",
                      ha="center", va="center", transform=ax1.transAxes)
@@ -49,8 +49,8 @@ def _fig_cases(cases, out_dir: Path) -> list:
         ax1.set_title(r"shear-zone centre $R_h(h)$")
         ax1.grid(alpha=0.3)
         ax1.legend(loc="best", fontsize=9)
-        fig.suptitle(f"case {stem}: {_case_label(meta)}")
-        paths.append(_png(fig, out_dir / f"case_{stem}.png"))
+        fig.suptitle(f"case {stem}: {case_label(meta)}")
+        paths.append(save_png(fig, out_dir / f"case_{stem}.png"))
     return paths
 
 
@@ -59,13 +59,13 @@ def _find(cases, H=None, g=None, lam=None, P=None):
     hits = []
     for stem, arr in cases:
         m = arr["meta"]
-        if H is not None and not _close(m["H_over_R"], H):
+        if H is not None and not same_value(m["H_over_R"], H):
             continue
-        if g is not None and not _close(m.get("g"), g):
+        if g is not None and not same_value(m.get("g"), g):
             continue
-        if lam is not None and not _close(_lam_value(m["lam"]), lam):
+        if lam is not None and not same_value(lam_value(m["lam"]), lam):
             continue
-        if P is not None and m.get("P") is not None and not _close(m["P"], P):
+        if P is not None and m.get("P") is not None and not same_value(m["P"], P):
             continue
         hits.append((stem, arr))
     if P is not None:
@@ -73,7 +73,7 @@ def _find(cases, H=None, g=None, lam=None, P=None):
     return hits
 
 
-def _select_fig2(cases, summary):
+def select_fig2(cases, summary):
     grid, missing = {}, []
     for H in FIG2_H:
         for g in FIG2_G:
@@ -89,9 +89,9 @@ def _select_fig2(cases, summary):
     return grid
 
 
-def _fig2(grid, out_dir: Path) -> list:
+def draw_fig2(grid, out_dir: Path) -> list:
     vmax = max(float(a["occurrence"].max()) for _, a in grid.values())
-    norm = _occ_norm(vmax)
+    norm = occ_norm(vmax)
     rows = FIG2_H[::-1]             # the paper: H grows from the bottom row to the top row
     r_max = max(float(a["r_over_R"][-1]) for _, a in grid.values())
     h_tops = [float(grid[H, FIG2_G[0]][1]["h_over_R"][-1]) for H in rows]
@@ -106,7 +106,7 @@ def _fig2(grid, out_dir: Path) -> list:
     for i, H in enumerate(rows):
         for k, g in enumerate(FIG2_G):
             ax = axes[i, k]
-            im = _draw_occurrence(ax, grid[H, g][1], norm, labels=False)
+            im = draw_occurrence(ax, grid[H, g][1], norm, labels=False)
             ax.set_xlim(-r_max, r_max)
             if i == 0:
                 ax.set_title(rf"$\tilde g$ = {g:g}", fontsize=13)
@@ -116,31 +116,31 @@ def _fig2(grid, out_dir: Path) -> list:
                 ax.tick_params(labelleft=False)
             if i == len(rows) - 1:
                 ax.set_xlabel("r/R")
-    fig.colorbar(im, ax=axes, label=_OCC_LABEL, shrink=0.6, aspect=30)
+    fig.colorbar(im, ax=axes, label=OCC_LABEL, shrink=0.6, aspect=30)
     fig.suptitle(r"Fig. 2: occurrence probability of the shear band, $\tilde P$ = 1",
                  fontsize=14)
-    return [_png(fig, out_dir / "fig2.png")]
+    return [save_png(fig, out_dir / "fig2.png")]
 
 
-def _select_fig5b(cases, summary):
+def select_fig5b(cases, summary):
     picked, missing = [], []
     for lam in FIG5B_LAM:
         hit = [sa for sa in _find(cases, H=FIG5B_H, lam=lam) if "R_h" in sa[1]]
         if hit:
             picked.append((lam, hit[0]))
         else:
-            missing.append(_fmt(lam).replace("∞", "inf"))
+            missing.append(fmt(lam).replace("∞", "inf"))
     if missing:
         raise ValueError(f"fig5b needs H/R={FIG5B_H:g} cases (with omega) at lam 0.25, 0.5, inf;"
                          f" missing lam {', '.join(missing)}")
     return picked
 
 
-def _fig5b(picked, out_dir: Path) -> list:
+def draw_fig5b(picked, out_dir: Path) -> list:
     fig, ax = plt.subplots(figsize=(8.5, 7), layout="constrained")
     for i, (lam, (stem, arr)) in enumerate(picked):
-        _draw_profile(ax, arr, arr["meta"], color=f"C{i}", label=f"λ = {_fmt(lam)}",
-                      narrow_label=f"λ = {_fmt(lam)}, narrow band (continuum)")
+        draw_profile(ax, arr, arr["meta"], color=f"C{i}", label=f"λ = {fmt(lam)}",
+                      narrow_label=f"λ = {fmt(lam)}, narrow band (continuum)")
     ax.set_xlabel(r"$R_h/R$")
     ax.set_ylabel("h/R")
     ax.set_ylim(0.0, FIG5B_H * 1.02)
@@ -148,10 +148,10 @@ def _fig5b(picked, out_dir: Path) -> list:
     ax.legend(fontsize=9, loc="upper left")
     ax.set_title(f"Fig. 5b: shear-zone centre in the bulk, H/R = {FIG5B_H:g}\n"
                  "solid: fluctuating band ± stderr, dashed: continuum narrow band")
-    return [_png(fig, out_dir / "fig5b.png")]
+    return [save_png(fig, out_dir / "fig5b.png")]
 
 
-def _select_animation(cases, summary):
+def select_animation(cases, summary):
     hit = next(((s, a) for s, a in cases if "bands_sample" in a), None)
     if hit is None:
         raise ValueError("animation needs a case saved with bands_sample "
@@ -159,7 +159,7 @@ def _select_animation(cases, summary):
     return hit
 
 
-def _fig_animation(hit, out_dir: Path) -> list:
+def draw_animation(hit, out_dir: Path) -> list:
     import imageio.v3 as iio
 
     stem, arr = hit
@@ -169,15 +169,15 @@ def _fig_animation(hit, out_dir: Path) -> list:
     K = sample.shape[0]
     frames_at = np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int))
     counts = np.zeros((n_r, n_h))
-    ext = _extent(arr)
+    ext = extent(arr)
     # Size the frame to the section (aspect="equal") plus room for the title and labels.
     fig, ax = plt.subplots(figsize=(10, 8.2 * (ext[3] - ext[2]) / (ext[1] - ext[0]) + 1.8),
                            layout="constrained")
-    norm = _occ_norm(1.0)
-    im = ax.imshow(_mirror(counts), origin="lower", extent=ext, aspect="equal",
-                   cmap=_OCC_CMAP, norm=norm, interpolation="nearest")
+    norm = occ_norm(1.0)
+    im = ax.imshow(mirror(counts), origin="lower", extent=ext, aspect="equal",
+                   cmap=OCC_CMAP, norm=norm, interpolation="nearest")
     fig.colorbar(im, cax=ax.inset_axes([1.015, 0.0, 0.02, 1.0]),
-                 label=_OCC_LABEL + "\n(bands so far)")
+                 label=OCC_LABEL + "\n(bands so far)")
     right, = ax.plot([], [], color="cyan", lw=2.0, label="instantaneous band")
     left, = ax.plot([], [], color="cyan", lw=2.0)
     ax.set_xlabel("r/R")
@@ -192,11 +192,11 @@ def _fig_animation(hit, out_dir: Path) -> list:
         counts[path[:, 0], path[:, 1]] += 1      # a path visits each node at most once
         if nxt < frames_at.size and k == frames_at[nxt]:
             nxt += 1
-            im.set_data(_mirror(counts / (k + 1)))
+            im.set_data(mirror(counts / (k + 1)))
             r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
             right.set_data(r, h)
             left.set_data(-r, h)
-            title.set_text(f"case {stem}: {_case_label(arr['meta'])}\nband {k + 1} of {K} "
+            title.set_text(f"case {stem}: {case_label(arr['meta'])}\nband {k + 1} of {K} "
                            "(replica 0)")
             fig.canvas.draw()
             frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())

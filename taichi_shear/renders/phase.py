@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import _HALO, _close, _estimate, _fmt, _lam_value, _png, plt
+from .common import HALO, same_value, estimate_of, fmt, lam_value, save_png, plt
 
 def _summary_cases(summary) -> list:
     return list(summary.get("cases", []))
@@ -44,7 +44,7 @@ def _threshold_lines(summary, P_main, gs):
     where g~/P~ lies inside the refined lam (no extrapolation). {} without transitions."""
     lams = [t for t in (summary.get("transitions") or {}).get("lams", [])
             if isinstance(t, dict) and (t.get("H_star") or {}).get("value") is not None]
-    pts = sorted((_lam_value(t["lam"]), t["H_star"]["value"]) for t in lams)
+    pts = sorted((lam_value(t["lam"]), t["H_star"]["value"]) for t in lams)
     pts = [(lam, h) for lam, h in pts if 0 < lam < math.inf]
     if len(pts) < 2:
         return {}
@@ -67,23 +67,23 @@ def _draw_thresholds(ax, refined, line, Ps, P_main):
     for P, (gl, Hl) in lines.items():
         if not np.isfinite(Hl).any():
             continue
-        main_lid = _close(P, P_main)
-        ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=_HALO,
+        main_lid = same_value(P, P_main)
+        ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=HALO,
                 label=rf"open/closed, $\tilde P$ = {P:g}")
         if not main_lid:        # two dotted lines: each says its lid at its right end
             end = np.flatnonzero(np.isfinite(Hl))[-1]
             ax.annotate(rf"$\tilde P$={P:g}", (gl[end], Hl[end]), xytext=(3, 2),
-                        textcoords="offset points", fontsize=7, path_effects=_HALO)
+                        textcoords="offset points", fontsize=7, path_effects=HALO)
 
 
-def _select_fig3(cases, summary):
+def select_fig3(cases, summary):
     rows = [c for c in _summary_cases(summary) if c.get("g") is not None and c["g"] > 0
             and c.get("P") is not None]
     Ps = sorted({float(c["P"]) for c in rows})
     # The paper's maps are at P~ = 1; other P~ only add their transition lines (dotted).
-    P_main = 1.0 if any(_close(p, 1.0) for p in Ps) else (
-        max(Ps, key=lambda p: sum(_close(c["P"], p) for c in rows)) if Ps else None)
-    main = [c for c in rows if P_main is not None and _close(c["P"], P_main)]
+    P_main = 1.0 if any(same_value(p, 1.0) for p in Ps) else (
+        max(Ps, key=lambda p: sum(same_value(c["P"], p) for c in rows)) if Ps else None)
+    main = [c for c in rows if P_main is not None and same_value(c["P"], P_main)]
     gs = sorted({float(c["g"]) for c in main})
     Hs = sorted({float(c["H_over_R"]) for c in main})
     if len(gs) < 2 or len(Hs) < 2:
@@ -92,21 +92,21 @@ def _select_fig3(cases, summary):
     return rows, Ps, P_main, main, gs, Hs, summary.get("transitions")
 
 
-def _fig3(sel, out_dir: Path) -> list:
+def draw_fig3(sel, out_dir: Path) -> list:
     rows, Ps, P_main, main, gs, Hs, transitions = sel
     keys = ("R_H_over_R", "W_H_over_R", "Omega_H0")
     maps = {k: np.full((len(Hs), len(gs)), np.nan) for k in keys}
     for c in main:
         i, j = Hs.index(float(c["H_over_R"])), gs.index(float(c["g"]))
         for k in keys:
-            maps[k][i, j] = _estimate(c.get(k))[0]
+            maps[k][i, j] = estimate_of(c.get(k))[0]
     maps["Omega_H0"] = 1.0 - maps["Omega_H0"]
 
     def line(P):
-        pts = [c for c in rows if _close(c["P"], P)]
+        pts = [c for c in rows if same_value(c["P"], P)]
         g_line = sorted({float(c["g"]) for c in pts})
         H_line = [_transition([(float(c["H_over_R"]), c.get("fraction_open")) for c in pts
-                               if _close(c["g"], g)]) for g in g_line]
+                               if same_value(c["g"], g)]) for g in g_line]
         return np.array(g_line), np.array(H_line)
 
     refined = _threshold_lines({"transitions": transitions}, P_main, gs)
@@ -132,7 +132,7 @@ def _fig3(sel, out_dir: Path) -> list:
               if (refined and len(refined) > 1) or len(Ps) > 1 else "")
     fig.suptitle(rf"Fig. 3: top-surface phase maps, $\tilde P$ = {P_main:g} "
                  f"(grey: undefined; dashed: half of the bands open{others})")
-    return [_png(fig, out_dir / "fig3.png")]
+    return [save_png(fig, out_dir / "fig3.png")]
 
 
 def _lam_axis(ax, lams):
@@ -172,7 +172,7 @@ def _groups(rows, key):
 def _errline(ax, x, rows, obs, **kw):
     from ..study.laws import MIN_OPEN_FRACTION
 
-    v, e = zip(*[_estimate(c.get(obs)) for c in rows]) if rows else ((), ())
+    v, e = zip(*[estimate_of(c.get(obs)) for c in rows]) if rows else ((), ())
     x, v, e = np.array(x, float), np.array(v, float), np.array(e, float)
     if obs in ("R_H_over_R", "W_H_over_R"):
         # Position and width of an *open* zone: a handful of open bands in a closed zone give
@@ -188,14 +188,14 @@ def _errline(ax, x, rows, obs, **kw):
     return bool(ok.any())
 
 
-def _select_fig4(cases, summary):
+def select_fig4(cases, summary):
     rows = _summary_cases(summary)
     if len(rows) < 2:
         raise ValueError(f"fig4 needs >= 2 cases in summary.json (got {len(rows)})")
-    return [dict(c, _lam=_lam_value(c["lam"])) for c in rows]
+    return [dict(c, _lam=lam_value(c["lam"])) for c in rows]
 
 
-def _fig4(rows, out_dir: Path) -> list:
+def draw_fig4(rows, out_dir: Path) -> list:
     fig, axes = plt.subplots(2, 2, figsize=(13, 10), layout="constrained")
     (ax_a, ax_b), (ax_d, ax_e) = axes
     by_H = _groups(rows, lambda c: float(c["H_over_R"]))
@@ -208,7 +208,7 @@ def _fig4(rows, out_dir: Path) -> list:
     for H, grp in by_H.items():
         for m, P in enumerate(Ps):
             sel = [c for c in grp if c.get("g") is not None and c["g"] > 0
-                   and _close(c.get("P"), P)]
+                   and same_value(c.get("P"), P)]
             if len(sel) >= 1:
                 any_a |= _errline(ax_a, [c["g"] for c in sel], sel, "R_H_over_R",
                                   color=Hcol[H], marker=markers[m % len(markers)],
@@ -240,7 +240,7 @@ def _fig4(rows, out_dir: Path) -> list:
             by_g = _groups(grp, lambda c: -1.0 if c.get("g") is None else float(c["g"]))
             for k, (g, sub) in enumerate(by_g.items()):
                 any_p |= _errline(ax, [c["H_over_R"] for c in sub], sub, obs, color=col,
-                                  lw=1.0 + 1.2 * k, label=f"λ = {_fmt(lam)}" if k == 0 else None)
+                                  lw=1.0 + 1.2 * k, label=f"λ = {fmt(lam)}" if k == 0 else None)
         ax.set_xlabel("H/R")
         ax.set_ylabel(ylab)
         ax.set_title(title)
@@ -257,4 +257,4 @@ def _fig4(rows, out_dir: Path) -> list:
             ax.legend(fontsize=8, ncol=2 if len(ax.get_legend_handles_labels()[0]) > 6 else 1)
     fig.suptitle("Fig. 4: top-surface characteristics of the shear zone "
                  r"(a, b, d: open zones only; line width in d, e grows with $\tilde g$)")
-    return [_png(fig, out_dir / "fig4.png")]
+    return [save_png(fig, out_dir / "fig4.png")]

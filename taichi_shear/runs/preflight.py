@@ -151,7 +151,7 @@ def available_memory() -> int | None:
     return min(values) if values else None
 
 
-def _size(n: float) -> str:
+def size_text(n: float) -> str:
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if n < 1024 or unit == "PiB":
             return f"{n:.3g} {unit}" if unit != "B" else f"{int(n)} B"
@@ -189,14 +189,14 @@ def check_memory(scenario: Scenario, available: int | None = None) -> dict:
         if est["max_elements"] >= INDEX_LIMIT:
             fail_at(scenario, where,
                     f"{what} would allocate an array of {est['max_elements']:.3g} elements "
-                    f"('{est['largest']}'; {_size(est['bytes'])} in all), past the 2**31 that "
+                    f"('{est['largest']}'; {size_text(est['bytes'])} in all), past the 2**31 that "
                     "32-bit indices reach; lower lattice.R_over_d, H_over_R or sampling.replicas")
         need = MEMORY_FACTOR * est["bytes"]
         if available is not None and need > available:
             fail_at(scenario, where,
-                    f"{what} needs about {_size(need)} of memory ({MEMORY_FACTOR} x "
-                    f"{_size(est['bytes'])} of engine arrays, largest '{est['largest']}'), more "
-                    f"than the {_size(available)} available; lower lattice.R_over_d, H_over_R "
+                    f"{what} needs about {size_text(need)} of memory ({MEMORY_FACTOR} x "
+                    f"{size_text(est['bytes'])} of engine arrays, largest '{est['largest']}'), more "
+                    f"than the {size_text(available)} available; lower lattice.R_over_d, H_over_R "
                     "or sampling.replicas")
         if worst is None or est["bytes"] > worst["bytes"]:
             worst = est
