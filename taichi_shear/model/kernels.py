@@ -303,7 +303,7 @@ def kernels(fp, want_occurrence, want_omega):
                     requeue_invalid(b, ntop[b], stack, flag, c, T, succ, mstep, mcell, mcw, mnc,
                                     mlb, G, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
                 if phase < 0 or phase == PH_RESEED:
-                    reseed(b, path, path_len, offsets, flag, c, T, succ, mstep, mcell, mcw, mnc,
+                    reseed(b, ntop[b], stack, path, path_len, offsets, flag, c, T, succ, mstep, mcell, mcw, mnc,
                            mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
                     steps_done[b] = step + 1
 

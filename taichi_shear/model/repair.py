@@ -114,8 +114,8 @@ def requeue_func(fp, heap_set, is_target, best_out):
                         hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
                         n_r, n_h, j_top):
         """6a. Re-evaluate each reset node from its valid neighbours (a real path: an upper
-        bound) and queue it if it has one (see the module docstring); then clear the walk
-        bits (a refreshed grain keeps its bits 1/2 for 6b)."""
+        bound) and queue it if it has one (see the module docstring). The flags stay for 6b,
+        which clears them."""
         for q in range(top):
             xi, xj = stack[b, q, 0], stack[b, q, 1]
             if not is_target(xi, xj, j_top):
@@ -128,8 +128,6 @@ def requeue_func(fp, heap_set, is_target, best_out):
                 else:
                     # stays at infinity: out of the queue if a previous band left it there
                     heap_set(b, xi * n_h + xj, ti.cast(INF, fp), hkey, hnode, hpos, hsize)
-        for q in range(top):
-            flag[b, stack[b, q, 0], stack[b, q, 1]] &= ti.i8(3)
 
     return requeue_invalid
 
@@ -138,14 +136,16 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
     """Step 6b as a ti.func."""
 
     @ti.func
-    def improve_crossers(b, ni, nj, c: ti.template(), T: ti.template(), succ: ti.template(),
+    def improve_crossers(b, ni, nj, flag: ti.template(), c: ti.template(), T: ti.template(),
+                         succ: ti.template(),
                          mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
                          mnc: ti.template(), mlb: ti.template(), G: ti.template(),
                          xm: ti.template(), xcell: ti.template(), hkey: ti.template(),
                          hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
                          n_r, n_h, j_top):
         """The moves that cross a decreased grain (ni, nj) between their ends got cheaper:
-        relax each from its start, queueing any start that improves."""
+        relax each from its start, queueing any start that improves. A reset start is left
+        out: the requeue already gave it its best valid move under the new weights."""
         for k in range(xm.shape[0] - 1):
             m = xm[k]
             yi = ni - xcell[k, 0]
@@ -154,7 +154,7 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
             vj = yj + mstep[m, 1]
             if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
                     and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
-                    and T[b, vi, vj] + mlb[m] * G[yi, yj] < T[b, yi, yj]:
+                    and (flag[b, yi, yj] & 8) == 0 and T[b, vi, vj] + mlb[m] * G[yi, yj] < T[b, yi, yj]:
                 cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                 if cand < T[b, yi, yj]:
                     T[b, yi, yj] = cand
@@ -162,7 +162,8 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
                     heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
 
     @ti.func
-    def reseed(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
+    def reseed(b, top, stack: ti.template(), path: ti.template(), path_len: ti.template(),
+               offsets: ti.template(),
                flag: ti.template(), c: ti.template(), T: ti.template(),
                succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
                mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
@@ -172,22 +173,29 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
         bounds: the grain's own moves (best_out, only what beats its current value), the
         moves into it (the grain is queued: relax visits its predecessors when it settles;
         its own value almost always falls, its cell being the start of all its moves), and
-        the moves that cross it between their ends. Leaves flag all zero."""
+        the moves that cross it between their ends; of these, only what the requeue did
+        not do already (a reset grain or start got its best valid move there, under the new
+        weights). Leaves flag all zero."""
         for q in range(path_len[b]):
             for o in range(offsets.shape[0]):
                 ni = path[b, q, 0] + offsets[o, 0]
                 nj = path[b, q, 1] + offsets[o, 1]
                 if 0 <= ni < n_r and 0 <= nj < n_h:
-                    if flag[b, ni, nj] == 2:
-                        if not is_target(ni, nj, j_top):
-                            best, arg = best_out(b, ni, nj, T[b, ni, nj], False, c, T, flag,
-                                                 mstep, mcell, mcw, mnc, mlb, G, n_r, n_h)
-                            if arg >= 0:
-                                T[b, ni, nj] = best
-                                succ[b, ni, nj] = arg
-                        heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
-                        improve_crossers(b, ni, nj, c, T, succ, mstep, mcell, mcw, mnc, mlb, G,
-                                         xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
-                    flag[b, ni, nj] = ti.i8(0)
+                    if (flag[b, ni, nj] & 3) == 2:
+                        if (flag[b, ni, nj] & 8) == 0:      # reset: the requeue did this
+                            if not is_target(ni, nj, j_top):
+                                best, arg = best_out(b, ni, nj, T[b, ni, nj], False, c, T,
+                                                     flag, mstep, mcell, mcw, mnc, mlb, G,
+                                                     n_r, n_h)
+                                if arg >= 0:
+                                    T[b, ni, nj] = best
+                                    succ[b, ni, nj] = arg
+                            heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
+                        improve_crossers(b, ni, nj, flag, c, T, succ, mstep, mcell, mcw, mnc,
+                                         mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h,
+                                         j_top)
+                    flag[b, ni, nj] &= ti.i8(~3)
+        for q in range(top):
+            flag[b, stack[b, q, 0], stack[b, q, 1]] = ti.i8(0)
 
     return reseed
