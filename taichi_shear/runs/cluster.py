@@ -279,13 +279,14 @@ def transition_on_worker(base, lam, settings, kept: dict, threads, version) -> d
     if version != __version__:
         raise RuntimeError(f"this worker runs taichi_shear {__version__}, the client {version}")
     from ..model.runtime import active_arch
-    from ..study.transition import MemoryRowCache, find_transition, simulate_counts
+    from ..study.transition import MemoryRowCache, find_transition
+    from .compute import row_counts
 
     cache = MemoryRowCache(kept)
     first = [threads if active_arch() is None else None]
 
     def runner(case):
-        counts = simulate_counts(case, first[0])
+        counts = row_counts(case, first[0])
         first[0] = None
         return counts
 

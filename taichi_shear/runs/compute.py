@@ -1,7 +1,8 @@
 """One way to compute a case: `compute_case` gives the arrays of cases/NNN.npz and the record
-of its summary entry, wherever it runs (the serial runner, a Dask worker, the transition
-finder's row cases go through `simulate` the same way). Writing it is the run directory's
-(`RunDir.keep_case`); sequencing the cases is the runner's.
+of its summary entry, `row_counts` a transition row case's open-band counts, wherever they run
+(the serial runner, a Dask worker); both go through `run_case`, the one call of the engine.
+Writing them is the run directory's (`RunDir.keep_case`, the row cache); sequencing them is the
+runner's.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import time
 from ..model.physics import format_lam
 from ..results import case_arrays, case_file
 
-__all__ = ["compute_case", "run_case", "narrow_summary", "keep_bands", "weight",
+__all__ = ["compute_case", "row_counts", "run_case", "narrow_summary", "keep_bands", "weight",
            "target_message"]
 
 
@@ -71,6 +72,13 @@ def compute_case(k: int, case, model: str, keep: int = 0, progress=None, threads
                        "timing": {"case": k, "seconds": result.seconds,
                                   "setup_seconds": result.compile_seconds,
                                   "bands_per_s": result.bands_per_s}}}
+
+
+def row_counts(case, threads=None) -> dict:
+    """A transition row case: its open bands per replica (study.transition.open_counts)."""
+    from ..study.transition import open_counts
+
+    return open_counts(run_case(case, threads=threads))
 
 
 def keep_bands(animation, k: int) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 from .. import __version__
 from .checkpoint import CHECKPOINT_SECONDS
 from ..model.physics import format_lam
+from . import compute
 from .compute import compute_case, keep_bands, target_message, weight
 from ..results import read_summary
 from .rundir import RunDir
@@ -288,16 +289,10 @@ def _refine_transitions(scenario, rundir, stop, threads, show_progress, client=N
                                           scenario.finder_settings(), cache,
                                           threads=worker_threads, stop=stop, on_lam=on_lam)
         return find_transitions(scenario.cases()[0], lams, scenario.finder_settings(),
-                                runner=lambda case: _row_counts(case, threads),
+                                runner=lambda case: compute.row_counts(case, threads),
                                 cache=cache, on_case=on_case, stop=lambda: stop["requested"])
     finally:
         bar.close()
-
-
-def _row_counts(case, threads):
-    from ..study.transition import simulate_counts as _simulate_counts
-
-    return _simulate_counts(case, threads)
 
 
 def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunReport:

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ..results import read_json, write_json
+from . import compute
 from .folders import RunDirError, check_out_dir
 from ..study.transition import RowCache, find_transitions
 
@@ -65,8 +66,8 @@ def threshold_into(scenario, settings, out: Path, overwrite: bool = False,
         bar.update(1)
 
     try:
-        result = find_transitions(base, lams, settings, cache=RowCache(out / ".rows"),
-                                  on_case=on_case)
+        result = find_transitions(base, lams, settings, runner=compute.row_counts,
+                                  cache=RowCache(out / ".rows"), on_case=on_case)
     except KeyboardInterrupt:
         from .runner import RunInterrupted
 

@@ -42,7 +42,7 @@ from ..model.physics import format_lam
 
 __all__ = ["FinderSettings", "RowCounts", "find_transition", "find_transitions",
            "assemble_transitions", "row_key", "RowCache", "MemoryRowCache", "row_case",
-           "clopper_pearson", "simulate_counts"]
+           "clopper_pearson", "simulate_counts", "open_counts"]
 
 
 @dataclass(frozen=True)
@@ -150,16 +150,22 @@ def row_case(base: Case, lam: float, row: int, pass_: int = 0, bands: int | None
                       **({"bands": bands} if bands is not None else {}))
 
 
-def simulate_counts(case: Case, threads=None) -> dict:
-    """The default runner: simulate the case and count its open bands per replica."""
+def open_counts(res) -> dict:
+    """What a row case gives the finder: the open bands per replica of a simulate.Result, the
+    bands per replica, and its cost."""
     from ..model.lattice import KIND_OPEN
-    from ..model.simulate import simulate
 
-    res = simulate(case, threads=threads)
     k = (res.records_kind == KIND_OPEN).sum(axis=1)
     return {"k": [int(x) for x in k], "n": [int(res.n_bands)] * len(k),
             "nodes_settled": int(res.extra.get("nodes_settled") or 0),
             "seconds": float(res.seconds)}
+
+
+def simulate_counts(case: Case, threads=None) -> dict:
+    """The default runner: simulate the case and count its open bands per replica."""
+    from ..model.simulate import simulate
+
+    return open_counts(simulate(case, threads=threads))
 
 
 def row_key(case: Case) -> str:

@@ -203,7 +203,7 @@ def _curve(summary):
 
 @pytest.mark.usefixtures("taichi_cpu")
 def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkeypatch, capsys):
-    import taichi_shear.runs.runner as run_module
+    import taichi_shear.runs.compute as run_module
 
     path = tmp_path / "tiny.yaml"
     path.write_text(LAWS_TINY)
@@ -211,7 +211,7 @@ def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkey
     whole = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert len(whole["cases"]) == 2 and whole["transitions"]["lams"][0]["lam"] == "inf"
     # killed during the transitions: exit 130, the finished row cases are kept ...
-    real, calls = run_module._row_counts, []
+    real, calls = run_module.row_counts, []
 
     def dying(case, threads):
         calls.append(case)
@@ -219,13 +219,13 @@ def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkey
             raise KeyboardInterrupt
         return real(case, threads)
 
-    monkeypatch.setattr(run_module, "_row_counts", dying)
+    monkeypatch.setattr(run_module, "row_counts", dying)
     assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 130
     assert len(list((tmp_path / "b" / ".partial" / "transitions").glob("*.json"))) == 2
     # ... and the rerun computes only the rest, and gets the same curve
     monkeypatch.undo()
     again = []
-    monkeypatch.setattr(run_module, "_row_counts",
+    monkeypatch.setattr(run_module, "row_counts",
                         lambda case, threads: again.append(case) or real(case, threads))
     assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 0
     resumed = json.loads((tmp_path / "b" / "summary.json").read_text())
@@ -235,12 +235,12 @@ def test_a_run_refines_its_transitions_and_resumes_after_a_kill(tmp_path, monkey
 
 
 def test_threshold_command_interrupted_says_how_to_resume(tmp_path, capsys, monkeypatch):
-    import taichi_shear.study.transition as transition
+    import taichi_shear.runs.compute as compute
 
-    def killed(case, threads=None):
+    def killed(case, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(transition, "simulate_counts", killed)
+    monkeypatch.setattr(compute, "run_case", killed)      # the command's row cases run here
     out = tmp_path / "thr"
     assert main(["threshold", "--lam", "inf", "--set", "lattice.R_over_d=12", "--out", str(out),
                  "--quiet"]) == 130
