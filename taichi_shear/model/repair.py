@@ -154,7 +154,8 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
             vj = yj + mstep[m, 1]
             if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
                     and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
-                    and (flag[b, yi, yj] & 8) == 0 and T[b, vi, vj] + mlb[m] * G[yi, yj] < T[b, yi, yj]:
+                    and (flag[b, yi, yj] & 8) == 0 \
+                    and T[b, vi, vj] + mlb[m] * G[yi, yj] < T[b, yi, yj]:
                 cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                 if cand < T[b, yi, yj]:
                     T[b, yi, yj] = cand

@@ -241,3 +241,36 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
         np.testing.assert_array_equal(sa[name], sb[name], err_msg=name)
     with pytest.raises(RuntimeError):
         b.advance_phase("relax")
+
+
+@pytest.mark.parametrize("stencil", [4, 16, 32, 48])
+@pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
+@pytest.mark.parametrize("lam", [1.0, np.inf, 0.0])
+def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
+    """The pruning bound mlb[m] * G[u] is below the cost of every move from every node, for
+    the weakest strengths a draw can give, in both precisions (so a pruned move could never
+    have won); the flat crossers table is the (move, interior grain) pairs in the order of
+    the nested loop it replaces."""
+    from taichi_shear.model.stencil import host_tables
+
+    lattice = Lattice(0.6, 20, stencil, lam, move_cost=move_cost)
+    q = Strengths("uniform", 0.6).quantile_table()
+    mlb, G, xm, xcell = host_tables(lattice, q.min())
+    rng = np.random.default_rng(3)
+    for mu in (np.full((lattice.n_r, lattice.n_h), q.min()),
+               rng.choice(q, (lattice.n_r, lattice.n_h))):
+        for dtype in (np.float64, np.float32):
+            c = lattice.node_weight(mu).astype(dtype)
+            for m, (a, b, _) in enumerate(lattice.moves):
+                # every start (i, j) whose move ends in the lattice, at once
+                i0, i1 = max(0, -a), lattice.n_r - max(0, a)
+                j0, j1 = max(0, -b), lattice.n_h - max(0, b)
+                cost = np.zeros((i1 - i0, j1 - j0), dtype=dtype)
+                for di, dj, w in lattice.cells[m]:
+                    cost += dtype(w) * c[i0 + di:i1 + di, j0 + dj:j1 + dj]
+                bound = dtype(mlb[m]) * G[i0:i1, j0:j1].astype(dtype)
+                assert (cost >= bound).all()
+    pairs = [(m, di, dj) for m, cells in enumerate(lattice.cells) for di, dj, _ in cells[1:-1]]
+    assert list(zip(xm[:-1], xcell[:-1, 0], xcell[:-1, 1])) == pairs and xm[-1] == -1
+    if move_cost == "endpoints":
+        assert len(pairs) == 0
