@@ -238,8 +238,12 @@ def format_breakdown(out: dict) -> str:
     """The breakdown as a few printable lines."""
     lines = [f"R/d {out['R_over_d']} ({out['n_nodes']} nodes), {out['replicas']} replicas on "
              f"{out['threads']} threads, {out['bands']} bands; per band of one replica:"]
+    total = out["phase_sum"]
     for p, t in out["phases"].items():
-        lines.append(f"  {p:<10} {1e6 * t:9.1f} us  {100 * t / out['phase_sum']:5.1f} %")
+        # a step cheaper than the launch it is timed in reads 0 once the launch is subtracted;
+        # all of them can on a loaded machine, and then there is no share to give
+        share = f"{100 * t / total:5.1f} %" if total > 0 else "    - %"
+        lines.append(f"  {p:<10} {1e6 * t:9.1f} us  {share}")
     lines.append(f"  {'sum':<10} {1e6 * out['phase_sum']:9.1f} us   (fused advance: "
                  f"{1e6 * out['fused']:.1f} us; launch {1e6 * out['launch']:.1f} us/step subtracted)")
     lines.append(f"  settled {out['nodes_settled']:.0f}, reset {out['nodes_reset']:.0f} nodes per "

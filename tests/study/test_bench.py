@@ -57,3 +57,15 @@ def test_bench_engine_reports_the_scaling_table():
         assert r["ratio"] == pytest.approx(r["bands_per_s"] / r["scipy_bands_per_s"])
     assert rows[1]["n_nodes"] > rows[0]["n_nodes"]
     assert "exponent_fit" in out["scaling"] and "exponent_100_400" not in out["scaling"]
+
+
+def test_breakdown_text_when_every_step_is_below_the_launch_cost():
+    """On a loaded machine every step can read 0 once the launch is subtracted: the text says
+    so instead of dividing by zero (a CI run failed on it)."""
+    from taichi_shear.study.bench import format_breakdown
+
+    out = {"R_over_d": 100, "n_nodes": 7881, "replicas": 8, "threads": 2, "bands": 30,
+           "phases": {"relax": 0.0, "trace": 0.0}, "phase_sum": 0.0, "fused": 1e-3,
+           "launch": 1e-3, "nodes_settled": 620, "nodes_reset": 559, "ns_per_settled": 0.0}
+    text = format_breakdown(out)
+    assert "relax" in text and "- %" in text
