@@ -263,6 +263,41 @@ PAPER = {"a": 2.7, "b": -1.7, "c": 1.5, "beta": 2.0 / 3.0, "alpha": 2.8}
 _LAW = {"a": "position", "b": "position", "c": "position", "beta": "width", "alpha": "axial"}
 
 
+def tail_excess(summary: dict, fits: dict, below: float = 1e-2) -> dict:
+    """Law 3's far tail against the sampling: every refined row where the fitted stretched
+    exponential predicts an open fraction p in [1e-12, below), its measured fraction against p
+    in units of the row's jackknife stderr over replicas (which carries the correlation of
+    bands within a replica). Many rows beyond +2 se say the excess is the model's (the law
+    does not describe the tail), rows within +-2 se that it is the sampling's."""
+    def lam_value(x):
+        return math.inf if str(x) == "inf" else float(x)
+
+    a, b, c = (fits["position"]["params"][k] for k in "abc")
+    alpha, sigma = fits["axial"]["params"]["alpha"], fits["axial"]["params"]["sigma"]
+    H_c = {lam_value(k): v for k, v in fits["axial"]["params"]["H_c"].items()}
+    out = {"rows": 0, "above_2se": 0, "within_2se": 0, "below_2se": 0, "no_open_band": 0}
+    ratios = []
+    for t in summary["transitions"]["lams"]:
+        lam = lam_value(t["lam"])
+        if lam not in H_c:
+            continue
+        f = a + b if math.isinf(lam) else a + b / (1 + math.exp(-(math.log(lam) + c)))
+        for r in t["rows"]:
+            x = f * (r["H_over_R"] - H_c[lam])
+            p = math.exp(-((x / sigma) ** alpha)) if x > 0 else 1.0
+            if not 1e-12 <= p < below:
+                continue
+            out["rows"] += 1
+            if r["n_open"] == 0:
+                out["no_open_band"] += 1
+                continue
+            ratios.append(r["fraction_open"] / p)
+            z = (r["fraction_open"] - p) / r["stderr"] if r["stderr"] else math.inf
+            out["above_2se" if z > 2 else "below_2se" if z < -2 else "within_2se"] += 1
+    out["median_measured_over_law"] = float(np.median(ratios)) if ratios else None
+    return out
+
+
 def pool(run_dirs) -> dict:
     """The full protocol's laws over seeds: per run (fits.json of `taichi-shear run
     scenarios/laws.yaml --set sampling.seed=S ...`) a, b, c, beta (and its kappa table), alpha,
@@ -288,6 +323,9 @@ def pool(run_dirs) -> dict:
         run["sigma"] = ax.get("params", {}).get("sigma")
         run["H_c"] = ax.get("params", {}).get("H_c")
         run["kappa"] = (fits.get("width") or {}).get("extra", {}).get("kappa_sensitivity")
+        summary = json.loads((d / "summary.json").read_text())
+        if "error" not in ax and "error" not in (fits.get("position") or {"error": 1}):
+            run["tail"] = tail_excess(summary, fits)
         groups.setdefault(name, []).append(run)
     out = {}
     for name, runs in groups.items():
@@ -327,6 +365,14 @@ def pool_report(pooled: dict) -> str:
         lines.append("| seed SD / fit se | " + " | ".join(
             (f"{m[q]['seed_sd']:.2g} / {m[q]['fit_se_rms']:.2g}" if m[q]["seed_sd"] is not None
              else f"- / {m[q]['fit_se_rms']:.2g}") if q in m else "" for q in PAPER) + " |")
+        for r in g["runs"]:
+            t = r.get("tail")
+            if t:
+                lines.append(f"far tail (law < 1e-2), seed {r['seed']}: {t['rows']} rows; "
+                             f"{t['above_2se']} above the law by > 2 jackknife se, "
+                             f"{t['within_2se']} within, {t['below_2se']} below, "
+                             f"{t['no_open_band']} without an open band; measured/law median "
+                             f"{t['median_measured_over_law']:.3g}")
         lines.append("")
     return "\n".join(lines)
 
