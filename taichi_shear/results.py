@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ import numpy as np
 FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
 
 __all__ = ["FIGURES", "save_case", "load_case", "write_json", "read_json", "read_summary", "case_arrays",
-           "atomic_write", "save_npz", "case_file"]
+           "atomic_write", "save_npz", "case_file", "NPZ_DAMAGE"]
 
 
 def _est_arrays(estimates):
@@ -112,8 +113,16 @@ def save_case(path: Path, result, meta: dict):
     save_npz(path, case_file(case_arrays(result), meta))
 
 
+#: What reading a damaged or truncated .npz raises (every member is read whole, with its CRC).
+NPZ_DAMAGE = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
+
+
 def load_case(path: Path) -> dict:
-    """Arrays of a saved case plus 'meta' (a dict)."""
+    """Arrays of a saved case plus 'meta' (a dict), every member read whole.
+
+    Raises:
+        one of NPZ_DAMAGE for a missing, truncated or damaged file.
+    """
     with np.load(path, allow_pickle=False) as z:
         out = {k: z[k] for k in z.files}
     out["meta"] = json.loads(str(out["meta"]))

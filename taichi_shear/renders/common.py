@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import colors, patheffects  # noqa: E402
 
 from ..model.narrow import narrow_band  # noqa: E402
-from ..results import load_case  # noqa: E402
+from ..results import NPZ_DAMAGE, load_case  # noqa: E402
 
 #: Matching tolerance for the controls a figure asks for (H/R, g~, P~, lam).
 TOL = 1e-9
@@ -65,7 +65,7 @@ def load_cases(run_dir: Path, unreadable: dict | None = None) -> list:
     for p in sorted((run_dir / "cases").glob("*.npz")):
         try:
             out.append((p.stem, load_case(p)))
-        except Exception as err:        # noqa: BLE001 - a damaged file names itself
+        except NPZ_DAMAGE as err:       # a damaged file names itself
             if unreadable is None:
                 raise ValueError(f"{p}: cannot be read ({type(err).__name__})") from None
             unreadable[str(p)] = f"cannot be read ({type(err).__name__})"

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import json
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ..results import save_npz, write_json
+from ..results import NPZ_DAMAGE, save_npz, write_json
 from ..texts import notice
 
 __all__ = ["CaseCheckpoint", "CHECKPOINT_SECONDS"]
@@ -24,8 +23,6 @@ __all__ = ["CaseCheckpoint", "CHECKPOINT_SECONDS"]
 #: from milliseconds (R/d = 20) to seconds (R/d = 400), and a checkpoint costs a copy of the
 #: engine's arrays (a few ms to ~0.1 s), so at most this much compute is lost to a kill.
 CHECKPOINT_SECONDS = 30.0
-#: What reading a damaged .npz raises.
-_DAMAGED = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
 
 
 # --- the running case's checkpoint ------------------------------------------------------------
@@ -65,7 +62,7 @@ class CaseCheckpoint:
         then the case starts over, which gives the same numbers, only later)."""
         try:
             z = self._read()
-        except _DAMAGED as err:
+        except NPZ_DAMAGE as err:
             notice(f"{self.path}: unreadable checkpoint ({type(err).__name__}); case {self.index} "
                    "starts over")
             return None
@@ -82,7 +79,7 @@ class CaseCheckpoint:
         try:
             z = self._read()
             return None if z is None else int(z["engine.steps"])
-        except _DAMAGED:
+        except NPZ_DAMAGE:
             return None
 
     def after_chunk(self, state_fn):

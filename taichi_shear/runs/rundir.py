@@ -27,10 +27,8 @@ from __future__ import annotations
 
 import os
 import re
-import zipfile
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from .checkpoint import CaseCheckpoint
@@ -39,7 +37,7 @@ from .identity import (case_count, differences, filled, fingerprint_of, identity
                        table_digest)
 from .manifest import (ManifestError, digest, install, legacy_files, read_manifest,
                        remove_files, vouched, write_manifest)
-from ..results import atomic_write, read_json, save_npz, write_json
+from ..results import NPZ_DAMAGE, atomic_write, load_case, read_json, save_npz, write_json
 from ..texts import notice
 
 __all__ = ["RunDir", "OUTPUTS"]
@@ -442,11 +440,9 @@ class RunDir:
 
 
 def _npz_whole(path: Path) -> bool:
-    """Whether an .npz reads whole (every member, with its CRC)."""
+    """Whether a case file reads whole (every member, with its CRC, and its meta)."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            for name in z.files:
-                z[name]
+        load_case(path)
         return True
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+    except NPZ_DAMAGE:
         return False

@@ -208,18 +208,8 @@ def _redraw(scenario, out_dir) -> dict:
     from ..renders import draw_figures
     from .folders import write_into_run
 
-    figures = [f for f in figures_for(scenario.settings) if f != "laws"]
     _, errors = write_into_run(out_dir, lambda tmp: draw_figures(
-        out_dir, out_dir=tmp / "renders", figures=figures))
-    if "laws" in figures_for(scenario.settings):
-        from ..renders.laws import render_fits
-        from ..results import read_json
-
-        try:
-            write_into_run(out_dir, lambda tmp: render_fits(
-                out_dir, read_json(out_dir / "fits.json"), out_dir=tmp / "renders"))
-        except Exception as err:        # noqa: BLE001 - one line, the numbers are intact
-            errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
+        out_dir, out_dir=tmp / "renders", figures=figures_for(scenario.settings)))
     return errors
 
 
@@ -309,9 +299,8 @@ def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunRe
     figure_errors = {}
     figures = figures_for(scenario.settings)
     if figures:
-        from ..renders import render_run
+        from ..renders import draw_figures
 
-        (rundir.stage / "renders").mkdir(exist_ok=True)
         if "laws" in figures:
             # the fits are results, not only a figure: fits.json is written with the run
             from ..study.laws import fit_dir
@@ -321,11 +310,9 @@ def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunRe
             except Exception as err:       # noqa: BLE001 - the numbers are kept regardless
                 figure_errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
                 figures = [f for f in figures if f != "laws"]
-        for name in figures:     # one at a time: a failing figure does not stop the others
-            try:
-                render_run(rundir.stage, out_dir=rundir.stage / "renders", figures=[name])
-            except Exception as err:
-                figure_errors[name] = f"{type(err).__name__}: {first_line(err)}"
+        # one at a time: a failing figure does not stop the others (the cases are read once)
+        _, failed = draw_figures(rundir.stage, out_dir=rundir.stage / "renders", figures=figures)
+        figure_errors.update(failed)
     rundir.commit()
     return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
                      kept=kept, computed=computed, figure_errors=figure_errors)
