@@ -4,8 +4,8 @@
 
 The narrow band (mu = 1) converges in the stencil (benchmarks/convergence.py); that does not
 prove it for the fluctuating zone, whose bands are shaped by the disorder. This script runs
-the fluctuating model at the paper's R/d = 100 with the default P(mu_eff) (uniform, half-width
-0.1, refreshed within xi = 1 grain) on a fixed set of physical cases, for 16, 32 and 48
+the fluctuating model at the paper's R/d = 100 with the default P(mu_eff) (lognormal, CV 0.25,
+refreshed within xi = 1.3 grains) on a fixed set of physical cases, for 16, 32 and 48
 neighbours, with the chain-of-grains move costs (the default) and the older endpoint costs,
 and prints one Markdown table (the one in benchmarks/convergence.md). Every value carries its
 jackknife stderr over replicas. Each finished row is appended to the JSON at once, and a rerun

@@ -5,7 +5,7 @@ description: Gravity turns closed shear zones into open ones (paper Fig. 2)
 model: fluctuating
 accuracy: paper                  # stencil, replicas, bands, burn-in: the measured 'paper' level
 lattice: {R_over_d: 100}         # the paper's grain size
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {seed: 2}
 grid: {H_over_R: [0.48, 0.55, 0.77, 0.88, 1.10], g: [0.01, 1, 100], P: [1]}
 renders: [fig2, cases]

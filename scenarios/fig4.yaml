@@ -5,7 +5,7 @@ description: Universal characteristics of shear zones (paper Fig. 4a, b, d, e)
 model: fluctuating
 accuracy: paper                  # stencil, replicas, bands, burn-in: the measured 'paper' level
 lattice: {R_over_d: 100}         # the paper's grain size
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {seed: 4}
 grid:
   H_over_R: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]

@@ -5,7 +5,7 @@ name: fig5b
 description: Band position inside the bulk, H/R = 0.55 (paper Fig. 5b)
 model: fluctuating
 lattice: {R_over_d: 100, stencil: 32}
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {replicas: 16, bands: 4000, burn_in: 500, seed: 5}
 cases:
   - {H_over_R: 0.55, g: 0.25, P: 1}

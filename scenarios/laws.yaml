@@ -5,7 +5,7 @@ description: Heights x lam grid for the position, width and axial-velocity laws
 model: fluctuating
 accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
 lattice: {R_over_d: 100}         # the paper's grain size
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {seed: 6}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]

@@ -6,7 +6,7 @@ description: Shear zone of a lidded layer from Earth to a small asteroid
 model: fluctuating
 accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
 lattice: {R_over_d: 100}         # the paper's grain size
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {seed: 7}
 grid:
   H_over_R: [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]

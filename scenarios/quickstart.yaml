@@ -4,7 +4,7 @@ name: quickstart
 description: Free surface vs a lid at Earth gravity, H/R = 0.5
 model: fluctuating
 lattice: {R_over_d: 40}          # coarse grains: a quick look, not the paper's R/d = 100
-fluctuations: {distribution: uniform, width: 0.1, radius: 1}
+fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
 sampling: {seed: 1}              # replicas, bands, burn-in: accuracy 'standard' (the default)
 cases:
   - {H_over_R: 0.5, g: 1, P: 0}     # free surface (lam = inf)

@@ -86,11 +86,13 @@ class Case:
     stencil: int | None = None
     move_cost: str = "grains"
     margin: int = 0
-    distribution: str = "uniform"
-    # Default P(mu_eff): uniform, half-width 0.1, refreshed within one grain of the band; the
-    # free-surface law is followed best with it (benchmarks/strength_study.md).
-    width: float = 0.1
-    radius: float = 1.0
+    # Default P(mu_eff): lognormal, coefficient of variation 0.25, refreshed within 1.3 grains
+    # of the band. The paper does not print its P(mu_eff); this one is calibrated so that the
+    # full laws protocol gives the paper's a, b, c, beta and alpha over three seeds
+    # (benchmarks/calibration.md). The former default is uniform, width 0.1, radius 1.
+    distribution: str = "lognormal"
+    width: float = 0.25
+    radius: float = 1.3
     table: tuple = field(default=(), repr=False)
     tail: float = 0.0          # fraction of tail grains, distribution "core_tail" only
     replicas: int | None = None

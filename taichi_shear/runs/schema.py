@@ -44,12 +44,12 @@ SCHEMA = {
         "margin": dict(num(0, 10000, integer=True), default=0),
     }},
     "fluctuations": {"kind": "section", "keys": {
-        "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "uniform"},
+        "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "lognormal"},
         # only "a number" here: the family checks its own range (uniform, core_tail: (0, 1),
         # normal: (0, 1], lognormal/gamma/weibull: (0, 2]; see load_scenario and Strengths);
         # constant and table do not use it and keep the generic range WIDTH_UNUSED
-        "width": dict(num(), default=0.1),    # see Case
-        "radius": dict(num(0, 10), default=1.0),
+        "width": dict(num(), default=0.25),    # see Case
+        "radius": dict(num(0, 10), default=1.3),
         "table": {"kind": "path", "default": None},
         # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
         "tail": dict(num(0, 1), default=0.0),
