@@ -6,7 +6,7 @@ prebuilt CSR graph and only rewrites its edge weights per step (one sparse produ
 measured in one process, on this machine, after warm-up (Taichi's compile is excluded).
 
 The headline is what a Case runs by default (32 neighbours, chain-of-grains move costs,
-uniform strengths of half-width 0.1 refreshed within xi = 1); `others` repeats the
+the default P(mu_eff): lognormal, CV 0.25, refreshed within xi = 1.3); `others` repeats the
 measurement for the older benchmark setting (16 neighbours, xi = 0, half-width 0.5) with both
 move-cost conventions, so the price of the grain costs is on record too.
 """
@@ -29,13 +29,17 @@ OTHERS = (
 )
 
 
-def _scipy_bands_per_s(lattice, width, xi, seconds, seed=0):
+def _scipy_bands_per_s(lattice, strengths, xi, seconds, seed=0):
     from ..model.engine import refresh_offsets
     from ..model.reference import ReferenceGraph
 
     ref = ReferenceGraph(lattice)
     rng = np.random.default_rng(seed)
-    mu = rng.uniform(1 - width, 1 + width, (lattice.n_r, lattice.n_h))
+    # mu = Q(u) by linear interpolation of the quantile table: the engine's own P(mu_eff)
+    qtab = strengths.quantile_table()
+    u_grid = np.linspace(0.0, 1.0, len(qtab))
+    draw = lambda n: np.interp(rng.random(n), u_grid, qtab)  # noqa: E731
+    mu = draw(lattice.n_r * lattice.n_h).reshape(lattice.n_r, lattice.n_h)
     offsets = np.array(refresh_offsets(xi))
     n, t0 = 0, time.perf_counter()
     while True:
@@ -45,19 +49,18 @@ def _scipy_bands_per_s(lattice, width, xi, seconds, seed=0):
         near = (nodes[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
         keep = (near[:, 0] >= 0) & (near[:, 0] < lattice.n_r) & (near[:, 1] >= 0) & (near[:, 1] < lattice.n_h)
         near = np.unique(near[keep], axis=0)
-        mu[near[:, 0], near[:, 1]] = rng.uniform(1 - width, 1 + width, len(near))
+        mu[near[:, 0], near[:, 1]] = draw(len(near))
         n += 1
         elapsed = time.perf_counter() - t0
         if elapsed >= seconds and n >= 20:
             return n / elapsed
 
 
-def _taichi_bands_per_s(lattice, width, xi, replicas, seconds, maps):
+def _taichi_bands_per_s(lattice, strengths, xi, replicas, seconds, maps):
     from ..model.engine import BandEngine
-    from ..model.strengths import Strengths
 
     def engine(n_bands):
-        return BandEngine(lattice, Strengths("uniform", width), replicas, n_bands, 0, xi, 1,
+        return BandEngine(lattice, strengths, replicas, n_bands, 0, xi, 1,
                           "f64", want_occurrence=maps, want_omega=maps)
 
     probe = engine(50)
@@ -72,9 +75,9 @@ def _taichi_bands_per_s(lattice, width, xi, replicas, seconds, maps):
     return replicas * n_bands / (time.perf_counter() - t0)
 
 
-def _pair(lattice, width, xi, replicas, seconds, maps=False):
-    scipy_rate = _scipy_bands_per_s(lattice, width, xi, seconds)
-    rate = _taichi_bands_per_s(lattice, width, xi, replicas, seconds, maps=maps)
+def _pair(lattice, strengths, xi, replicas, seconds, maps=False):
+    scipy_rate = _scipy_bands_per_s(lattice, strengths, xi, seconds)
+    rate = _taichi_bands_per_s(lattice, strengths, xi, replicas, seconds, maps=maps)
     return rate, scipy_rate
 
 
@@ -96,7 +99,7 @@ def _scaling(d, replicas, seconds, sizes, at_100):
         if R == LATTICE["R_over_d"] and at_100 is not None:
             rate, scipy_rate = at_100          # the headline pair, not measured twice
         else:
-            rate, scipy_rate = _pair(lat, d.width, d.radius, replicas, seconds)
+            rate, scipy_rate = _pair(lat, d.strengths(), d.radius, replicas, seconds)
         rows.append({"R_over_d": R, "n_nodes": lat.n_nodes, "bands_per_s": rate,
                      "scipy_bands_per_s": scipy_rate, "ratio": rate / scipy_rate})
     out = {"sizes": rows}
@@ -124,6 +127,7 @@ def bench_engine(seconds: float = 5.0, replicas: int | None = None, threads: int
     from ..model.case import Case
     from ..model.lattice import Lattice
     from ..model.runtime import init_taichi
+    from ..model.strengths import Strengths
 
     init_taichi("cpu", threads)
     threads = threads or os.cpu_count()
@@ -131,13 +135,14 @@ def bench_engine(seconds: float = 5.0, replicas: int | None = None, threads: int
     d = Case(H_over_R=LATTICE["H_over_R"], lam=LATTICE["lam"])
     lattice = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], d.stencil, LATTICE["lam"],
                       move_cost=d.move_cost)
-    rate, scipy_rate = _pair(lattice, d.width, d.radius, replicas, seconds)
-    rate_maps = _taichi_bands_per_s(lattice, d.width, d.radius, replicas, seconds, maps=True)
+    rate, scipy_rate = _pair(lattice, d.strengths(), d.radius, replicas, seconds)
+    rate_maps = _taichi_bands_per_s(lattice, d.strengths(), d.radius, replicas, seconds,
+                                    maps=True)
     others = []
     for name, stencil, move_cost, width, xi in OTHERS:
         lat = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], stencil, LATTICE["lam"],
                       move_cost=move_cost)
-        r, sr = _pair(lat, width, xi, replicas, seconds)
+        r, sr = _pair(lat, Strengths("uniform", width), xi, replicas, seconds)
         others.append({"name": name, "stencil": stencil, "move_cost": move_cost,
                        "width": width, "xi": xi, "bands_per_s": r, "scipy_bands_per_s": sr,
                        "ratio": r / sr})
