@@ -41,10 +41,15 @@ def case_arrays(result) -> dict:
     records_kind (B, n) [0 open, 1 closed, 2 bottom], records_end (B, n, 2) node (i, j),
     records_cost (B, n), bands_sample (K, L, 2) node paths of replica 0 padded with -1
     (only if the case kept bands for an animation).
+    The linear cell (model/linear.py): x_over_R (n_r, the split at 0) instead of r_over_R,
+    X_h / X_h_stderr instead of R_h, and records_span (B, n, 2), each band's leftmost and
+    rightmost column.
     """
     lat = result.lattice
+    linear = result.case.geometry == "linear"
+    centre = "X_h" if linear else "R_h"
     out = {
-        "r_over_R": np.arange(lat.n_r) / lat.R_over_d,
+        "x_over_R" if linear else "r_over_R": lat.column_position,
         "h_over_R": np.arange(lat.n_h) / lat.R_over_d,
         "records_kind": result.records_kind,
         "records_end": result.records_end,
@@ -54,8 +59,10 @@ def case_arrays(result) -> dict:
         out["occurrence"] = result.occurrence_probability()
     if result.omega_halves is not None:
         out["omega"] = result.omega()
-        out["R_h"], out["R_h_stderr"] = _est_arrays(result.profiles["R_h"])
+        out[centre], out[centre + "_stderr"] = _est_arrays(result.profiles[centre])
         out["W_h"], out["W_h_stderr"] = _est_arrays(result.profiles["W_h"])
+    if result.records_span is not None:
+        out["records_span"] = result.records_span
     sample = result.extra.get("bands_sample")
     if sample:
         L = max(len(p) for p in sample)

@@ -11,11 +11,12 @@ import os
 from dataclasses import asdict, dataclass, field, replace
 
 from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, KNOBS, LEVELS
-from .lattice import MOVE_COSTS, STENCILS, Lattice
+from .lattice import GEOMETRIES, MOVE_COSTS, STENCILS, Lattice
 from .physics import format_lam, lam_from
 from .strengths import DISTRIBUTIONS, Strengths, read_table
 
-__all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS", "TARGET_OBSERVABLES"]
+__all__ = ["Case", "ACCUMULATORS", "PRECISIONS", "ARCHS", "TARGET_OBSERVABLES",
+           "TARGETS_BY_GEOMETRY"]
 
 ACCUMULATORS = ("occurrence", "omega")
 PRECISIONS = ("f32", "f64")
@@ -23,6 +24,9 @@ ARCHS = ("cpu", "cuda", "auto")
 #: Observables a case can be sampled to a target stderr on (names as in summary.json, less
 #: the "_over_R" suffix): R_H/R, W_H/R, Omega_H(0)/Omega, the open fraction, h_axis/R.
 TARGET_OBSERVABLES = ("R_H", "W_H", "Omega_H0", "fraction_open", "h_axis")
+#: The observables each geometry has: the linear cell has no axis, so no Omega_H(0) and no
+#: h_axis, and its zone's centre is X_H (the split at x = 0) rather than a radius R_H.
+TARGETS_BY_GEOMETRY = {"disk": TARGET_OBSERVABLES, "linear": ("X_H", "W_H", "fraction_open")}
 
 
 def _check(cond, key, allowed, value):
@@ -50,7 +54,12 @@ class Case:
             grain size, i.e. physics). Default: the accuracy level's.
         move_cost: "grains" (default: a move pays, and its band refreshes, every grain it
             crosses) or "endpoints" (the older convention: only its two end grains).
-        margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d).
+        margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d) (the linear
+            cell: the columns on each side of the split; 0 picks a measured width,
+            linear.default_half_width).
+        geometry: "disk" (default: the split-bottom disk) or "linear" (the linear split-bottom
+            cell, see model/linear.py; there R is the reference length of P0 and R_over_d
+            the grains per R).
     Fluctuations:
         distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
         radius: refresh radius xi in grains (0: only the band's own nodes are redrawn).
@@ -86,6 +95,7 @@ class Case:
     stencil: int | None = None
     move_cost: str = "grains"
     margin: int = 0
+    geometry: str = "disk"
     # Default P(mu_eff): lognormal, coefficient of variation 0.25, refreshed within 1.3 grains
     # of the band. The paper does not print its P(mu_eff); this one is calibrated so that the
     # full laws protocol gives the paper's a, b, c, beta and alpha over three seeds
@@ -163,6 +173,7 @@ class Case:
                f"at least one grain thick at R_over_d={self.R_over_d}", self.H_over_R)
         _check(self.stencil in STENCILS, "stencil", f"one of {STENCILS}", self.stencil)
         _check(self.move_cost in MOVE_COSTS, "move_cost", f"one of {MOVE_COSTS}", self.move_cost)
+        _check(self.geometry in GEOMETRIES, "geometry", f"one of {GEOMETRIES}", self.geometry)
         _check(isinstance(self.margin, int) and self.margin >= 0, "margin", "an integer >= 0",
                self.margin)
         _check(self.distribution in DISTRIBUTIONS, "distribution", f"one of {DISTRIBUTIONS}",
@@ -199,12 +210,13 @@ class Case:
             items = tuple(sorted((str(k), v) for k, v in items))
         except (TypeError, ValueError):
             _check(False, "target_stderr", "a mapping of observable to stderr", targets)
+        allowed = TARGETS_BY_GEOMETRY.get(self.geometry, TARGET_OBSERVABLES)
         for k, v in items:
-            _check(k in TARGET_OBSERVABLES, "target_stderr", f"keyed by {TARGET_OBSERVABLES}", k)
+            _check(k in allowed, "target_stderr", f"keyed by {allowed}", k)
             _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                    and v > 0, f"target_stderr.{k}", "a finite number > 0", v)
         object.__setattr__(self, "target_stderr", tuple((k, float(v)) for k, v in items))
-        need_omega = [k for k, _ in items if k in ("R_H", "W_H", "Omega_H0")]
+        need_omega = [k for k, _ in items if k in ("R_H", "X_H", "W_H", "Omega_H0")]
         _check(not need_omega or "omega" in self.accumulate, "accumulate",
                f"to include 'omega' for a target on {', '.join(need_omega)}", self.accumulate)
         _check(not items or self.replicas >= 2, "replicas",
@@ -216,7 +228,7 @@ class Case:
 
     def lattice(self) -> Lattice:
         return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin,
-                       self.move_cost)
+                       self.move_cost, geometry=self.geometry)
 
     def with_(self, **changes) -> "Case":
         """A copy with some fields changed (validated again). A new `accuracy` moves every
@@ -235,11 +247,18 @@ class Case:
         d["accumulate"] = list(self.accumulate)
         d["table"] = list(self.table)
         d["target_stderr"] = dict(self.target_stderr)
+        if self.geometry == "disk":
+            # the default cell is left out, so a disk case's JSON (and its .npz meta) is what
+            # it was before the linear cell existed, byte for byte
+            d.pop("geometry")
         return d
 
     def label(self) -> str:
         """Short human label, e.g. 'H/R=0.55, g~=1, P~=1 (lam=1)'."""
         lam = "inf" if math.isinf(self.lam) else f"{self.lam:g}"
+        if self.geometry == "linear":
+            return (f"linear, H/d={round(self.H_over_R * self.R_over_d)} "
+                    f"(H/R={self.H_over_R:g}), lam={lam}")
         if self.g is not None and self.P is not None:
             return f"H/R={self.H_over_R:g}, g~={self.g:g}, P~={self.P:g} (lam={lam})"
         return f"H/R={self.H_over_R:g}, lam={lam}"

@@ -61,6 +61,8 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         "scratch": ("i8", grid if want_omega else (1, 1, 1)),
         "rec_kind": ("i8", (B, n_rec)), "rec_end": ("i32", (B, n_rec, 2)),
         "rec_cost": (fp, (B, n_rec)),
+        # the linear cell's leftmost and rightmost column of each band (its side-edge check)
+        "rec_span": ("i32", (B, n_rec, 2) if lattice.geometry == "linear" else (1, 1, 2)),
     }
 
 
@@ -103,7 +105,8 @@ class BandEngine:
         self.seed = int(seed) & 0xFFFFFFFF
         self.fp = {"f32": ti.f32, "f64": ti.f64}[precision]
         self.np_fp = {"f32": np.float32, "f64": np.float64}[precision]
-        self._k = kernels(self.fp, want_occurrence, want_omega)
+        self.want_span = lattice.geometry == "linear"
+        self._k = kernels(self.fp, want_occurrence, want_omega, self.want_span)
         for name, (dtype, shp) in array_specs(lattice, n_replicas, n_bands, precision,
                                               want_occurrence, want_omega).items():
             setattr(self, name, ti.ndarray(_TI_DTYPES[dtype], shp))
@@ -194,7 +197,8 @@ class BandEngine:
                            self.xm, self.xcell, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
-                           self.rec_cost, self.steps_done, self.err, self.work, self.seed, n_steps,
+                           self.rec_cost, self.rec_span, self.steps_done, self.err, self.work,
+                           self.seed, n_steps,
                            self.burn_in, lat.i_split, lat.j_top, phase)
 
     def export(self) -> dict:
@@ -221,6 +225,8 @@ class BandEngine:
             "nodes_settled": int(self.work.to_numpy()[:, 0].sum()),
             "nodes_reset": int(self.work.to_numpy()[:, 1].sum()),
         }
+        if self.want_span:
+            out["records_span"] = self.rec_span.to_numpy()[:, :n]
         if self.want_occurrence:
             out["occurrence"] = self.occurrence.to_numpy()
         if self.want_omega:
@@ -234,10 +240,15 @@ class BandEngine:
                     "err", "work", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
                     "path_len")
 
+    @property
+    def state_arrays(self) -> tuple:
+        """STATE_ARRAYS, plus the band spans where they are recorded (the linear cell)."""
+        return self.STATE_ARRAYS + (("rec_span",) if self.want_span else ())
+
     def get_state(self) -> dict:
         """The engine's state as NumPy arrays (plus "steps"); `set_state` on an engine built
         with the same arguments continues exactly where this one stopped."""
-        state = {name: getattr(self, name).to_numpy() for name in self.STATE_ARRAYS}
+        state = {name: getattr(self, name).to_numpy() for name in self.state_arrays}
         state["steps"] = np.array(self.steps, dtype=np.int64)
         return state
 
@@ -247,13 +258,13 @@ class BandEngine:
         Raises:
             ValueError: an array is missing or has another shape or dtype (another case).
         """
-        for name in self.STATE_ARRAYS:
+        for name in self.state_arrays:
             arr = getattr(self, name)
             want = np.dtype(arr.to_numpy().dtype)
             got = state.get(name)
             if got is None or tuple(got.shape) != tuple(arr.shape) or got.dtype != want:
                 raise ValueError(f"checkpoint does not match this case: array {name!r}")
-        for name in self.STATE_ARRAYS:
+        for name in self.state_arrays:
             getattr(self, name).from_numpy(np.ascontiguousarray(state[name]))
         self.steps = int(state["steps"])
 

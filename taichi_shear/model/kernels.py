@@ -48,13 +48,17 @@ __all__ = ["kernels"]
 _KERNELS = {}
 
 
-def kernels(fp, want_occurrence, want_omega):
+def kernels(fp, want_occurrence, want_omega, want_span=False):
     """Kernels specialised at compile time on precision and on which accumulators exist.
+
+    want_span: record each band's leftmost and rightmost column (the linear cell's check that
+    no band reaches a side edge); compiled out otherwise, so the disk's kernels are the code
+    they were.
 
     Stencil moves and refresh offsets are data (small ndarrays), not unrolled code: unrolling
     the 32-neighbour stencil made one compile take minutes, for no measurable gain.
     """
-    key = (fp, want_occurrence, want_omega)
+    key = (fp, want_occurrence, want_omega, want_span)
     if key in _KERNELS:
         return _KERNELS[key]
 
@@ -195,9 +199,9 @@ def kernels(fp, want_occurrence, want_omega):
     def record(b, k, T: ti.template(), path: ti.template(), path_len: ti.template(),
                flag: ti.template(), occurrence: ti.template(), omega: ti.template(),
                scratch: ti.template(), rec_kind: ti.template(), rec_end: ti.template(),
-               rec_cost: ti.template(), n_r, n_h, i_split, j_top):
-        """3. Record band k (k >= 0: past the burn-in): its kind, end and cost, and the
-        accumulators this case asked for (compiled in or out)."""
+               rec_cost: ti.template(), rec_span: ti.template(), n_r, n_h, i_split, j_top):
+        """3. Record band k (k >= 0: past the burn-in): its kind, end and cost, its span of
+        columns if asked, and the accumulators this case asked for (compiled in or out)."""
         n_path = path_len[b]
         i, j = path[b, n_path - 1, 0], path[b, n_path - 1, 1]
         kind = KIND_CLOSED
@@ -209,6 +213,13 @@ def kernels(fp, want_occurrence, want_omega):
         rec_end[b, k, 0] = i
         rec_end[b, k, 1] = j
         rec_cost[b, k] = T[b, i_split, 0]
+        if ti.static(want_span):
+            lo, hi = i_split, i_split
+            for q in range(n_path):
+                lo = ti.min(lo, path[b, q, 0])
+                hi = ti.max(hi, path[b, q, 0])
+            rec_span[b, k, 0] = lo
+            rec_span[b, k, 1] = hi
         if ti.static(want_occurrence):
             count_occurrence(b, path, n_path, flag, occurrence)
         if ti.static(want_omega):
@@ -272,8 +283,8 @@ def kernels(fp, want_occurrence, want_omega):
                 w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
                 mlb: nd(), G: nd(), xm: nd(), xcell: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
-                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), steps_done: nd(), err: nd(), work: nd(),
-                seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32,
+                rec_kind: nd(), rec_end: nd(), rec_cost: nd(), rec_span: nd(), steps_done: nd(),
+                err: nd(), work: nd(), seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32,
                 phase: ti.i32):
         """n_steps bands for every replica (phase < 0); bands past the burn-in are recorded.
         phase >= 0: only that step of the current band (n_steps ignored)."""
@@ -291,7 +302,8 @@ def kernels(fp, want_occurrence, want_omega):
                     trace(b, succ, mstep, mcell, mnc, path, path_len, err, n_nodes, i_split, j_top)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
                     record(b, step - burn_in, T, path, path_len, flag, occurrence, omega,
-                           scratch, rec_kind, rec_end, rec_cost, n_r, n_h, i_split, j_top)
+                           scratch, rec_kind, rec_end, rec_cost, rec_span, n_r, n_h, i_split,
+                           j_top)
                 if phase < 0 or phase == PH_REFRESH:
                     refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
                             flag, n_r, n_h)

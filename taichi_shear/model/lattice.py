@@ -21,11 +21,14 @@ import numpy as np
 
 from .physics import pressure
 
-__all__ = ["STENCILS", "MOVE_COSTS", "stencil_moves", "move_cells", "Lattice", "KIND_OPEN",
-           "KIND_CLOSED", "KIND_BOTTOM", "KIND_NAMES"]
+__all__ = ["STENCILS", "MOVE_COSTS", "GEOMETRIES", "stencil_moves", "move_cells", "Lattice",
+           "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM", "KIND_NAMES"]
 
 STENCILS = (4, 8, 16, 32, 48)
 MOVE_COSTS = ("grains", "endpoints")
+#: The cells: the split-bottom disk (an (r, h) half-plane, weight r^2) and the linear
+#: split-bottom cell (an (x, h) plane, translation invariant along the split: weight 1).
+GEOMETRIES = ("disk", "linear")
 _STENCIL_REACH = {8: 1, 16: 2, 32: 3, 48: 4}
 
 # Band kinds as stored in per-band records (int codes shared with the kernels).
@@ -108,7 +111,11 @@ class Lattice:
         move_cost: "grains" (default: a move pays every grain it crosses) or "endpoints".
         margin: extra columns beyond the split, in units of d. The band pays r^2 for every
             step outwards, so it stays near r <= R; `margin` only has to be wide enough that
-            results do not depend on it (tested).
+            results do not depend on it (tested). In the linear cell: the columns on each side
+            of the split (0: `linear.default_half_width`).
+        geometry: "disk" (default) or "linear": columns x = (i - i_split) d with weight 1, the
+            split in the middle; column 0 (a target) is then the left side edge, and a band
+            ending there has reached it (see model/linear.py).
     """
     H_over_R: float
     R_over_d: int
@@ -116,16 +123,22 @@ class Lattice:
     lam: float
     margin: int = 0
     move_cost: str = "grains"
+    geometry: str = "disk"
 
     def __post_init__(self):
-        if self.margin == 0:
+        if self.geometry == "linear":
+            if self.margin == 0:
+                from .linear import default_half_width
+
+                object.__setattr__(self, "margin", default_half_width(self.n_h - 1))
+        elif self.margin == 0:
             # Default margin: 10 % of R, at least 4 grains; fluctuations rarely push a band
             # more than a few grains past the split.
             object.__setattr__(self, "margin", max(4, int(math.ceil(0.1 * self.R_over_d))))
 
     @property
     def i_split(self) -> int:
-        return int(self.R_over_d)
+        return int(self.margin) if self.geometry == "linear" else int(self.R_over_d)
 
     @property
     def n_r(self) -> int:
@@ -179,8 +192,17 @@ class Lattice:
 
     @cached_property
     def radial_weight(self) -> np.ndarray:
-        """(r/R)^2 at each column i (float64)."""
+        """(r/R)^2 at each column i (float64); 1 in the linear cell (no curvature)."""
+        if self.geometry == "linear":
+            return np.ones(self.n_r, dtype=np.float64)
         return (np.arange(self.n_r, dtype=np.float64) / self.R_over_d) ** 2
+
+    @cached_property
+    def column_position(self) -> np.ndarray:
+        """Each column's position over R: r/R in the disk, x/R (the split at 0) in the
+        linear cell."""
+        return (np.arange(self.n_r, dtype=np.float64) - (self.i_split if self.geometry ==
+                                                         "linear" else 0)) / self.R_over_d
 
     @cached_property
     def row_pressure(self) -> np.ndarray:

@@ -35,6 +35,12 @@ class Result:
         omega_halves: (B, n_r, n_h) rotating-side counts in halves, or None.
         seconds: wall time of the relaxation (compile excluded), compile_seconds: set-up time.
         arch: the arch that ran it.
+        records_span: (B, bands, 2) each band's leftmost and rightmost column (the linear
+            cell only; None in the disk).
+
+    The linear cell (case.geometry == "linear", model/linear.py) has X_H and profiles
+    "X_h" instead of R_H and "R_h", and no Omega_H0 or h_axis: asking for them is an
+    AttributeError, as for any attribute a geometry does not have.
     """
     case: Case
     records_kind: np.ndarray
@@ -46,6 +52,17 @@ class Result:
     compile_seconds: float
     arch: str = "cpu"
     extra: dict = field(default_factory=dict)
+    records_span: np.ndarray | None = None
+
+    @property
+    def linear(self) -> bool:
+        return self.case.geometry == "linear"
+
+    def _only(self, geometry: str, name: str):
+        if self.case.geometry != geometry:
+            other = {"R_H": "X_H", "X_H": "R_H"}.get(name)
+            hint = f" (it has {other})" if other else ""
+            raise AttributeError(f"the {self.case.geometry} cell has no {name}{hint}")
 
     @property
     def n_bands(self) -> int:
@@ -80,26 +97,48 @@ class Result:
     # --- profiles ---
     @cached_property
     def profiles(self):
-        """{"h": h/R per row, "R_h": [Estimate|None], "W_h": [Estimate|None]}."""
+        """{"h": h/R per row, "R_h": [Estimate|None], "W_h": [Estimate|None]} ("X_h"
+        instead of "R_h" in the linear cell)."""
         if self.omega_halves is None:
             return None
-        rows = [band_center_width(self.omega_halves, self.n_bands, self.R_over_d, j)
-                for j in range(self.lattice.n_h)]
+        rows = [self._center_width(j) for j in range(self.lattice.n_h)]
         return {"h": np.arange(self.lattice.n_h) / self.R_over_d,
-                "R_h": [r for r, _ in rows], "W_h": [w for _, w in rows]}
+                "X_h" if self.linear else "R_h": [r for r, _ in rows],
+                "W_h": [w for _, w in rows]}
+
+    def _center_width(self, j: int):
+        if self.linear:
+            from .linear import center_width
+
+            return center_width(self.omega_halves, self.n_bands, self.lattice, j)
+        return band_center_width(self.omega_halves, self.n_bands, self.R_over_d, j)
 
     @cached_property
     def _top(self):
-        """(R_H, W_H) from the top row alone (what a target check needs, cheaply)."""
+        """(R_H or X_H, W_H) from the top row alone (what a target check needs, cheaply)."""
         if self.omega_halves is None:
             return None, None
-        return band_center_width(self.omega_halves, self.n_bands, self.R_over_d,
-                                 self.lattice.j_top)
+        return self._center_width(self.lattice.j_top)
 
     @property
     def R_H(self) -> Estimate | None:
         """R_H/R at the top surface; None when no band reaches it."""
+        self._only("disk", "R_H")
         return self._top[0]
+
+    @property
+    def X_H(self) -> Estimate | None:
+        """The linear cell's X_H/R: the zone's centre at the top, the split at 0."""
+        self._only("linear", "X_H")
+        return self._top[0]
+
+    @property
+    def side_edge_bands(self) -> int:
+        """The linear cell's bands that reached a side edge of the lattice (0 when valid)."""
+        self._only("linear", "side_edge_bands")
+        from .linear import side_edge_bands
+
+        return side_edge_bands(self.records_span, self.lattice.n_r)
 
     @property
     def W_H(self) -> Estimate | None:
@@ -134,6 +173,7 @@ class Result:
     @cached_property
     def Omega_H0(self) -> Estimate | None:
         """Omega_H(r=0)/Omega: omega on the axis at the top."""
+        self._only("disk", "Omega_H0")
         if self.omega_halves is None:
             return None
         j_top = self.lattice.j_top
@@ -149,10 +189,15 @@ class Result:
     @cached_property
     def h_axis(self) -> Estimate | None:
         """Mean height h/R at which closed bands meet the axis."""
+        self._only("disk", "h_axis")
         return axis_height(self.records_kind, self.records_end, self.R_over_d)
 
     def summary(self) -> dict:
         """The case's entry of summary.json."""
+        if self.linear:
+            from .linear import summary_entry
+
+            return summary_entry(self)
         c = self.case
         ej = lambda e: None if e is None else e.to_json()  # noqa: E731
         return {
@@ -249,4 +294,5 @@ def _result(case, out, seconds, compile_seconds, arch, sample) -> Result:
     return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],
                   records_cost=out["records_cost"], occurrence=out.get("occurrence"),
                   omega_halves=out.get("omega_halves"), seconds=seconds,
-                  compile_seconds=compile_seconds, arch=arch, extra=extra)
+                  compile_seconds=compile_seconds, arch=arch, extra=extra,
+                  records_span=out.get("records_span"))

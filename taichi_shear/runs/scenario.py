@@ -82,6 +82,10 @@ class Scenario:
     def model(self) -> str:
         return self.settings["model"]
 
+    @property
+    def geometry(self) -> str:
+        return self.settings["geometry"]
+
     def _section(self, key):
         d = self.settings[key]
         return None if d is None else SECTIONS[key](**d)
@@ -140,7 +144,7 @@ class Scenario:
                       tail=fl["tail"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
                       seed=sa["seed"], precision=nu["precision"], arch=nu["arch"],
-                      accuracy=s["accuracy"],
+                      accuracy=s["accuracy"], geometry=s["geometry"],
                       target_stderr={k: v for k, v in (sa["target_stderr"] or {}).items()
                                      if v is not None})
         if fl["table"]:
@@ -379,5 +383,19 @@ def _check_cases(sc: Scenario, ctx):
     if settings["model"] == "narrow" and settings["transitions"] is not None:
         ctx.fail(["transitions"], "needs a lattice model (fluctuating or deterministic); the "
                  "narrow model's threshold is `taichi-shear narrow` / open_threshold(lam)")
+    if settings["geometry"] == "linear":
+        _check_linear(settings, ctx)
     if settings["model"] == "narrow" and set(settings["renders"]) - {"cases", "fig4", "fig3"}:
         ctx.fail(["renders"], "the narrow model has no maps; allowed renders: cases, fig3, fig4")
+
+def _check_linear(settings: dict, ctx):
+    """What the linear cell has not: the disk's figures (its axis, its g~ and lam laws) and
+    an open -> closed transition (a linear band never closes: reaching a side edge is the
+    lattice's boundary, not a dome)."""
+    if settings["transitions"] is not None:
+        ctx.fail(["transitions"], "the linear cell has no open -> closed transition "
+                 "(geometry: linear); remove the transitions section")
+    other = [f for f in settings["renders"] if f != "cases"]
+    if other:
+        ctx.fail(["renders"], f"the linear cell draws only 'cases' (occurrence maps and "
+                 f"X_h, W_h profiles); not {', '.join(other)}")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from ..model.accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL
 from ..model.case import TARGET_OBSERVABLES
-from ..model.lattice import MOVE_COSTS, STENCILS
+from ..model.lattice import GEOMETRIES, MOVE_COSTS, STENCILS
 from ..model.strengths import DISTRIBUTIONS
 from ..results import FIGURES
 from .yamlcheck import check_num, num
@@ -34,6 +34,8 @@ SCHEMA = {
     "name": {"kind": "name", "required": True},
     "description": {"kind": "str", "default": ""},
     "model": {"kind": "enum", "values": MODELS, "default": "fluctuating"},
+    # the cell: the split-bottom disk, or the linear split-bottom cell (model/linear.py)
+    "geometry": {"kind": "enum", "values": GEOMETRIES, "default": "disk"},
     # the numerical knobs a scenario leaves out come from this level (model/accuracy.py)
     "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL},
     "lattice": {"kind": "section", "keys": {
@@ -63,7 +65,8 @@ SCHEMA = {
         # sample each case until these jackknife stderrs are met (bands is then the cap)
         "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
             name: dict(num(0, lo_open=True), default=None, nullable=True)
-            for name in TARGET_OBSERVABLES}},
+            # X_H: the linear cell's centre (each geometry's own, checked by Case)
+            for name in TARGET_OBSERVABLES + ("X_H",)}},
     }},
     "numerics": {"kind": "section", "keys": {
         "precision": {"kind": "enum", "values": ("f64", "f32"), "default": None,
