@@ -44,7 +44,7 @@ def measure(H_over_R, lam, move_cost, stencil, replicas, bands, burn_in, seed=1)
     est = lambda e: None if e is None else {"value": e.value, "stderr": e.stderr}  # noqa: E731
     return {"H_over_R": H_over_R, "lam": "inf" if math.isinf(lam) else lam,
             "move_cost": move_cost, "stencil": stencil, "replicas": replicas, "bands": bands,
-            "burn_in": burn_in, "R_H": est(r.R_H), "W_H": est(r.W_H),
+            "burn_in": burn_in, "seed": seed, "R_H": est(r.R_H), "W_H": est(r.W_H),
             "fraction_open": est(r.fractions["open"]), "Omega_H0": est(r.Omega_H0),
             "seconds": r.seconds}
 
@@ -60,15 +60,15 @@ def markdown(rows) -> str:
     for label, H, lam in CASES:
         lam_s = "inf" if math.isinf(lam) else lam
         lines += [f"#### {label}", "",
-                  "| move cost | stencil | R_H/R | W_H/R | open fraction | s |",
-                  "|---|---|---|---|---|---|"]
+                  "| move cost | stencil | seed | R_H/R | W_H/R | open fraction | s |",
+                  "|---|---|---|---|---|---|---|"]
         for mc, st in SETTINGS:
-            r = next((x for x in rows if (x["H_over_R"], x["lam"], x["move_cost"], x["stencil"])
-                      == (H, lam_s, mc, st)), None)
-            if r is None:
-                continue
-            lines.append(f"| {mc} | {st} | {_fmt(r['R_H'])} | {_fmt(r['W_H'])} | "
-                         f"{_fmt(r['fraction_open'])} | {r['seconds']:.0f} |")
+            # every seed measured for this setting (a second seed decides a close call)
+            for r in (x for x in rows if (x["H_over_R"], x["lam"], x["move_cost"], x["stencil"])
+                      == (H, lam_s, mc, st)):
+                lines.append(f"| {mc} | {st} | {r.get('seed', 1)} | {_fmt(r['R_H'])} | "
+                             f"{_fmt(r['W_H'])} | {_fmt(r['fraction_open'])} | "
+                             f"{r['seconds']:.0f} |")
         lines.append("")
     return "\n".join(lines)
 
@@ -80,6 +80,9 @@ def main(argv=None) -> int:
     ap.add_argument("--burn-in", type=int, default=200, help="bands discarded first (200)")
     ap.add_argument("--json", metavar="OUT", default="benchmarks/zone_convergence.json")
     ap.add_argument("--only", choices=("grains", "endpoints"), help="one move cost only")
+    ap.add_argument("--stencils", type=int, nargs="+", help="these stencils only")
+    ap.add_argument("--heights", type=float, nargs="+", help="the cases of these H/R only")
+    ap.add_argument("--seed", type=int, default=1, help="seed (default 1)")
     args = ap.parse_args(argv)
 
     from taichi_shear.model.runtime import init_taichi
@@ -87,20 +90,26 @@ def main(argv=None) -> int:
     init_taichi("cpu")
     out = Path(args.json)
     doc = json.loads(out.read_text()) if out.exists() else {"rows": []}
-    doc.update(command=" ".join(["python", "benchmarks/zone_convergence.py"]
-                                + list(argv if argv is not None else sys.argv[1:])),
-               date=datetime.date.today().isoformat(), python=sys.version.split()[0],
+    command = " ".join(["python", "benchmarks/zone_convergence.py"]
+                       + list(argv if argv is not None else sys.argv[1:]))
+    # every command that added rows, in order (a second seed is a second command)
+    doc["commands"] = doc.get("commands", [doc["command"]] if "command" in doc else []) + [command]
+    doc.pop("command", None)
+    doc.update(date=datetime.date.today().isoformat(), python=sys.version.split()[0],
                machine=platform.machine())
     t0 = time.perf_counter()
     for _, H, lam in CASES:
         for mc, st in SETTINGS:
-            if args.only and mc != args.only:
+            if (args.only and mc != args.only) or (args.stencils and st not in args.stencils) \
+                    or (args.heights and H not in args.heights):
                 continue
-            key = (H, "inf" if math.isinf(lam) else lam, mc, st, args.replicas, args.bands)
+            key = (H, "inf" if math.isinf(lam) else lam, mc, st, args.replicas, args.bands,
+                   args.seed)
             if any((r["H_over_R"], r["lam"], r["move_cost"], r["stencil"], r["replicas"],
-                    r["bands"]) == key for r in doc["rows"]):
+                    r["bands"], r.get("seed", 1)) == key for r in doc["rows"]):
                 continue
-            doc["rows"].append(measure(H, lam, mc, st, args.replicas, args.bands, args.burn_in))
+            doc["rows"].append(measure(H, lam, mc, st, args.replicas, args.bands, args.burn_in,
+                                       seed=args.seed))
             tmp = out.with_suffix(".tmp")
             tmp.write_text(json.dumps(doc, indent=1))
             tmp.replace(out)
