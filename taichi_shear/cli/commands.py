@@ -108,6 +108,9 @@ def cmd_run(args):
           f"in {time.perf_counter() - t0:.1f} s"
           + (f" ({len(report.kept)} cases kept from the interrupted run)" if report.kept else ""))
     for entry in summary["cases"][:20]:
+        if entry.get("geometry") == "linear":
+            print(_linear_line(entry))
+            continue
         r = entry["R_H_over_R"]
         rh = "closed" if r is None else f"R_H/R = {r['value']:.3f}" + (
             f" ± {r['stderr']:.3f}" if r["stderr"] is not None else " (no error estimate)")
@@ -119,6 +122,25 @@ def cmd_run(args):
                       f"figure(s) failed to draw ({failed}); redraw with taichi-shear render "
                       f"{out}", EXIT_RENDER_FAILED)
     return 0
+
+
+def _linear_line(entry) -> str:
+    """A linear case's line: its centre and width at the top in grains, and any band that ran
+    into a side edge of the lattice (a valid run has none)."""
+    def est(e, scale):
+        if e is None:
+            return "none (fewer than 1 % of the bands reach the top)"
+        err = "" if e["stderr"] is None else f" ± {e['stderr'] * scale:.2f}"
+        return f"{e['value'] * scale:.2f}{err}"
+
+    Rd = entry["R_over_d"] or 1
+    line = (f"  linear H/d={entry.get('H_over_d', entry['H_over_R'])} lam={entry['lam']}: "
+            f"X_H/d = {est(entry['X_H_over_R'], Rd)}, W_H/d = {est(entry['W_H_over_R'], Rd)}")
+    edge = entry.get("bands_at_side_edge")
+    if edge:
+        line += (f"; {edge} bands reached a side edge of the lattice: widen lattice.margin "
+                 f"(now {entry['half_width_over_d']} grains each side)")
+    return line
 
 
 def _run_dir_arg(command, path):

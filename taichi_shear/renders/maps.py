@@ -29,6 +29,11 @@ def draw_cases(cases, out_dir: Path) -> list:
     paths = []
     for stem, arr in cases:
         meta = arr["meta"]
+        if meta.get("geometry") == "linear":      # x, not r: both sides, nothing mirrored
+            from .linear import draw_case
+
+            paths.append(draw_case(stem, arr, out_dir))
+            continue
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 5.2), layout="constrained",
                                        gridspec_kw={"width_ratios": [2.2, 1]})
         occ = arr.get("occurrence")

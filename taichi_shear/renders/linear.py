@@ -1,0 +1,82 @@
+"""The linear cell's case panel: the occurrence map over both sides of the split (x is a
+position, not a radius: nothing to mirror) and the zone's centre X_h and width W_h against
+height, with the continuum narrow band (the vertical line x = 0)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .common import OCC_CMAP, OCC_LABEL, fmt, lam_value, occ_norm, plt, save_png
+
+
+def label(meta: dict) -> str:
+    H_d = round(float(meta["H_over_R"]) * int(meta["R_over_d"]))
+    parts = [f"linear cell, H/d = {H_d} (H/R = {meta['H_over_R']:g})"]
+    if meta.get("g") is not None and meta.get("P") is not None:
+        parts.append(rf"$\tilde g$ = {meta['g']:g}, $\tilde P$ = {meta['P']:g}")
+    parts.append(f"λ = {fmt(lam_value(meta['lam']))}")
+    parts.append(f"{meta['bands']} bands × {meta['replicas']} replicas")
+    return ", ".join(parts)
+
+
+def _extent(x, h):
+    dx = x[1] - x[0] if x.size > 1 else 1.0
+    dh = h[1] - h[0] if h.size > 1 else dx
+    return [x[0] - dx / 2, x[-1] + dx / 2, -dh / 2, h[-1] + dh / 2]
+
+
+def draw_case(stem: str, arr: dict, out_dir: Path) -> Path:
+    """One case: occurrence map P(x, h) and the profiles X_h, X_h ± W_h (lengths in d, the
+    grains a user of the linear cell counts in)."""
+    meta = arr["meta"]
+    Rd = float(meta["R_over_d"])
+    x, h = arr["x_over_R"] * Rd, arr["h_over_R"] * Rd
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 6), layout="constrained",
+                                   gridspec_kw={"width_ratios": [1.3, 1]})
+    occ = arr.get("occurrence")
+    if occ is None:
+        ax0.text(0.5, 0.5, "occurrence not accumulated", ha="center", va="center",
+                 transform=ax0.transAxes)
+    else:
+        im = ax0.imshow(occ.T, origin="lower", extent=_extent(x, h), aspect="equal",
+                        cmap=OCC_CMAP, norm=occ_norm(float(occ.max())), interpolation="nearest")
+        fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=OCC_LABEL)
+        # the lattice is made wide enough that no band reaches its edges: show the columns
+        # any band crossed, symmetrically about the split, and say how wide the lattice is
+        reach = float(np.abs(x[occ.sum(axis=1) > 0]).max(initial=0.0)) + 4.0
+        ax0.set_xlim(-reach, reach)
+    ax0.axvline(0.0, color="w", lw=0.6, ls=":")
+    ax0.set_xlabel(f"x/d (split at 0, x < 0 slides; the lattice spans ±{x[-1]:g})")
+    ax0.set_ylabel("h/d")
+    ax0.set_title("occurrence probability P(x, h), every column a band crossed")
+    if "X_h" in arr:
+        X, W = arr["X_h"] * Rd, arr["W_h"] * Rd
+        e = np.where(np.isfinite(arr["X_h_stderr"]), arr["X_h_stderr"], 0.0) * Rd
+        ax1.plot(X, h, color="C0", lw=1.8, label=r"$X_h$ (fluctuating band)")
+        ax1.fill_betweenx(h, X - e, X + e, where=np.isfinite(X), color="C0", alpha=0.3, lw=0)
+        for sign in (-1, 1):
+            ax1.plot(X + sign * W, h, color="C1", lw=1.0,
+                     label=r"$X_h \pm W_h$" if sign < 0 else None)
+        ok = np.isfinite(X)
+        if ok.any():
+            top = np.flatnonzero(ok)[-1]
+            ax1.set_title(r"zone centre $X_h$ and width $W_h$" + f"\ntop: X_H = {X[top]:.2f} d,"
+                          f" W_H = {W[top]:.2f} d", fontsize=11)
+    else:
+        ax1.text(0.5, 0.5, "no $X_h$ (omega not accumulated)", ha="center", va="center",
+                 transform=ax1.transAxes)
+    ax1.plot([0.0, 0.0], [0.0, h[-1]], "k--", lw=1.2, label="narrow band (continuum): x = 0")
+    lim = max(4.0, float(np.nanmax(np.abs(np.r_[arr.get("X_h", np.zeros(1)) * Rd
+                                                  + 2.0 * arr.get("W_h", np.zeros(1)) * Rd,
+                                                  0.0]))))
+    ax1.set_xlim(-lim, lim)
+    ax1.set_ylim(0.0, h[-1] * 1.02)
+    ax1.set_xlabel("x/d")
+    ax1.set_ylabel("h/d")
+    if not ax1.get_title():
+        ax1.set_title(r"zone centre $X_h$ and width $W_h$")
+    ax1.grid(alpha=0.3)
+    ax1.legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"case {stem}: {label(meta)}")
+    return save_png(fig, out_dir / f"case_{stem}.png")

@@ -1,0 +1,89 @@
+"""geometry: linear from a scenario file (issue 20): what it runs and writes, and what it
+refuses in the house style (one line naming the key, exit status 2, nothing written)."""
+import json
+
+import numpy as np
+import pytest
+
+from taichi_shear.cli import main
+from taichi_shear.runs.scenario import load_scenario
+
+SCEN = """\
+name: tiny_linear
+geometry: {geometry}
+lattice: {{R_over_d: 20, stencil: 8}}
+sampling: {{replicas: 2, bands: 30, burn_in: 5, seed: 3}}
+cases:
+  - {{H_over_R: 0.5, lam: inf}}
+renders: {renders}
+"""
+
+
+def write(tmp_path, geometry="linear", renders="[cases]", extra=""):
+    p = tmp_path / "s.yaml"
+    p.write_text(SCEN.format(geometry=geometry, renders=renders) + extra)
+    return p
+
+
+def refused(argv, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("extra, renders, key, says", [
+    ("", "[cases]", "geometry", "must be one of disk, linear (got 'square')"),
+    ("", "[cases, fig2]", "renders", "draws only 'cases'"),
+    ("transitions: {lam: [inf]}\n", "[cases]", "transitions", "no open -> closed"),
+])
+def test_bad_linear_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, extra, renders,
+                                                            key, says):
+    geometry = "square" if key == "geometry" else "linear"
+    path = write(tmp_path, geometry, renders, extra)
+    out = tmp_path / "out"
+    err = refused(["run", str(path), "--out", str(out)], capsys)
+    assert f"{path}:" in err and key in err and says in err, err
+    assert not out.exists()
+
+
+def test_a_target_the_geometry_lacks_is_refused(tmp_path, capsys):
+    path = write(tmp_path, extra="")
+    err = refused(["validate", str(path), "--set", "sampling.target_stderr={R_H: 0.01}"],
+                  capsys)
+    assert "target_stderr" in err and "X_H" in err
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_a_linear_run_writes_x_and_no_axis_observables(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", str(write(tmp_path)), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "linear H/d=10 lam=inf: X_H/d = " in printed
+    entry = json.loads((out / "summary.json").read_text())["cases"][0]
+    assert entry["geometry"] == "linear" and entry["bands_at_side_edge"] == 0
+    assert entry["fraction_open"] == 1.0
+    assert not {"R_H_over_R", "Omega_H0", "h_axis_over_R"} & set(entry)
+    with np.load(out / "cases" / "000.npz") as z:
+        assert "x_over_R" in z.files and "X_h" in z.files and "r_over_R" not in z.files
+        assert json.loads(str(z["meta"]))["geometry"] == "linear"
+    assert (out / "renders" / "case_000.png").is_file()
+    import yaml
+
+    assert yaml.safe_load((out / "scenario.yaml").read_text())["geometry"] == "linear"
+
+
+def test_the_narrow_model_of_the_linear_cell_is_the_vertical_line(tmp_path):
+    path = write(tmp_path, renders="[]", extra="model: narrow\n")
+    out = tmp_path / "narrow"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    entry = json.loads((out / "summary.json").read_text())["cases"][0]
+    assert entry["X_H_over_R"] == {"value": 0.0, "stderr": 0.0}
+    assert entry["dissipation"] == pytest.approx(0.5 ** 2 / 2)      # int_0^H (H - h) dh
+
+
+def test_a_disk_scenario_resolves_to_geometry_disk(tmp_path):
+    path = tmp_path / "d.yaml"
+    path.write_text("name: d\ncases: [{H_over_R: 0.5, lam: 1}]\n")
+    sc = load_scenario(path)
+    assert sc.geometry == "disk" and sc.cases()[0].geometry == "disk"
