@@ -60,6 +60,12 @@ class Case:
         geometry: "disk" (default: the split-bottom disk) or "linear" (the linear split-bottom
             cell, see model/linear.py; there R is the reference length of P0 and R_over_d
             the grains per R).
+    Layers:
+        layers: a stack of layers from the bottom up (model/layers.py), each a mapping
+            {thickness (in R; not for the top layer, which fills up to H), density, strength}
+            or a layers.Layer; kept normalized (adjacent identical layers merged, one layer
+            of density 1 and strength 1 is no stack: ()). The pressure is lithostatic through
+            the layers, the mean of P(mu_eff) scales with each layer's strength.
     Fluctuations:
         distribution, width: P(mu_eff), see Strengths; "constant" gives the narrow band.
         radius: refresh radius xi in grains (0: only the band's own nodes are redrawn).
@@ -114,12 +120,14 @@ class Case:
     accuracy: str = DEFAULT_LEVEL
     arch: str = "cpu"
     accumulate: tuple = ACCUMULATORS
+    layers: tuple = ()
 
     def __post_init__(self):
         # one step per concern, each refusing one field in one line
         self._read_table_file()
         self._fill_knobs()
         self._check_controls()
+        self._check_layers()
         self._check_numerics()
         self._check_table()
         self._check_targets()
@@ -164,6 +172,19 @@ class Case:
             if self.g is not None and self.P is not None:
                 _check(lam_from(self.g, self.P) == self.lam, "lam", "equal to g/P when all three are given",
                        self.lam)
+
+    def _check_layers(self):
+        """The stack normalized (layers.normalize_layers), and H above its lower layers."""
+        from .layers import LayersError, check_height, normalize_layers
+
+        try:
+            layers = normalize_layers(self.layers)
+        except LayersError as err:
+            raise ValueError(err.one_line()) from None
+        object.__setattr__(self, "layers", layers)
+        why = check_height(layers, self.H_over_R)
+        if why:
+            raise ValueError(f"layers: {why}")
 
     def _check_numerics(self):
         """Grain size, stencil, strengths' family and radius, sampling, precision, arch."""
@@ -228,7 +249,7 @@ class Case:
 
     def lattice(self) -> Lattice:
         return Lattice(self.H_over_R, self.R_over_d, self.stencil, self.lam, self.margin,
-                       self.move_cost, geometry=self.geometry)
+                       self.move_cost, geometry=self.geometry, layers=self.layers)
 
     def with_(self, **changes) -> "Case":
         """A copy with some fields changed (validated again). A new `accuracy` moves every
@@ -251,6 +272,11 @@ class Case:
             # the default cell is left out, so a disk case's JSON (and its .npz meta) is what
             # it was before the linear cell existed, byte for byte
             d.pop("geometry")
+        if not self.layers:
+            # no stack is left out too: today's case JSON and .npz meta, byte for byte
+            d.pop("layers")
+        else:
+            d["layers"] = [dict(layer) for layer in d["layers"]]
         return d
 
     def label(self) -> str:

@@ -112,7 +112,7 @@ class BandEngine:
             setattr(self, name, ti.ndarray(_TI_DTYPES[dtype], shp))
         self.want_occurrence, self.want_omega = want_occurrence, want_omega
         self.w_r = self._upload(lattice.radial_weight)
-        self.p_row = self._upload(lattice.row_pressure)
+        self.p_row = self._upload(lattice.row_factor)    # p(h) s(h): layers.py
         self.qtab = self._upload(strengths.quantile_table())
         # The grains each move pays for, and their weights, as data, not literals (a Python
         # float literal would be rounded to Taichi's default_fp before any cast); padded to

@@ -124,6 +124,8 @@ class Lattice:
     margin: int = 0
     move_cost: str = "grains"
     geometry: str = "disk"
+    #: a normalized stack of layers (model/layers.py); () is one uniform material
+    layers: tuple = ()
 
     def __post_init__(self):
         if self.geometry == "linear":
@@ -210,9 +212,23 @@ class Lattice:
         H = self.j_top / self.R_over_d
         return pressure(np.arange(self.n_h, dtype=np.float64) / self.R_over_d, H, self.lam)
 
+    @cached_property
+    def row_factor(self) -> np.ndarray:
+        """q(h) = p(h) s(h) at each row j: what multiplies (r/R)^2 Q(u) in a grain's weight.
+        Without layers it is row_pressure itself (the same array: today's numbers); with
+        layers p is lithostatic through them and s is the strength of the grain's layer
+        (layers.Stack), folded in here so the kernels need no change."""
+        if not self.layers:
+            return self.row_pressure
+        from .layers import Stack
+
+        H = self.j_top / self.R_over_d
+        return Stack(self.layers, H, self.lam).row_factor(
+            np.arange(self.n_h, dtype=np.float64) / self.R_over_d)
+
     def node_weight(self, mu: np.ndarray) -> np.ndarray:
-        """c = (r/R)^2 p(h) mu for a strength field mu of shape (n_r, n_h)."""
-        return self.radial_weight[:, None] * self.row_pressure[None, :] * mu
+        """c = (r/R)^2 q(h) mu for a strength field mu of shape (n_r, n_h)."""
+        return self.radial_weight[:, None] * self.row_factor[None, :] * mu
 
     def target_mask(self) -> np.ndarray:
         """Bool (n_r, n_h): the top row and the axis column, where a band ends."""

@@ -203,18 +203,36 @@ def _solve(H, lam, want_profile=True):
     return band, E_open, E_other
 
 
-def narrow_band(H_over_R: float, lam: float) -> NarrowBand:
+def narrow_band(H_over_R: float, lam: float, layers=()) -> NarrowBand:
     """The fluctuation-free band of least dissipation.
 
     Args:
         H_over_R: layer height H/R, finite and > 0.
         lam: g~/P~ in [0, inf]; 0 is uniform pressure, math.inf a free surface.
+        layers: a stack of layers (as Case's `layers`); the band then refracts at the
+            interfaces (narrow_layers.py). () or one layer of density 1 and strength 1 is
+            one uniform material, solved here.
     Returns:
         NarrowBand (kind, end point, dissipation, profile from (1, 0)).
     Raises:
-        ValueError: H_over_R not a finite number > 0, or lam negative / NaN / not a number.
+        ValueError: H_over_R not a finite number > 0, lam negative / NaN / not a number, a
+            bad stack or one that H does not exceed (one line naming `layers`).
     """
     H, lm = _check_args(H_over_R, lam)
+    if layers:
+        from .layers import LayersError, check_height, normalize_layers
+
+        try:
+            stack = normalize_layers(layers)
+        except LayersError as err:
+            raise ValueError(err.one_line()) from None
+        if stack:
+            why = check_height(stack, H)
+            if why:
+                raise ValueError(f"layers: {why}")
+            from .narrow_layers import layered_band
+
+            return layered_band(H, lm, stack)
     return _solve(H, lm)[0]
 
 

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-__all__ = ["LID_OVERBURDEN", "lam_from", "pressure", "format_lam"]
+__all__ = ["LID_OVERBURDEN", "lam_from", "pressure", "pressure_at_depth", "format_lam"]
 
 #: Overburden of the reference pressure P0, in units of R (a 0.1 R pile at Earth gravity).
 LID_OVERBURDEN = 0.1
@@ -50,6 +50,15 @@ def pressure(h_over_R, H_over_R: float, lam: float):
         p with the shape of `h_over_R` (float64).
     """
     depth = np.maximum(H_over_R - np.asarray(h_over_R, dtype=np.float64), 0.0)
+    return pressure_at_depth(depth, lam)
+
+
+def pressure_at_depth(depth, lam: float):
+    """`pressure` as a function of the depth below the top, in units of R (array or scalar).
+
+    Layers of other densities (model/layers.py) put the density-weighted depth
+    int_h^H rho(h')/rho_ref dh' here: p = P_ext + int_h^H rho g dh' in the same scaling.
+    """
     if lam <= 1.0:
         return lam * depth + LID_OVERBURDEN
     if math.isinf(lam):

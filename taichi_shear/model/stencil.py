@@ -6,7 +6,7 @@ any result:
 
 * a lower bound of every move's cost, `mlb[m] * G[u]`: `mlb[m]` is the move's total weight
   (its length) and G[u] the smallest c any grain of any move from u can have (the smallest
-  strength times the smallest (r/R)^2 p(h) within the stencil's reach), both shrunk by a
+  strength times the smallest (r/R)^2 p(h) s(h) within the stencil's reach), both shrunk by a
   safety margin far above rounding. A candidate T[v] + cost can only win if T[v] + bound
   does, so the grains of a move whose bound already loses are never summed: the same
   comparisons come out the same way, only fewer of them are made (`host_tables`);
@@ -36,7 +36,7 @@ def host_tables(lattice, qmin: float):
         n = len(v)
         return np.array([v[max(0, k - reach):min(n, k + reach + 1)].min() for k in range(n)])
 
-    G = np.outer(window_min(lattice.radial_weight), window_min(lattice.row_pressure))
+    G = np.outer(window_min(lattice.radial_weight), window_min(lattice.row_factor))
     G *= max(float(qmin), 0.0) * (1.0 - LOWER_BOUND_MARGIN)
     cross = [(m, di, dj) for m, cells in enumerate(lattice.cells)
              for di, dj, _ in cells[1:-1]]

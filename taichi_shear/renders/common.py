@@ -84,8 +84,30 @@ def estimate_of(obs):
 
 
 @functools.lru_cache(maxsize=64)
-def _narrow_profile(H_over_R: float, lam: float) -> np.ndarray:
-    return narrow_band(H_over_R, lam).profile
+def _narrow_profile(H_over_R: float, lam: float, layers: tuple = ()) -> np.ndarray:
+    return narrow_band(H_over_R, lam, [dict(layer) for layer in layers]).profile
+
+
+def layers_of(meta: dict) -> tuple:
+    """A case's stack as saved in its meta (hashable; () without layers)."""
+    return tuple(tuple(sorted(layer.items())) for layer in meta.get("layers") or ())
+
+
+def interface_heights(meta: dict) -> list:
+    """h/R of the interfaces between a case's layers, bottom up (none without layers)."""
+    z, out = 0.0, []
+    for layer in (meta.get("layers") or ())[:-1]:
+        z += float(layer["thickness"])
+        out.append(z)
+    return out
+
+
+def draw_interfaces(ax, meta: dict, label=True):
+    """The interfaces between layers as thin horizontal lines (a halo keeps them visible on
+    any colour of a map)."""
+    for k, z in enumerate(interface_heights(meta)):
+        ax.axhline(z, color="0.35", lw=0.8, ls="-", path_effects=HALO,
+                   label="layer interface" if label and k == 0 else None)
 
 
 def case_label(meta: dict) -> str:
@@ -152,7 +174,7 @@ def draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
         drew = bool(np.isfinite(R).any())
     lam = lam_value(meta["lam"])
     try:
-        prof = _narrow_profile(float(meta["H_over_R"]), lam)
+        prof = _narrow_profile(float(meta["H_over_R"]), lam, layers_of(meta))
     except (ValueError, RuntimeError):   # no continuum band for these controls: draw none
         return drew
     ax.plot(prof[:, 0], prof[:, 1], ls="--", color=color if label else "k", lw=1.3,

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import (OCC_CMAP, OCC_LABEL, case_label, same_value, draw_occurrence, draw_profile,
-                     extent, fmt, lam_value, mirror, occ_norm, save_png, plt)
+from .common import (OCC_CMAP, OCC_LABEL, case_label, same_value, draw_interfaces,
+                     draw_occurrence, draw_profile, extent, fmt, lam_value, mirror, occ_norm,
+                     save_png, plt)
 
 #: The paper's Fig. 2 grid (P~ = 1).
 FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
@@ -43,7 +44,9 @@ def draw_cases(cases, out_dir: Path) -> list:
             # bar is as tall as the map (a plain colorbar would span the whole panel height).
             fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=OCC_LABEL)
         ax0.set_title("occurrence probability P(r, h), mirrored section")
+        draw_interfaces(ax0, meta, label=False)
         drew = draw_profile(ax1, arr, meta)
+        draw_interfaces(ax1, meta)
         if not drew:
             ax1.text(0.5, 0.5, "no $R_h$ defined\n(omega not accumulated\nor no open band)",
                      ha="center", va="center", transform=ax1.transAxes)

@@ -34,7 +34,7 @@ def narrow_summary(case) -> dict:
         from ..model.linear import narrow_summary as linear_narrow
 
         return linear_narrow(case, time.perf_counter() - t0)
-    band = narrow_band(case.H_over_R, case.lam)
+    band = narrow_band(case.H_over_R, case.lam, case.layers)
     exact = lambda v: {"value": float(v), "stderr": 0.0}  # noqa: E731
     is_open = band.kind == "open"
     return {

@@ -149,6 +149,8 @@ class Scenario:
                                      if v is not None})
         if fl["table"]:
             common["table"] = tuple(_read_table(fl["table"]))
+        if s["layers"]:
+            common["layers"] = s["layers"]
         if s["model"] == "deterministic":
             # No fluctuations: every band is the same narrow lattice band.
             common.update(distribution="constant", replicas=2, bands=1, burn_in=0)
@@ -370,6 +372,14 @@ def _check_cases(sc: Scenario, ctx):
     settings = sc.settings
     if not sc.case_controls():
         ctx.fail(["cases"], "no cases: give a list under 'cases' or a 'grid'")
+    if settings["layers"]:
+        from ..model.layers import check_height, normalize_layers
+
+        stack = normalize_layers(settings["layers"])
+        for ctrl in sc.case_controls():       # the top layer must have room in every case
+            why = check_height(stack, ctrl["H_over_R"])
+            if why:
+                ctx.fail(["layers"], why)
     try:
         cases = sc.cases()
     except ValueError as err:   # anything Case itself refuses (e.g. too thin for R_over_d)
@@ -387,6 +397,7 @@ def _check_cases(sc: Scenario, ctx):
         _check_linear(settings, ctx)
     if settings["model"] == "narrow" and set(settings["renders"]) - {"cases", "fig4", "fig3"}:
         ctx.fail(["renders"], "the narrow model has no maps; allowed renders: cases, fig3, fig4")
+
 
 def _check_linear(settings: dict, ctx):
     """What the linear cell has not: the disk's figures (its axis, its g~ and lam laws) and

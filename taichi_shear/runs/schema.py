@@ -38,6 +38,8 @@ SCHEMA = {
     "geometry": {"kind": "enum", "values": GEOMETRIES, "default": "disk"},
     # the numerical knobs a scenario leaves out come from this level (model/accuracy.py)
     "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL},
+    # a stack of layers from the bottom up (model/layers.py); null: one uniform material
+    "layers": {"kind": "layers", "default": None, "nullable": True},
     "lattice": {"kind": "section", "keys": {
         "R_over_d": dict(num(4, 2000, integer=True), default=40),
         # default (null): the accuracy level's (32 at standard: converged, convergence.md)
@@ -176,8 +178,21 @@ def _presets(ctx, path, v, spec, base_dir):
     return v
 
 
+def _layers(ctx, path, v, spec, base_dir):
+    """Each layer's keys and numbers, at their lines (the stack is normalized in Case; the
+    file's own list is kept for the resolved scenario)."""
+    from ..model.layers import LayersError, normalize_layers
+
+    try:
+        normalize_layers(v)
+    except LayersError as err:
+        ctx.fail(path + err.path, err.message)
+    return [dict(layer) for layer in v]
+
+
 #: The checkers of the schema's own kinds, for yamlcheck.check.
-EXTRA_KINDS = {"cases": _cases, "grid": _grid, "lams": _lams, "presets": _presets}
+EXTRA_KINDS = {"cases": _cases, "grid": _grid, "lams": _lams, "presets": _presets,
+               "layers": _layers}
 
 
 # --- the checked sections as typed records (Scenario.lattice, .sampling, ...) ---------------
