@@ -33,20 +33,21 @@ from pathlib import Path
 HEIGHTS = (10, 14, 20, 28, 40, 56, 80, 113, 160, 226, 320, 400)
 LAMS = (0.0, math.inf)
 R_OVER_D = 40
-REPLICAS = 8
 #: the exponents the measurement is compared with: a directed polymer's wandering, and the
 #: disk's beta at the default P(mu_eff) (benchmarks/calibration.md)
 DPRM = 2.0 / 3.0
 DISK_BETA = 0.664
 
 
-def bands_for(H_over_d: int) -> tuple:
-    """(bands, burn_in) per replica: a band costs about H/d, so fewer at the top heights."""
+def sampling_for(H_over_d: int) -> tuple:
+    """(replicas, bands, burn_in per replica): a band costs about H/d, so fewer bands at the
+    top heights, spread over more replicas (independent samples, and a jackknife error with
+    more degrees of freedom, where a band takes longer to wander across the zone)."""
     if H_over_d <= 56:
-        return 1500, 300
-    if H_over_d <= 160:
-        return 1000, 300
-    return 700, 300
+        return 8, 1500, 300
+    if H_over_d <= 113:
+        return 8, 1000, 300
+    return 16, 500, 300
 
 
 def lam_key(lam: float):
@@ -59,13 +60,13 @@ def measure(H_over_d: int, lam: float, seed: int = 1) -> dict:
 
     from taichi_shear import Case
     from taichi_shear.model.engine import BandEngine
-    from taichi_shear.model.linear import farthest_excursion
+    from taichi_shear.model.linear import farthest_excursion, peak_center_width
     from taichi_shear.model.runtime import init_taichi
     from taichi_shear.model.simulate import _result
 
-    bands, burn_in = bands_for(H_over_d)
+    replicas, bands, burn_in = sampling_for(H_over_d)
     case = Case(H_over_R=H_over_d / R_OVER_D, lam=lam, R_over_d=R_OVER_D, geometry="linear",
-                replicas=REPLICAS, bands=bands, burn_in=burn_in, seed=seed,
+                replicas=replicas, bands=bands, burn_in=burn_in, seed=seed,
                 accumulate=("omega",))
     arch = init_taichi(case.arch, None)
     t0 = time.perf_counter()
@@ -87,11 +88,14 @@ def measure(H_over_d: int, lam: float, seed: int = 1) -> dict:
     in_d = lambda e: None if e is None else {  # noqa: E731
         "value": e.value * R_OVER_D, "stderr": None if e.stderr is None else e.stderr * R_OVER_D}
     lat = r.lattice
+    # the disk's definition (peak, and the spread about it), for comparison
+    X_peak, W_peak = peak_center_width(r.omega_halves, r.n_bands, lat, lat.j_top)
     return {"H_over_d": H_over_d, "lam": lam_key(lam), "H_over_R": case.H_over_R,
-            "R_over_d": R_OVER_D, "stencil": case.stencil, "replicas": REPLICAS,
+            "R_over_d": R_OVER_D, "stencil": case.stencil, "replicas": replicas,
             "bands": bands, "burn_in": burn_in, "half_width_over_d": lat.margin,
             "W_H_over_d": in_d(r.W_H), "X_H_over_d": in_d(r.X_H),
             "W_H_over_d_first_half": in_d(res[1].W_H), "W_H_over_d_second_half": in_d(res[2].W_H),
+            "W_H_over_d_about_peak": in_d(W_peak), "X_H_over_d_peak": in_d(X_peak),
             "fraction_open": r.fractions["open"].value,
             "bands_at_side_edge": r.side_edge_bands,
             "farthest_excursion_over_d": farthest_excursion(r.records_span, lat.i_split),
@@ -99,13 +103,13 @@ def measure(H_over_d: int, lam: float, seed: int = 1) -> dict:
             "setup_seconds": round(t1 - t0, 2)}
 
 
-def fit_exponent(rows) -> dict | None:
+def fit_exponent(rows, key="W_H_over_d") -> dict | None:
     """W = A H^beta by weighted least squares in logs; beta's 95 % interval (Student t)."""
     import numpy as np
     from scipy import stats
 
-    pts = [(r["H_over_d"], r["W_H_over_d"]["value"], r["W_H_over_d"]["stderr"]) for r in rows
-           if r["W_H_over_d"] is not None and r["W_H_over_d"]["stderr"]]
+    pts = [(r["H_over_d"], r[key]["value"], r[key]["stderr"]) for r in rows
+           if r.get(key) is not None and r[key]["stderr"]]
     if len(pts) < 3:
         return None
     H, W, s = (np.array(v, dtype=float) for v in zip(*pts))
@@ -135,14 +139,15 @@ def _fmt(e, d=2):
 
 
 HEADER = ("| λ | H/d | bands × replicas (burn-in) | W_H/d | first half | second half | X_H/d | "
-          "edge bands | farthest (d) | half-width (d) | s |\n"
-          "|---|---|---|---|---|---|---|---|---|---|---|\n")
+          "W_H/d about the peak | X_H/d peak | edge bands | farthest (d) | half-width (d) | s |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
 
 
 def md_row(r) -> str:
     return (f"| {r['lam']} | {r['H_over_d']} | {r['bands']} × {r['replicas']} ({r['burn_in']}) | "
             f"{_fmt(r['W_H_over_d'])} | {_fmt(r['W_H_over_d_first_half'])} | "
             f"{_fmt(r['W_H_over_d_second_half'])} | {_fmt(r['X_H_over_d'])} | "
+            f"{_fmt(r['W_H_over_d_about_peak'])} | {_fmt(r['X_H_over_d_peak'])} | "
             f"{r['bands_at_side_edge']} | {r['farthest_excursion_over_d']} | "
             f"{r['half_width_over_d']} | {r['seconds']:.1f} |\n")
 
@@ -215,9 +220,13 @@ def main(argv=None):
             with md.open("a") as f:
                 f.write(md_row(row))
             print(md_row(row), end="", flush=True)
-    fits = {str(lam_key(lam)): fit_exponent([r for r in doc["rows"] if r["lam"] == lam_key(lam)])
-            for lam in lams}
+    by_lam = {str(lam_key(lam)): [r for r in doc["rows"] if r["lam"] == lam_key(lam)]
+              for lam in lams}
+    fits = {lam: fit_exponent(rows) for lam, rows in by_lam.items()}
     doc["fits"] = fits
+    # the same fit on the disk's width (about the shear rate's peak), for comparison
+    doc["fits_about_peak"] = {lam: fit_exponent(rows, "W_H_over_d_about_peak")
+                              for lam, rows in by_lam.items()}
     doc["cost_seconds"] = round(sum(r["seconds"] + r["setup_seconds"] for r in doc["rows"]), 1)
     js.write_text(json.dumps(doc, indent=1))
     lines = ["\n## Fits: W_H/d = A (H/d)^beta, weighted least squares in logs\n\n",
@@ -229,6 +238,12 @@ def main(argv=None):
                          f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}] | {f['A']:.3f} | "
                          f"{f['chi2_per_dof']:.2f} | {f['points']} | {f['dprm_2_3_inside']} | "
                          f"{f['disk_beta_inside']} |\n")
+    lines.append("\nThe same fit on W_H about the shear rate's peak (the disk's definition):\n\n")
+    for lam, f in doc["fits_about_peak"].items():
+        if f:
+            lines.append(f"- λ = {lam}: β = {f['beta']:.3f} ± {f['stderr']:.3f}, 95 % "
+                         f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}], "
+                         f"χ²/dof {f['chi2_per_dof']:.2f}\n")
     lines.append(f"\nTotal compute: {doc['cost_seconds']} s (rows' seconds plus set-up), "
                  "on the 2 loaded cores here.\n")
     text = md.read_text().split("\n## Fits")[0].rstrip("\n") + "\n" + "".join(lines)

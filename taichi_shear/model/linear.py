@@ -19,9 +19,16 @@ layer's height in grains. At lam = 0 (uniform p) and lam = inf (p = H - h) R dro
 altogether: the band depends on H/d alone.
 
 Observables: omega/Omega is the fraction of bands with the grain on the moving side (x < 0,
-left of the band: the disk's "rotating side" parity, unchanged); at each height the zone's
-centre X_h (where the shear rate -d omega/dx peaks) and width W_h (its standard deviation);
-at the top X_H and W_H. There is no axis: no Omega_H(0), no h_axis.
+left of the band: the disk's "rotating side" parity, unchanged); at each height the shear rate
+s = -d omega/dx, the zone's centre X_h (the mean of s) and width W_h (its standard deviation
+about X_h); at the top X_H and W_H. For bands that cross a row once, s is the distribution of
+the band's position there, so X_h and W_h are the mean and spread of where the instantaneous
+bands are. The centre is the mean, not the disk's peak: the zone is symmetric about the split
+in law, and a mean is a smooth function of the tallies, so its jackknife error holds, while
+the peak of a broad, flat-topped s jumps between noisy maxima and its jackknife error does
+not (measured: at H/d = 80 the peak put X_H 5 stderr off 0, at lam = inf, 0 and 1 alike).
+`peak_center_width` keeps the disk's definition for comparison. There is no axis: no
+Omega_H(0), no h_axis.
 """
 from __future__ import annotations
 
@@ -29,10 +36,10 @@ import math
 
 import numpy as np
 
-from .observables import Estimate, band_center_width
+from .observables import MIN_CROSSING, Estimate, band_center_width, jackknife, shear_profile
 from .physics import format_lam, pressure
 
-__all__ = ["default_half_width", "center_width", "side_edge_bands", "farthest_excursion",
+__all__ = ["default_half_width", "center_width", "peak_center_width", "side_edge_bands", "farthest_excursion",
            "narrow_line", "narrow_summary", "summary_entry", "HALF_WIDTH_MIN",
            "HALF_WIDTH_PER_ROW"]
 
@@ -48,11 +55,45 @@ def default_half_width(n_rows: int) -> int:
     return int(HALF_WIDTH_MIN + math.ceil(HALF_WIDTH_PER_ROW * n_rows))
 
 
+def _mean_and_width(total, x):
+    """(mean, standard deviation) of the shear rate over x from a row's tally (last entry:
+    the bands in it), or None where fewer than MIN_CROSSING of the bands cross the row.
+    Negative samples (a band crossing the row more than once) get no weight, as in the
+    disk's width."""
+    w = np.clip(shear_profile(total[:-1], total[-1]), 0.0, None)
+    if w.sum() < MIN_CROSSING:
+        return None
+    mean = float(np.sum(w * x) / w.sum())
+    return mean, math.sqrt(float(np.sum(w * (x - mean) ** 2) / w.sum()))
+
+
 def center_width(omega_halves: np.ndarray, n_bands: int, lattice, j: int):
-    """X_h/R and W_h/R at row j, each an Estimate (None where fewer than 1 % of the bands
-    cross the row). The disk's peak and width of the shear rate, with the column index
-    shifted to the split: a constant shift moves every jackknife sample alike, so the
-    stderr is the peak's."""
+    """X_h/R and W_h/R at row j: the mean and the standard deviation of the shear rate, each
+    an Estimate with its jackknife stderr over replicas (None where fewer than 1 % of the
+    bands cross the row)."""
+    B = omega_halves.shape[0]
+    per = np.concatenate([omega_halves[:, :, j].astype(np.float64), np.full((B, 1), n_bands)],
+                         axis=1)
+    # shear-rate samples sit between columns, at x = (i + 1/2 - i_split) d
+    x = (np.arange(lattice.n_r - 1) + 0.5 - lattice.i_split) / lattice.R_over_d
+
+    def part(k):
+        def stat(total):
+            mw = _mean_and_width(total, x)
+            return None if mw is None else mw[k]
+        return stat
+
+    centre, width = jackknife(part(0), per), jackknife(part(1), per)
+    if width is not None and width.stderr is not None and n_bands * (B - 1) < 2 \
+            and not np.all(per == per[0]):
+        # every leave-one-out subset is one band, whose width is 0 whatever the zone's
+        width = Estimate(width.value, None)
+    return centre, width
+
+
+def peak_center_width(omega_halves: np.ndarray, n_bands: int, lattice, j: int):
+    """The disk's definition at row j, for comparison: the shear rate's peak (shifted to the
+    split) and the standard deviation about it (Estimates, or None)."""
     centre, width = band_center_width(omega_halves, n_bands, lattice.R_over_d, j)
     if centre is not None:
         centre = Estimate(centre.value - lattice.i_split / lattice.R_over_d, centre.stderr)

@@ -110,14 +110,19 @@ def test_side_edge_count_and_excursion():
 
 @pytest.mark.usefixtures("taichi_cpu")
 @pytest.mark.parametrize("lam", LAMS)
-def test_no_band_reaches_a_side_edge_at_the_default_width(lam):
-    r = simulate(Case(H_over_R=1.0, lam=lam, R_over_d=40, geometry="linear", replicas=4,
-                      bands=300, burn_in=100, accumulate=("omega",)))
-    assert r.lattice.margin == default_half_width(40)
+def test_no_band_reaches_a_side_edge_at_the_default_width_and_the_zone_is_centred(lam):
+    """The default width holds every band with room to spare, and the zone is symmetric
+    about the split in law: X_H is 0 within its error (the mean of the shear rate, whose
+    jackknife error holds), and wider than the one-grain band of the narrow model."""
+    r = simulate(Case(H_over_R=0.75, lam=lam, R_over_d=40, geometry="linear", replicas=8,
+                      bands=300, burn_in=100, seed=5, accumulate=("omega",)))
+    assert r.lattice.margin == default_half_width(30)
     s = r.summary()
     assert s["bands_at_side_edge"] == 0 and r.fractions["open"].value == 1.0
     # with room to spare: the farthest band stays within half the width
     assert 0 < s["farthest_excursion_over_d"] < r.lattice.margin / 2
+    assert abs(r.X_H.value) <= 3 * r.X_H.stderr
+    assert s["W_H_over_d"]["value"] > 0.5 + 5 * s["W_H_over_d"]["stderr"]
 
 
 @pytest.mark.usefixtures("taichi_cpu")
