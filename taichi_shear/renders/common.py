@@ -103,11 +103,20 @@ def interface_heights(meta: dict) -> list:
 
 
 def draw_interfaces(ax, meta: dict, label=True):
-    """The interfaces between layers as thin horizontal lines (a halo keeps them visible on
-    any colour of a map)."""
+    """The interfaces between layers as thin dashed lines (a mid grey reads on the dark map
+    and on a white panel alike, and hides no grain row)."""
     for k, z in enumerate(interface_heights(meta)):
-        ax.axhline(z, color="0.35", lw=0.8, ls="-", path_effects=HALO,
+        ax.axhline(z, color="0.6", lw=0.7, ls=(0, (4, 2)),
                    label="layer interface" if label and k == 0 else None)
+
+
+def layers_text(meta: dict) -> str:
+    """The stack in a few words, bottom up ("" without layers)."""
+    parts = []
+    for layer in meta.get("layers") or ():
+        t = "up to H" if layer["thickness"] is None else f"{layer['thickness']:g} R"
+        parts.append(f"{t}: ρ {layer['density']:g}, s {layer['strength']:g}")
+    return ("layers (bottom up) " + " | ".join(parts)) if parts else ""
 
 
 def case_label(meta: dict) -> str:
@@ -120,7 +129,8 @@ def case_label(meta: dict) -> str:
     parts.append(f"λ = {fmt(lam)}")
     parts.append(f"R/d = {meta['R_over_d']}")
     parts.append(f"{meta['bands']} bands × {meta['replicas']} replicas")
-    return ", ".join(parts)
+    stack = layers_text(meta)
+    return ", ".join(parts) + (f"\n{stack}" if stack else "")
 
 
 def mirror(occ: np.ndarray):
