@@ -37,6 +37,9 @@ R_OVER_D = 40
 #: disk's beta at the default P(mu_eff) (benchmarks/calibration.md)
 DPRM = 2.0 / 3.0
 DISK_BETA = 0.664
+#: the upper decade, fitted alone: where the grain scale (a band is one grain wide) matters
+#: less, if the local slope still drifts at the bottom of the range
+UPPER_FROM = 40
 
 
 def sampling_for(H_over_d: int) -> tuple:
@@ -152,7 +155,7 @@ def md_row(r) -> str:
             f"{r['half_width_over_d']} | {r['seconds']:.1f} |\n")
 
 
-def draw(rows, fits, path: Path):
+def draw(rows, fits, path: Path, upper=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,7 +177,14 @@ def draw(rows, fits, path: Path):
             hh = np.geomspace(H.min(), H.max(), 50)
             lo, hi = fit["interval95"]
             ax.plot(hh, fit["A"] * hh ** fit["beta"], "-", color=f"C{k}", lw=1,
-                    label=f"fit λ = {name}: β = {fit['beta']:.3f} [{lo:.3f}, {hi:.3f}]")
+                    label=f"fit λ = {name}, 10-400: β = {fit['beta']:.3f} [{lo:.3f}, {hi:.3f}]")
+        fit = (upper or {}).get(str(lam))
+        if fit:
+            hh = np.geomspace(UPPER_FROM, H.max(), 50)
+            lo, hi = fit["interval95"]
+            ax.plot(hh, fit["A"] * hh ** fit["beta"], ":", color=f"C{k}", lw=1.6,
+                    label=f"fit λ = {name}, {UPPER_FROM}-400: β = {fit['beta']:.3f} "
+                          f"[{lo:.3f}, {hi:.3f}]")
     if rows:
         H = np.array([r["H_over_d"] for r in rows], dtype=float)
         W = np.array([r["W_H_over_d"]["value"] for r in rows if r["W_H_over_d"]])
@@ -227,6 +237,19 @@ def main(argv=None):
     # the same fit on the disk's width (about the shear rate's peak), for comparison
     doc["fits_about_peak"] = {lam: fit_exponent(rows, "W_H_over_d_about_peak")
                               for lam, rows in by_lam.items()}
+    doc["fits_upper_decade"] = {lam: fit_exponent([r for r in rows
+                                                   if r["H_over_d"] >= UPPER_FROM])
+                                for lam, rows in by_lam.items()}
+    # the local slope between neighbouring heights (how the exponent drifts with H)
+    doc["local_slopes"] = {lam: [[a["H_over_d"], b["H_over_d"], math.log(
+        b["W_H_over_d"]["value"] / a["W_H_over_d"]["value"]) / math.log(
+        b["H_over_d"] / a["H_over_d"])] for a, b in zip(
+        sorted(rows, key=lambda r: r["H_over_d"]), sorted(rows, key=lambda r: r["H_over_d"])[1:])]
+        for lam, rows in by_lam.items()}
+    # and on the second half of each case's bands alone: a burn-in too short for the deep
+    # layers would show as a smaller exponent here
+    doc["fits_second_half"] = {lam: fit_exponent(rows, "W_H_over_d_second_half")
+                               for lam, rows in by_lam.items()}
     doc["cost_seconds"] = round(sum(r["seconds"] + r["setup_seconds"] for r in doc["rows"]), 1)
     js.write_text(json.dumps(doc, indent=1))
     lines = ["\n## Fits: W_H/d = A (H/d)^beta, weighted least squares in logs\n\n",
@@ -244,11 +267,28 @@ def main(argv=None):
             lines.append(f"- λ = {lam}: β = {f['beta']:.3f} ± {f['stderr']:.3f}, 95 % "
                          f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}], "
                          f"χ²/dof {f['chi2_per_dof']:.2f}\n")
+    lines.append(f"\nThe same fit on the upper decade alone, H/d >= {UPPER_FROM}:\n\n")
+    for lam, f in doc["fits_upper_decade"].items():
+        if f:
+            lines.append(f"- λ = {lam}: β = {f['beta']:.3f} ± {f['stderr']:.3f}, 95 % "
+                         f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}], "
+                         f"χ²/dof {f['chi2_per_dof']:.2f}, {f['points']} points; 2/3 inside: "
+                         f"{f['dprm_2_3_inside']}, 0.664 inside: {f['disk_beta_inside']}\n")
+    lines.append("\nLocal slopes d ln W / d ln H between neighbouring heights:\n\n")
+    for lam, sl in doc["local_slopes"].items():
+        lines.append(f"- λ = {lam}: " + ", ".join(f"{a}-{b}: {v:.2f}" for a, b, v in sl) + "\n")
+    lines.append("\nThe same fit on the second half of each case's bands alone (a burn-in too "
+                 "short would show here):\n\n")
+    for lam, f in doc["fits_second_half"].items():
+        if f:
+            lines.append(f"- λ = {lam}: β = {f['beta']:.3f} ± {f['stderr']:.3f}, 95 % "
+                         f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}], "
+                         f"χ²/dof {f['chi2_per_dof']:.2f}\n")
     lines.append(f"\nTotal compute: {doc['cost_seconds']} s (rows' seconds plus set-up), "
                  "on the 2 loaded cores here.\n")
     text = md.read_text().split("\n## Fits")[0].rstrip("\n") + "\n" + "".join(lines)
     md.write_text(text)
-    draw(doc["rows"], fits, out.with_suffix(".png"))
+    draw(doc["rows"], fits, out.with_suffix(".png"), doc["fits_upper_decade"])
     print("".join(lines))
 
 

@@ -44,8 +44,13 @@ __all__ = ["default_half_width", "center_width", "peak_center_width", "side_edge
            "HALF_WIDTH_PER_ROW"]
 
 #: The default columns on each side of the split: HALF_WIDTH_MIN + HALF_WIDTH_PER_ROW * H/d.
-#: Measured (benchmarks/linear_width.py, `edge` rows): the farthest any band strayed from the
-#: split, over every band of the width study, stays well inside this (see linear_width.md).
+#: Why about H: column 0 is a target of the kernels, so a band may end there; a detour to it
+#: runs a horizontal distance D at the pressure of its height, while the climb from there to
+#: the top costs at most the remaining depth times that pressure (p falls with h), so the
+#: top wins once D > H. Measured at H/d = 40 (8 x 300 bands): under a uniform pressure
+#: (lam = 0) 2397 of 2400 bands ran to the edge at a half-width of 0.9 H, 303 at 1.0 H, 1 at
+#: 1.1 H, none at 1.2 H; at lam = inf 2363 at 0.5 H, none at 0.75 H. The width study
+#: (benchmarks/linear_width.md) found no band at a side edge at this default, H/d = 10-400.
 HALF_WIDTH_MIN = 12
 HALF_WIDTH_PER_ROW = 1.2
 
