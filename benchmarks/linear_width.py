@@ -29,8 +29,9 @@ import platform
 import time
 from pathlib import Path
 
-#: Heights in grains: 1.6 decades, log-spaced by about sqrt(2).
-HEIGHTS = (10, 14, 20, 28, 40, 56, 80, 113, 160, 226, 320, 400)
+#: Heights in grains: 1.6 decades, log-spaced by about sqrt(2) up to 226, then 400 (320 is left
+#: out: its two rows would add about 8 minutes to the ~20 of the rest here).
+HEIGHTS = (10, 14, 20, 28, 40, 56, 80, 113, 160, 226, 400)
 LAMS = (0.0, math.inf)
 R_OVER_D = 40
 #: the exponents the measurement is compared with: a directed polymer's wandering, and the
@@ -214,7 +215,10 @@ def main(argv=None):
         "protocol": __doc__, "started": datetime.datetime.now().isoformat(timespec="seconds"),
         "machine": platform.platform(), "rows": []}
     if not md.exists():
-        md.write_text("# Linear cell: W_H against H (benchmarks/linear_width.py)\n\n" + HEADER)
+        md.write_text("# Linear cell: W_H against H (benchmarks/linear_width.py)\n\n"
+                      "`python benchmarks/linear_width.py` (the protocol is its docstring, and "
+                      "every number below is in linear_width.json). Lengths in grains d; errors "
+                      "are jackknife stderrs over replicas.\n\n" + HEADER)
     done = {(r["lam"], r["H_over_d"]) for r in doc["rows"]}
     lams = [math.inf if v == "inf" else float(v) for v in args.lams]
     # smallest first, both lam at each height: a partial run already spans both

@@ -26,7 +26,8 @@ the band's position there, so X_h and W_h are the mean and spread of where the i
 bands are. The centre is the mean, not the disk's peak: the zone is symmetric about the split
 in law, and a mean is a smooth function of the tallies, so its jackknife error holds, while
 the peak of a broad, flat-topped s jumps between noisy maxima and its jackknife error does
-not (measured: at H/d = 80 the peak put X_H 5 stderr off 0, at lam = inf, 0 and 1 alike).
+not (measured: at H/d = 80 the peak put X_H/d at 1.04 +- 0.21 at lam = inf and
+1.56 +- 0.28 at lam = 0, 5 stderr off 0).
 `peak_center_width` keeps the disk's definition for comparison. There is no axis: no
 Omega_H(0), no h_axis.
 """
