@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 #: (label, Case keywords): shallow and lidded at coarse grains (the CI test's case), a deeper
-#: layer at a strong gravity, and the paper's grain size.
+#: layer at a strong gravity, the paper's grain size, and a broad zone there.
 CASES = (
     ("R/d 40, H/R 0.3, lam 1", dict(H_over_R=0.3, lam=1.0, R_over_d=40, replicas=6, bands=200,
                                     burn_in=50)),
@@ -31,6 +31,9 @@ CASES = (
                                       bands=200, burn_in=50)),
     ("R/d 100, H/R 0.3, lam 1", dict(H_over_R=0.3, lam=1.0, R_over_d=100, replicas=6,
                                      bands=200, burn_in=50)),
+    # a broad zone at the paper's grain size, sampled as accuracy 'standard' samples it
+    ("R/d 100, H/R 0.6, lam inf, standard", dict(H_over_R=0.6, lam=float("inf"), R_over_d=100,
+                                                 replicas=8, bands=500, burn_in=200)),
 )
 OBSERVABLES = ("R_H", "W_H")
 
