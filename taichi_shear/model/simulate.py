@@ -219,6 +219,9 @@ class Result:
             "fraction_bottom": self.fractions["bottom"].value,
             "h_axis_over_R": ej(self.h_axis),
             "seconds": self.seconds,
+            # the stack a layered case ran with (no key for one uniform material, so a disk
+            # case's entry is what it was)
+            **({"layers": c.to_json()["layers"]} if c.layers else {}),
         }
 
 

@@ -288,3 +288,16 @@ def test_paper_size_lattice_band_follows_the_layered_narrow_band():
             assert r.R_H.value == pytest.approx(nb.R_H_over_R, abs=0.01)
     r = _deterministic(0.6, 1.0, CRUST, 100)
     assert r.h_axis.value == pytest.approx(0.29, abs=1e-12)
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_the_summary_entry_names_the_stack_a_case_ran_with():
+    """summary.json says which layers a case had; a uniform case's entry has no layers key."""
+    stack = [{"thickness": 0.2, "strength": 2}, {"density": 1.5}]
+    entry = simulate(Case(H_over_R=0.4, lam=1.0, R_over_d=20, replicas=2, bands=5, burn_in=1,
+                          layers=stack)).summary()
+    assert entry["layers"] == [{"thickness": 0.2, "density": 1.0, "strength": 2.0},
+                               {"thickness": None, "density": 1.5, "strength": 1.0}]
+    plain = simulate(Case(H_over_R=0.4, lam=1.0, R_over_d=20, replicas=2, bands=5,
+                          burn_in=1)).summary()
+    assert "layers" not in plain
