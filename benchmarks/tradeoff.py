@@ -48,6 +48,13 @@ SETTINGS = tuple(dict(stencil=s, replicas=r, bands=b, burn_in=200, precision="f6
                  for s in (8, 16, 32) for r, b in SAMPLING) + (
     dict(stencil=32, replicas=8, bands=2000, burn_in=20, precision="f64"),
     dict(stencil=32, replicas=8, bands=2000, burn_in=800, precision="f64"),
+    # the calibrated P(mu_eff) (lognormal CV 0.25) relaxes slowly after the start: a transient
+    # common to all replicas, which their jackknife cannot see. Burn-in 800 at every sampling
+    # of 32 neighbours, and 2000 once, to see where it has died out.
+    dict(stencil=32, replicas=4, bands=250, burn_in=800, precision="f64"),
+    dict(stencil=32, replicas=8, bands=500, burn_in=800, precision="f64"),
+    dict(stencil=32, replicas=16, bands=4000, burn_in=800, precision="f64"),
+    dict(stencil=32, replicas=8, bands=2000, burn_in=2000, precision="f64"),
     dict(stencil=32, replicas=8, bands=2000, burn_in=200, precision="f32"),
     dict(stencil=16, replicas=8, bands=500, burn_in=200, precision="f32"),
 )
@@ -127,11 +134,12 @@ LEVEL_TARGETS = {"draft": (0.02, 0.005), "standard": (0.005, 0.002), "paper": (0
 
 def choose_levels(table) -> dict:
     """Each level: the cheapest setting on the front that meets its stated errors, among the
-    stencil x sampling grid (burn-in 200, f64). The burn-in and precision rows are measured
-    around one setting only, to show whether those knobs matter; a level is not chosen from
-    them, so that a difference of wall time under a shared machine's load cannot pick it."""
-    front = sorted((t for t in table if t.get("front") and t["burn_in"] == 200
-                    and t["precision"] == "f64"), key=lambda t: t["seconds"])
+    stencil x sampling grid at burn-in 200 and 800 (f64). The other burn-in and the precision
+    rows are measured around one setting only, to show whether those knobs matter; a level is
+    not chosen from them, so that a difference of wall time under a shared machine's load
+    cannot pick it. Cheapest is counted in nodes settled (machine-independent), not seconds."""
+    front = sorted((t for t in table if t.get("front") and t["burn_in"] in (200, 800)
+                    and t["precision"] == "f64"), key=lambda t: t["nodes_settled"])
     levels = {}
     for name, (r_err, w_err) in LEVEL_TARGETS.items():
         ok = [t for t in front if t["R_H"]["err"] <= r_err and t["W_H"]["err"] <= w_err]
