@@ -48,9 +48,8 @@ SETTINGS = tuple(dict(stencil=s, replicas=r, bands=b, burn_in=200, precision="f6
                  for s in (8, 16, 32) for r, b in SAMPLING) + (
     dict(stencil=32, replicas=8, bands=2000, burn_in=20, precision="f64"),
     dict(stencil=32, replicas=8, bands=2000, burn_in=800, precision="f64"),
-    # the calibrated P(mu_eff) (lognormal CV 0.25) relaxes slowly after the start: a transient
-    # common to all replicas, which their jackknife cannot see. Burn-in 800 at every sampling
-    # of 32 neighbours, and 2000 once, to see where it has died out.
+    # burn-in 800 at every sampling of 32 neighbours, and 2000 once: with the calibrated
+    # P(mu_eff) the burn-in 200 rows sat 0.015-0.03 from the reference (benchmarks/tradeoff.md)
     dict(stencil=32, replicas=4, bands=250, burn_in=800, precision="f64"),
     dict(stencil=32, replicas=8, bands=500, burn_in=800, precision="f64"),
     dict(stencil=32, replicas=16, bands=4000, burn_in=800, precision="f64"),
@@ -134,12 +133,11 @@ LEVEL_TARGETS = {"draft": (0.02, 0.005), "standard": (0.005, 0.002), "paper": (0
 
 def choose_levels(table) -> dict:
     """Each level: the cheapest setting on the front that meets its stated errors, among the
-    stencil x sampling grid at burn-in 200 and 800 (f64). The other burn-in and the precision
-    rows are measured around one setting only, to show whether those knobs matter; a level is
-    not chosen from them, so that a difference of wall time under a shared machine's load
-    cannot pick it. Cheapest is counted in nodes settled (machine-independent), not seconds."""
-    front = sorted((t for t in table if t.get("front") and t["burn_in"] in (200, 800)
-                    and t["precision"] == "f64"), key=lambda t: t["nodes_settled"])
+    stencil x sampling grid (burn-in 200, f64). The burn-in and precision rows are measured
+    around a few settings only, to show whether those knobs matter; a level is not chosen from
+    them, so that a difference of wall time under a shared machine's load cannot pick it."""
+    front = sorted((t for t in table if t.get("front") and t["burn_in"] == 200
+                    and t["precision"] == "f64"), key=lambda t: t["seconds"])
     levels = {}
     for name, (r_err, w_err) in LEVEL_TARGETS.items():
         ok = [t for t in front if t["R_H"]["err"] <= r_err and t["W_H"]["err"] <= w_err]
@@ -189,15 +187,19 @@ def plot(table, path):
         ax.set_xlabel("wall time of the 5 cases (s, 2 threads)")
         ax.set_ylabel(f"max error of {obs}/R over the open cases")
         ax.set_title(f"{obs}/R")
-        for name, lv in choose_levels(table).items():
-            t = next(x for x in table if all(x[k] == v for k, v in lv["setting"].items())
-                     and x.get("R_over_d", 100) == 100)
-            ax.annotate(name, (t["seconds"], t[obs]["err"]), textcoords="offset points",
-                        xytext=(6, 6), fontsize=8)
+        # the levels as the package sets them (model/accuracy.py), wherever they fall
+        from taichi_shear.model.accuracy import LEVELS
+
+        for name, setting in LEVELS.items():
+            t = next((x for x in table if all(x[k] == v for k, v in setting.items())
+                      and x.get("R_over_d", 100) == 100), None)
+            if t is not None:
+                ax.annotate(name, (t["seconds"], t[obs]["err"]), textcoords="offset points",
+                            xytext=(6, 6), fontsize=8)
     for s, c in colors.items():
         axes[0].scatter([], [], color=c, label=f"{s} neighbours")
     axes[0].scatter([], [], color="gray", marker="s", label="f32")
-    axes[0].scatter([], [], color="gray", marker="^", label="burn-in 20 / 800")
+    axes[0].scatter([], [], color="gray", marker="^", label="burn-in 20, 800, 2000")
     axes[0].scatter([], [], color="w", edgecolor="k", s=60, label="on the front")
     axes[0].legend(fontsize=8)
     fig.suptitle("Speed for accuracy at R/d = 100, default P(mu_eff): error against a "

@@ -8,6 +8,12 @@ grain size R/d is not part of a level: it is physics, not resolution. 8 and 16 n
 on no level: their bias (R_H/R off by 0.05 and 0.015) is larger than what 32 neighbours with a
 quarter of the bands get wrong, and f32 is no faster than f64 on the CPU.
 
+The levels were chosen on the former default P(mu_eff) (uniform 0.1, xi 1;
+benchmarks/tradeoff_uniform.json). With the calibrated default (lognormal CV 0.25, xi 1.3) they
+miss their stated R_H errors (measured 0.030, 0.019, 0.018; benchmarks/tradeoff.md): R_H is an
+argmax of the sampled shear-rate profile, noisy on that broader zone, and its jackknife error
+is not honest there. They are not re-chosen until R_H has a smooth estimator.
+
 A knob given explicitly (in a Case or a scenario) overrides the level's value for that knob.
 """
 from __future__ import annotations
@@ -21,13 +27,13 @@ DEFAULT_LEVEL = "standard"
 #: Stated errors (R_H/R, W_H/R) each level is chosen to meet (benchmarks/tradeoff.py).
 STATED_ERRORS = {"draft": (0.02, 0.005), "standard": (0.005, 0.002), "paper": (0.002, 0.001)}
 
-#: The settings `python benchmarks/tradeoff.py` chose (benchmarks/tradeoff.json, "levels");
+#: The settings `python benchmarks/tradeoff.py` chose (benchmarks/tradeoff_uniform.json, "levels");
 #: tests/test_accuracy.py checks that this table is the measured one.
 LEVELS = {
-    # R_H/R within 0.0056, W_H/R within 0.0012 (5 s for the five benchmark cases here)
+    # former default: R_H/R within 0.0056, W_H/R within 0.0012 (calibrated: 0.030, 0.0079)
     "draft": dict(stencil=32, replicas=4, bands=250, burn_in=200, precision="f64"),
-    # R_H/R within 0.0028, W_H/R within 0.0012 (19 s)
+    # former default: R_H/R within 0.0028, W_H/R within 0.0012 (calibrated: 0.019, 0.0047)
     "standard": dict(stencil=32, replicas=8, bands=500, burn_in=200, precision="f64"),
-    # R_H/R within 0.0017, W_H/R within 0.0004 (58 s)
+    # former default: R_H/R within 0.0017, W_H/R within 0.0004 (calibrated: 0.018, 0.0038)
     "paper": dict(stencil=32, replicas=8, bands=2000, burn_in=200, precision="f64"),
 }
