@@ -56,7 +56,7 @@ class Case:
             crosses) or "endpoints" (the older convention: only its two end grains).
         margin: columns beyond the split in grains; 0 picks max(4, 0.1 R/d) (the linear
             cell: the columns on each side of the split; 0 picks a measured width,
-            linear.default_half_width).
+            lattice.default_half_width).
         geometry: "disk" (default: the split-bottom disk) or "linear" (the linear split-bottom
             cell, see model/linear.py; there R is the reference length of P0 and R_over_d
             the grains per R).

@@ -22,7 +22,8 @@ import numpy as np
 from .physics import pressure
 
 __all__ = ["STENCILS", "MOVE_COSTS", "GEOMETRIES", "stencil_moves", "move_cells", "Lattice",
-           "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM", "KIND_NAMES"]
+           "KIND_OPEN", "KIND_CLOSED", "KIND_BOTTOM", "KIND_NAMES", "default_half_width",
+           "HALF_WIDTH_MIN", "HALF_WIDTH_PER_ROW"]
 
 STENCILS = (4, 8, 16, 32, 48)
 MOVE_COSTS = ("grains", "endpoints")
@@ -99,6 +100,23 @@ def move_cells(a: int, b: int, move_cost: str = "grains"):
     return cells
 
 
+#: The linear cell (geometry "linear"): the default columns on each side of the split: HALF_WIDTH_MIN + HALF_WIDTH_PER_ROW * H/d.
+#: Why about H: column 0 is a target of the kernels, so a band may end there; a detour to it
+#: runs a horizontal distance D at the pressure of its height, while the climb from there to
+#: the top costs at most the remaining depth times that pressure (p falls with h), so the
+#: top wins once D > H. Measured at H/d = 40 (8 x 300 bands): under a uniform pressure
+#: (lam = 0) 2397 of 2400 bands ran to the edge at a half-width of 0.9 H, 303 at 1.0 H, 1 at
+#: 1.1 H, none at 1.2 H; at lam = inf 2363 at 0.5 H, none at 0.75 H. The width study
+#: (benchmarks/linear_width.md) found no band at a side edge at this default, H/d = 10-400.
+HALF_WIDTH_MIN = 12
+HALF_WIDTH_PER_ROW = 1.2
+
+
+def default_half_width(n_rows: int) -> int:
+    """Columns on each side of the split for a layer n_rows = H/d grains high."""
+    return int(HALF_WIDTH_MIN + math.ceil(HALF_WIDTH_PER_ROW * n_rows))
+
+
 @dataclass(frozen=True)
 class Lattice:
     """Geometry of one case's lattice.
@@ -112,7 +130,7 @@ class Lattice:
         margin: extra columns beyond the split, in units of d. The band pays r^2 for every
             step outwards, so it stays near r <= R; `margin` only has to be wide enough that
             results do not depend on it (tested). In the linear cell: the columns on each side
-            of the split (0: `linear.default_half_width`).
+            of the split (0: `default_half_width`).
         geometry: "disk" (default) or "linear": columns x = (i - i_split) d with weight 1, the
             split in the middle; column 0 (a target) is then the left side edge, and a band
             ending there has reached it (see model/linear.py).
@@ -130,8 +148,6 @@ class Lattice:
     def __post_init__(self):
         if self.geometry == "linear":
             if self.margin == 0:
-                from .linear import default_half_width
-
                 object.__setattr__(self, "margin", default_half_width(self.n_h - 1))
         elif self.margin == 0:
             # Default margin: 10 % of R, at least 4 grains; fluctuations rarely push a band

@@ -37,29 +37,13 @@ import math
 
 import numpy as np
 
+from .lattice import HALF_WIDTH_MIN, HALF_WIDTH_PER_ROW, default_half_width
 from .observables import MIN_CROSSING, Estimate, band_center_width, jackknife, shear_profile
 from .physics import format_lam, pressure
 
 __all__ = ["default_half_width", "center_width", "peak_center_width", "side_edge_bands", "farthest_excursion",
            "narrow_line", "narrow_summary", "summary_entry", "HALF_WIDTH_MIN",
            "HALF_WIDTH_PER_ROW"]
-
-#: The default columns on each side of the split: HALF_WIDTH_MIN + HALF_WIDTH_PER_ROW * H/d.
-#: Why about H: column 0 is a target of the kernels, so a band may end there; a detour to it
-#: runs a horizontal distance D at the pressure of its height, while the climb from there to
-#: the top costs at most the remaining depth times that pressure (p falls with h), so the
-#: top wins once D > H. Measured at H/d = 40 (8 x 300 bands): under a uniform pressure
-#: (lam = 0) 2397 of 2400 bands ran to the edge at a half-width of 0.9 H, 303 at 1.0 H, 1 at
-#: 1.1 H, none at 1.2 H; at lam = inf 2363 at 0.5 H, none at 0.75 H. The width study
-#: (benchmarks/linear_width.md) found no band at a side edge at this default, H/d = 10-400.
-HALF_WIDTH_MIN = 12
-HALF_WIDTH_PER_ROW = 1.2
-
-
-def default_half_width(n_rows: int) -> int:
-    """Columns on each side of the split for a layer n_rows = H/d grains high."""
-    return int(HALF_WIDTH_MIN + math.ceil(HALF_WIDTH_PER_ROW * n_rows))
-
 
 def _mean_and_width(total, x):
     """(mean, standard deviation) of the shear rate over x from a row's tally (last entry:

@@ -19,15 +19,15 @@ limit of the open band. The candidate with the smallest E wins (`narrow_band`), 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 from scipy.optimize import brentq
 
-from .narrow_geodesic import (N_PROFILE, closed_candidates, open_candidates, profile_from,
-                              shoot_closed, shoot_open, uniform_height, uniform_open_height)
-from .physics import LID_OVERBURDEN, format_lam, pressure
+from .narrow_geodesic import (N_PROFILE, NarrowBand, closed_candidates, open_candidates,
+                              profile_from, shoot_closed, shoot_open, uniform_height,
+                              uniform_open_height)
+from .physics import LID_OVERBURDEN, pressure
 
 __all__ = [
     "NarrowBand",
@@ -42,61 +42,6 @@ __all__ = [
 # `_thin_open`): there 1 - R_H/R ~ H^2 falls below the finest shooting grid point (1e-12) and
 # below what a float next to 1 resolves, while the limit is exact to O(H^2) ~ 1e-10 relative.
 _H_THIN = 1e-5
-
-
-# --------------------------------------------------------------------------------------------
-# Public result
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class NarrowBand:
-    """The minimal-dissipation band for one (H/R, lam).
-
-    Attributes:
-        kind: "open", "closed" or "bottom". Any pressure gradient lifts the bottom band into a
-            dome (bowing it up lowers p at first order, lengthens it at second), so "bottom"
-            wins only at lam = 0 exactly, or where the dome would be lower than 1e-12 R
-            (lam below ~1e-11); as lam -> 0 the closed dome tends to it continuously.
-        H_over_R: layer height H/R.
-        lam: g~/P~ (math.inf for a free surface).
-        R_H_over_R: radius where an open band meets the top, else None.
-        h_axis_over_R: height where a closed band meets the axis, else None.
-        dissipation: E = int r^2 p ds with p = physics.pressure and R = 1 (bottom: p(0)/3).
-        profile: array (n, 2) of [r/R, h/R] from the split point (1, 0) to the end.
-    """
-    kind: str
-    H_over_R: float
-    lam: float
-    R_H_over_R: float | None
-    h_axis_over_R: float | None
-    dissipation: float
-    profile: np.ndarray = field(repr=False, compare=False)
-
-    def to_json(self) -> dict:
-        """JSON-ready dict: kind, H_over_R, lam ("inf" for a free surface), R_H_over_R,
-        h_axis_over_R, dissipation, profile (list of [r, h] pairs)."""
-        return {
-            "kind": self.kind,
-            "H_over_R": float(self.H_over_R),
-            "lam": format_lam(self.lam),
-            "R_H_over_R": None if self.R_H_over_R is None else float(self.R_H_over_R),
-            "h_axis_over_R": None if self.h_axis_over_R is None else float(self.h_axis_over_R),
-            "dissipation": float(self.dissipation),
-            "profile": [[float(r), float(h)] for r, h in self.profile],
-        }
-
-    def describe(self) -> str:
-        """A few lines for people: kind, where the band ends, its dissipation."""
-        lines = [f"narrow band, H/R = {self.H_over_R:g}, lam = {format_lam(self.lam)}",
-                 f"  kind: {self.kind}"]
-        if self.kind == "open":
-            lines.append(f"  meets the top at R_H/R = {self.R_H_over_R:.6f}"
-                         f"  (1 - R_H/R = {1 - self.R_H_over_R:.4g})")
-        elif self.kind == "closed":
-            lines.append(f"  meets the axis at h/R = {self.h_axis_over_R:.6f}")
-        else:
-            lines.append("  runs along the bottom: the disk slips under the whole pile")
-        lines.append(f"  dissipation (int r^2 p ds, R = 1): {self.dissipation:.8g}")
-        return "\n".join(lines)
 
 
 def _check_args(H_over_R, lam):

@@ -1,4 +1,5 @@
-"""The narrow band's geometry: the closed form at uniform pressure and the geodesic shooting.
+"""The narrow band's geometry: the closed form at uniform pressure and the geodesic shooting,
+and the result they give (`NarrowBand`, shared by narrow.py and narrow_layers.py).
 
 Lengths are in units of the disk radius R (R = 1); the band is a curve in the (r, h) half-plane
 from the split point (1, 0), of least dissipation E = integral of w ds, w(r, h) = r^2 p(h)
@@ -30,9 +31,10 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 from scipy.special import gamma, hyp2f1
 
-from .physics import LID_OVERBURDEN
+from .physics import LID_OVERBURDEN, format_lam
 
 __all__ = [
+    "NarrowBand",
     "uniform_height",
     "uniform_open_height",
     "p_dlogp",
@@ -56,6 +58,61 @@ _ATOL = 1e-13
 _DOME_MIN = 1e-12
 #: Number of points in a reported profile.
 N_PROFILE = 241
+
+
+# --------------------------------------------------------------------------------------------
+# The result (shared by narrow.py and narrow_layers.py)
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NarrowBand:
+    """The minimal-dissipation band for one (H/R, lam).
+
+    Attributes:
+        kind: "open", "closed" or "bottom". Any pressure gradient lifts the bottom band into a
+            dome (bowing it up lowers p at first order, lengthens it at second), so "bottom"
+            wins only at lam = 0 exactly, or where the dome would be lower than 1e-12 R
+            (lam below ~1e-11); as lam -> 0 the closed dome tends to it continuously.
+        H_over_R: layer height H/R.
+        lam: g~/P~ (math.inf for a free surface).
+        R_H_over_R: radius where an open band meets the top, else None.
+        h_axis_over_R: height where a closed band meets the axis, else None.
+        dissipation: E = int r^2 p ds with p = physics.pressure and R = 1 (bottom: p(0)/3).
+        profile: array (n, 2) of [r/R, h/R] from the split point (1, 0) to the end.
+    """
+    kind: str
+    H_over_R: float
+    lam: float
+    R_H_over_R: float | None
+    h_axis_over_R: float | None
+    dissipation: float
+    profile: np.ndarray = field(repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        """JSON-ready dict: kind, H_over_R, lam ("inf" for a free surface), R_H_over_R,
+        h_axis_over_R, dissipation, profile (list of [r, h] pairs)."""
+        return {
+            "kind": self.kind,
+            "H_over_R": float(self.H_over_R),
+            "lam": format_lam(self.lam),
+            "R_H_over_R": None if self.R_H_over_R is None else float(self.R_H_over_R),
+            "h_axis_over_R": None if self.h_axis_over_R is None else float(self.h_axis_over_R),
+            "dissipation": float(self.dissipation),
+            "profile": [[float(r), float(h)] for r, h in self.profile],
+        }
+
+    def describe(self) -> str:
+        """A few lines for people: kind, where the band ends, its dissipation."""
+        lines = [f"narrow band, H/R = {self.H_over_R:g}, lam = {format_lam(self.lam)}",
+                 f"  kind: {self.kind}"]
+        if self.kind == "open":
+            lines.append(f"  meets the top at R_H/R = {self.R_H_over_R:.6f}"
+                         f"  (1 - R_H/R = {1 - self.R_H_over_R:.4g})")
+        elif self.kind == "closed":
+            lines.append(f"  meets the axis at h/R = {self.h_axis_over_R:.6f}")
+        else:
+            lines.append("  runs along the bottom: the disk slips under the whole pile")
+        lines.append(f"  dissipation (int r^2 p ds, R = 1): {self.dissipation:.8g}")
+        return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,7 +36,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 # the shooting grids and tolerances of the single-layer solver: the same resolution
-from .narrow_geodesic import _ATOL, _RTOL, N_PROFILE, _closed_grid, _open_grid
+from .narrow_geodesic import _ATOL, _RTOL, N_PROFILE, NarrowBand, _closed_grid, _open_grid
 from .layers import Stack
 from .physics import pressure_at_depth
 
@@ -249,8 +249,6 @@ def layered_band(H, lam, layers):
     Raises:
         ValueError: a stack with more than one interface where the strength steps up.
     """
-    from .narrow import NarrowBand
-
     sv = _Solver(Stack(layers, H, lam))
     valleys = valley_interfaces(sv.st)
     if len(valleys) > 1:
