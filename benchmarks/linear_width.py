@@ -108,31 +108,20 @@ def measure(H_over_d: int, lam: float, seed: int = 1) -> dict:
 
 
 def fit_exponent(rows, key="W_H_over_d") -> dict | None:
-    """W = A H^beta by weighted least squares in logs; beta's 95 % interval (Student t)."""
-    import numpy as np
-    from scipy import stats
+    """W = A H^beta by weighted least squares in logs (taichi_shear.study.linear_width, the
+    fit the `linear_law` render draws), with whether 2/3 and the disk's beta lie in beta's
+    95 % interval; None with fewer than 3 usable rows."""
+    from taichi_shear.study.linear_width import MIN_HEIGHTS, fit_power_law
 
+    # a row without an error has no weight, and a zero width no logarithm
     pts = [(r["H_over_d"], r[key]["value"], r[key]["stderr"]) for r in rows
-           if r.get(key) is not None and r[key]["stderr"]]
-    if len(pts) < 3:
+           if r.get(key) is not None and r[key]["stderr"] and r[key]["value"] > 0]
+    if len(pts) < MIN_HEIGHTS:
         return None
-    H, W, s = (np.array(v, dtype=float) for v in zip(*pts))
-    x, y, sig = np.log(H), np.log(W), s / W
-    X = np.stack([np.ones_like(x), x], axis=1)
-    w = 1.0 / sig ** 2
-    cov = np.linalg.inv(X.T @ (X * w[:, None]))
-    coef = cov @ (X.T @ (w * y))
-    chi2 = float(np.sum(w * (y - X @ coef) ** 2))
-    dof = len(x) - 2
-    scale = max(1.0, chi2 / dof)
-    se = math.sqrt(cov[1, 1] * scale)
-    q = float(stats.t.ppf(0.975, dof))
-    beta = float(coef[1])
-    return {"beta": beta, "stderr": se, "interval95": [beta - q * se, beta + q * se],
-            "A": float(math.exp(coef[0])), "chi2_per_dof": chi2 / dof, "points": len(x),
-            "H_over_d_range": [float(H.min()), float(H.max())],
-            "dprm_2_3_inside": bool(beta - q * se <= DPRM <= beta + q * se),
-            "disk_beta_inside": bool(beta - q * se <= DISK_BETA <= beta + q * se)}
+    fit = fit_power_law(*zip(*pts))
+    lo, hi = fit["interval95"]
+    return {**fit, "dprm_2_3_inside": bool(lo <= DPRM <= hi),
+            "disk_beta_inside": bool(lo <= DISK_BETA <= hi)}
 
 
 def _fmt(e, d=2):

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 #: The figures a run can draw (renders/), by the names a scenario's `renders:` lists them.
-FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws")
+FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws", "linear_law")
 
 __all__ = ["FIGURES", "save_case", "load_case", "write_json", "read_json", "read_summary", "case_arrays",
            "atomic_write", "save_npz", "case_file", "NPZ_DAMAGE"]

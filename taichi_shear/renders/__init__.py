@@ -19,9 +19,12 @@ Figures (the paper's numbering):
     fig5b      R_h(h) in the bulk for H/R = 0.55 at lam = 0.25, 0.5, inf.
     animation  GIF: each instantaneous band over the occurrence map accumulated so far.
     laws       the fitted laws, Fig. 4c-f (laws.py here), fitted from summary.json.
+    linear_law the linear cell's W_H/d against H/d per lam with the fitted A (H/d)^beta
+               (study/linear_width.py), from summary.json; >= 3 heights per lam.
 
 Modules: common (reading, shared drawing), maps (cases, fig2, fig5b, animation: from the
-saved arrays), phase (fig3, fig4: from summary.json), laws (Fig. 4c-f: from the fits).
+saved arrays), phase (fig3, fig4: from summary.json), laws (Fig. 4c-f: from the fits), linear
+(the linear cell's case panel and linear_law).
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from .common import load_cases
 from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
                    select_fig2, select_fig5b)
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
+from .linear import draw_law, select_law
 
 __all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 
@@ -41,7 +45,8 @@ __all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 _FIGS = {"cases": (select_cases, draw_cases), "fig2": (select_fig2, draw_fig2),
          "fig3": (select_fig3, draw_fig3), "fig4": (select_fig4, draw_fig4),
          "fig5b": (select_fig5b, draw_fig5b), "animation": (select_animation, draw_animation),
-         "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out))}
+         "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out)),
+         "linear_law": (lambda cases, summary: select_law(summary), draw_law)}
 
 
 def _fig_laws(summary, out_dir: Path) -> list:

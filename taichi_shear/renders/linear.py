@@ -1,12 +1,15 @@
-"""The linear cell's case panel: the occurrence map over both sides of the split (x is a
-position, not a radius: nothing to mirror) and the zone's centre X_h and width W_h against
-height, with the continuum narrow band (the vertical line x = 0)."""
+"""The linear cell's figures: the case panel (the occurrence map over both sides of the split,
+x is a position, not a radius: nothing to mirror, and the zone's centre X_h and width W_h
+against height, with the continuum narrow band, the vertical line x = 0), and the width law
+"linear_law" (W_H/d against H/d per lam with the fitted A (H/d)^beta, from summary.json)."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
+from ..study.linear_width import DPRM, MIN_HEIGHTS, fit_power_law, law_points
 from .common import OCC_CMAP, OCC_LABEL, fmt, lam_value, occ_norm, plt, save_png
 
 
@@ -80,3 +83,71 @@ def draw_case(stem: str, arr: dict, out_dir: Path) -> Path:
     ax1.legend(loc="lower right", fontsize=8)
     fig.suptitle(f"case {stem}: {label(meta)}")
     return save_png(fig, out_dir / f"case_{stem}.png")
+
+
+def _lam(key: str) -> float:
+    """A key of law_points ("inf" or str(float)) -> lam."""
+    return math.inf if key == "inf" else float(key)
+
+
+def select_law(summary):
+    """The summary's linear cases grouped by lam (law_points), or ValueError unless every lam
+    has MIN_HEIGHTS distinct heights: a lam with fewer could not be fitted, and a figure that
+    drops it silently would hide that (counted from the heights alone, so validation's
+    stand-ins, which have no W_H yet, are checked as the run will be)."""
+    groups = law_points(summary)
+    if not groups:
+        raise ValueError("linear_law needs linear-cell cases (geometry: linear); this run has "
+                         "none")
+    short = [f"lam {fmt(_lam(k))} has H/d {', '.join(map(str, d['heights']))}"
+             for k, d in groups.items() if len(d["heights"]) < MIN_HEIGHTS]
+    if short:
+        raise ValueError(f"linear_law needs >= {MIN_HEIGHTS} heights H/d per lam to fit "
+                         f"W_H/d = A (H/d)^beta; {'; '.join(short)} (add H_over_R values)")
+    return groups
+
+
+def draw_law(groups, out_dir: Path) -> list:
+    """W_H/d against H/d on log-log axes, per lam: the points with their jackknife errors and
+    the fitted power law, beta and its 95 % interval in the legend; the slope 2/3 (a directed
+    polymer's wandering) dashed for reference. A lam whose points cannot be fitted raises
+    (the figure is not drawn, the run's numbers are kept)."""
+    fits = {}
+    for k, d in groups.items():
+        try:
+            fits[k] = fit_power_law(*(tuple(zip(*d["points"])) or ((), (), ())))
+        except ValueError as err:
+            raise ValueError(f"linear_law, lam {fmt(_lam(k))}: {err}") from None
+    fig, ax = plt.subplots(figsize=(8.5, 6.5), layout="constrained")
+    allH, allW, handles = [], [], []
+    for i, (k, d) in enumerate(groups.items()):
+        H, W, e = (np.array(v) for v in zip(*d["points"]))
+        allH += list(H)
+        allW += list(W)
+        f, name = fits[k], fmt(_lam(k))
+        lo, hi = f["interval95"]
+        handles.append(ax.errorbar(H, W, yerr=e, fmt="o", ms=5, capsize=3, color=f"C{i}",
+                                   label=f"λ = {name}: $W_H/d$ ± stderr (jackknife)"))
+        hh = np.geomspace(H.min(), H.max(), 60)
+        handles += ax.plot(hh, f["A"] * hh ** f["beta"], "-", lw=1.3, color=f"C{i}",
+                           label=f"λ = {name} fit: β = {f['beta']:.3f} [{lo:.3f}, {hi:.3f}] "
+                                 f"(95 %), A = {f['A']:.3g}, χ²/dof {f['chi2_per_dof']:.2f}")
+    # through the geometric mean of all the points, so the reference sits among them
+    H, W = np.array(allH), np.array(allW)
+    hh = np.geomspace(H.min(), H.max(), 60)
+    ref = np.exp(np.log(W).mean()) * (hh / np.exp(np.log(H).mean())) ** DPRM
+    handles += ax.plot(hh, ref, "k--", lw=1.0,
+                       label="slope 2/3 (directed polymer), for reference")
+    ax.set(xscale="log", yscale="log", xlabel="H/d (layer height in grains)",
+           ylabel=r"$W_H/d$ (zone width at the top, in grains)")
+    from .laws import _plain_log_ticks
+
+    _plain_log_ticks(ax)        # 10, 20, 50, not 10^1 (minor labels only under a decade)
+    ax.tick_params(which="both", labelsize=9)
+    ax.set_title(r"linear split-bottom cell: $W_H/d = A\,(H/d)^\beta$, weighted least squares"
+                 "\nin logs; 95 % Student-t intervals, errors scaled by √(χ²/dof) when > 1",
+                 fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    # each lam's points next to its fit (left to itself, matplotlib lists every line first)
+    ax.legend(handles=handles, loc="upper left", fontsize=8)
+    return [save_png(fig, out_dir / "linear_law.png")]

@@ -63,8 +63,9 @@ def _standins(scenario: Scenario):
     cases = scenario.cases()
     model = scenario.model
     anim = scenario.animation
-    entries = [{"H_over_R": c.H_over_R, "g": c.g, "P": c.P, "lam": format_lam(c.lam)}
-               for c in cases]
+    # geometry and R/d: linear_law counts each lam's heights H/d of the linear cell
+    entries = [{"H_over_R": c.H_over_R, "g": c.g, "P": c.P, "lam": format_lam(c.lam),
+                "geometry": c.geometry, "R_over_d": c.R_over_d} for c in cases]
     staged = []
     if model != "narrow":           # the narrow model saves no per-case arrays
         for k, c in enumerate(cases):

@@ -395,18 +395,24 @@ def _check_cases(sc: Scenario, ctx):
                  "narrow model's threshold is `taichi-shear narrow` / open_threshold(lam)")
     if settings["geometry"] == "linear":
         _check_linear(settings, ctx)
+    elif "linear_law" in settings["renders"]:
+        ctx.fail(["renders"], "'linear_law' is the linear cell's W_H(H) law and needs "
+                 f"geometry: linear (got geometry: {settings['geometry']}); a disk draws "
+                 + ", ".join(f for f in FIGURE_NAMES if f != "linear_law"))
     if settings["model"] == "narrow" and set(settings["renders"]) - {"cases", "fig4", "fig3"}:
         ctx.fail(["renders"], "the narrow model has no maps; allowed renders: cases, fig3, fig4")
 
 
 def _check_linear(settings: dict, ctx):
-    """What the linear cell has not: the disk's figures (its axis, its g~ and lam laws) and
+    """What the linear cell has not: the disk's figures (its axis, its g~ and lam laws; its
+    own law is linear_law, whose heights the figure's selection checks in preflight) and
     an open -> closed transition (a linear band never closes: reaching a side edge is the
     lattice's boundary, not a dome)."""
     if settings["transitions"] is not None:
         ctx.fail(["transitions"], "the linear cell has no open -> closed transition "
                  "(geometry: linear); remove the transitions section")
-    other = [f for f in settings["renders"] if f != "cases"]
+    other = [f for f in settings["renders"] if f not in ("cases", "linear_law")]
     if other:
         ctx.fail(["renders"], f"the linear cell draws only 'cases' (occurrence maps and "
-                 f"X_h, W_h profiles); not {', '.join(other)}")
+                 f"X_h, W_h profiles) and 'linear_law' (W_H/d against H/d, the fitted "
+                 f"power law); not {', '.join(other)}")

@@ -94,7 +94,9 @@ def _check_png(path, min_w=900, max_w=2100):
 @pytest.fixture(scope="module")
 def rendered(runs, tmp_path_factory):
     out = tmp_path_factory.mktemp("renders")
-    return out, render_run(runs[0], out_dir=out, figures=list(FIGURES))
+    # the disk's run: every figure but the linear cell's law (tested on a linear run below)
+    return out, render_run(runs[0], out_dir=out,
+                           figures=[f for f in FIGURES if f != "linear_law"])
 
 
 def test_all_figures(rendered):
@@ -266,8 +268,78 @@ def test_render_fits_from_fit_laws(runs, tmp_path):
         _check_png(p, min_w=800)
 
 
+@pytest.fixture(scope="module")
+def linear_run(tmp_path_factory):
+    """A small linear-cell run: H/d = 5, 10, 20 (R/d = 10) at lam = 0 and inf."""
+    from taichi_shear.model.simulate import simulate
+
+    results = [simulate(_case(H_over_R=H, lam=lam, R_over_d=10, geometry="linear",
+                              accumulate=("omega",)))
+               for lam in (math.inf, 0.0) for H in (0.5, 1.0, 2.0)]
+    return _write_run(tmp_path_factory.mktemp("linear") / "run", results, "linear",
+                      renders_list=["cases", "linear_law"])
+
+
+def test_linear_law_draws_each_lam_with_its_fit(linear_run, tmp_path):
+    """W_H/d against H/d per lam, on log-log axes, with the fit of study.linear_width (its
+    beta and interval in the legend) and the slope 2/3 for reference."""
+    import matplotlib.pyplot as plt
+
+    from taichi_shear.results import read_summary
+    from taichi_shear.study.linear_width import fit_summary
+
+    fits = fit_summary(read_summary(linear_run))
+    assert sorted(fits) == ["0.0", "inf"] and all(f["points"] == 3 for f in fits.values())
+    seen = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        seen[str(path).rsplit("/", 1)[-1]] = fig
+        return real_savefig(fig, path, **kw)
+
+    plt.Figure.savefig = spy
+    try:
+        (path,) = render_run(linear_run, out_dir=tmp_path, figures=["linear_law"])
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert path.name == "linear_law.png"
+    _check_png(path, min_w=800)
+    ax = seen["linear_law.png"].axes[0]
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    for lam, name in (("0.0", "0"), ("inf", "∞")):
+        lo, hi = fits[lam]["interval95"]
+        assert any(s.startswith(f"λ = {name} fit: β = {fits[lam]['beta']:.3f} "
+                                f"[{lo:.3f}, {hi:.3f}]") for s in legend), legend
+    assert any("slope 2/3" in s for s in legend)
+
+
+def test_linear_law_failing_keeps_the_other_figures(linear_run, tmp_path):
+    """A lam left with too few usable widths: linear_law is named with its reason, the case
+    panels are still drawn (and a disk run has no law to draw)."""
+    import shutil
+
+    from taichi_shear.renders import draw_figures
+
+    d = tmp_path / "run"
+    shutil.copytree(linear_run, d)
+    s = json.loads((d / "summary.json").read_text())
+    s["cases"][0]["W_H_over_d"]["stderr"] = None         # lam = inf keeps 2 usable points
+    (d / "summary.json").write_text(json.dumps(s))
+    paths, errors = draw_figures(d)
+    assert list(errors) == ["linear_law"]
+    assert "lam ∞: the power-law fit needs at least 3 points (got 2)" in errors["linear_law"]
+    assert sorted(p.name for p in paths) == [f"case_{k:03d}.png" for k in range(6)]
+
+
+def test_linear_law_needs_a_linear_run(runs):
+    _, small = runs
+    with pytest.raises(ValueError, match="linear_law needs linear-cell cases"):
+        render_run(small, out_dir=small / "tmp", figures=["linear_law"])
+
+
 @pytest.mark.parametrize("module", ["renders", "renders.common", "renders.maps", "renders.phase",
-                                    "renders.laws"])
+                                    "renders.laws", "renders.linear"])
 def test_renders_does_not_import_taichi(module):
     import ast
     import importlib

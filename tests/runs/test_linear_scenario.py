@@ -47,6 +47,43 @@ def test_bad_linear_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, e
     assert not out.exists()
 
 
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_linear_law_with_fewer_than_3_heights_per_lam_is_refused(tmp_path, capsys, command):
+    """lam = inf has H/d 10 and 20, lam = 0 only 20: the law cannot be fitted for either, so
+    the run is refused before any compute (the figure's selection on the stand-ins)."""
+    path = write(tmp_path, renders="[cases, linear_law]",
+                 extra="grid: {H_over_R: [1.0], lam: [inf, 0]}\n")
+    out = tmp_path / "out"
+    argv = [command, str(path)] + (["--out", str(out)] if command == "run" else [])
+    err = refused(argv, capsys)
+    assert f"{path}:" in err and "renders[1]" in err, err
+    assert "linear_law needs >= 3 heights H/d per lam" in err, err
+    assert "lam 0 has H/d 20; lam ∞ has H/d 10, 20" in err, err
+    assert not out.exists()
+
+
+def test_linear_law_is_refused_for_a_disk_scenario(tmp_path, capsys):
+    path = tmp_path / "d.yaml"
+    path.write_text("name: d\ngrid: {H_over_R: [0.3, 0.4, 0.5], lam: [1]}\n"
+                    "renders: [cases, linear_law]\n")
+    out = tmp_path / "out"
+    err = refused(["run", str(path), "--out", str(out)], capsys)
+    assert f"{path}:" in err and "renders" in err, err
+    assert "'linear_law' is the linear cell's W_H(H) law and needs geometry: linear" in err
+    assert not out.exists()
+
+
+@pytest.mark.usefixtures("taichi_cpu")
+def test_a_linear_run_draws_its_width_law(tmp_path, capsys):
+    path = write(tmp_path, renders="[cases, linear_law]",
+                 extra="grid: {H_over_R: [0.25, 1.0], lam: [inf]}\n")
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    assert (out / "renders" / "linear_law.png").is_file()
+    assert sorted(p.name for p in (out / "renders").glob("case_*.png")) == \
+        ["case_000.png", "case_001.png", "case_002.png"]
+
+
 def test_a_target_the_geometry_lacks_is_refused(tmp_path, capsys):
     path = write(tmp_path, extra="")
     err = refused(["validate", str(path), "--set", "sampling.target_stderr={R_H: 0.01}"],
