@@ -50,6 +50,14 @@ def tiny(tmp_path, name="tiny", bands=20, renders="[cases]", file="s.yaml"):
     return write(tmp_path, TINY.format(name=name, bands=bands, renders=renders), file)
 
 
+def refused(argv, capsys):
+    """main(argv) exits 2 with one line on stderr: that line."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
 def one_line(err: str) -> str:
     lines = err.strip().splitlines()
     assert len(lines) == 1, err

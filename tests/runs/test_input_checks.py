@@ -6,7 +6,6 @@ key and what is allowed, with exit status 2; an error that cannot be estimated i
 """
 import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -14,6 +13,8 @@ from taichi_shear import Case, simulate
 from taichi_shear.cli import main
 from taichi_shear.runs.scenario import ScenarioError, load_scenario
 from taichi_shear.model.simulate import CHUNK
+
+from helpers import refused, write
 
 SCEN = """\
 name: tiny
@@ -26,20 +27,6 @@ renders: []
 """
 # a free-surface case this shallow is open in every band: it has no h_axis
 OPEN = dict(H_over_R=0.2, lam=math.inf, R_over_d=20, stencil=8, burn_in=5)
-
-
-def write(tmp_path, text, name="s.yaml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return p
-
-
-def refused(argv, capsys):
-    """main(argv) exits 2 with one line on stderr: that line."""
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    return err
 
 
 # --- 7. targets and errors ---------------------------------------------------------------

@@ -8,6 +8,8 @@ import pytest
 from taichi_shear.cli import main
 from taichi_shear.runs.scenario import load_scenario
 
+from helpers import refused
+
 SCEN = """\
 name: tiny_linear
 geometry: {geometry}
@@ -23,13 +25,6 @@ def write(tmp_path, geometry="linear", renders="[cases]", extra=""):
     p = tmp_path / "s.yaml"
     p.write_text(SCEN.format(geometry=geometry, renders=renders) + extra)
     return p
-
-
-def refused(argv, capsys):
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    return err
 
 
 @pytest.mark.parametrize("extra, renders, key, says", [

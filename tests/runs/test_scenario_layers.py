@@ -8,6 +8,8 @@ import pytest
 from taichi_shear.cli import main
 from taichi_shear.runs.scenario import ScenarioError, load_scenario
 
+from helpers import refused, write
+
 SCEN = """\
 name: layered
 lattice: {R_over_d: 20, stencil: 8}
@@ -18,20 +20,6 @@ layers:
 grid: {H_over_R: [0.4, 0.5], lam: [1, inf]}
 renders: []
 """
-
-
-def write(tmp_path, text, name="s.yaml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return p
-
-
-def refused(argv, capsys):
-    """main(argv) exits 2 with one line on stderr: that line."""
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    return err
 
 
 def test_layers_reach_every_case_of_the_grid(tmp_path):
