@@ -38,13 +38,10 @@ def _profile(total, n_bands):
 
 
 def argmax(omega, s):
-    k = int(np.argmax(s))
-    x = k + 0.5
-    if 0 < k < len(s) - 1:
-        curv = s[k - 1] - 2 * s[k] + s[k + 1]
-        if curv < 0:
-            x += 0.5 * (s[k - 1] - s[k + 1]) / curv
-    return x
+    """Today's R_H: the model's own peak finder (argmax refined by a parabola)."""
+    from taichi_shear.model.observables import _peak_and_width
+
+    return _peak_and_width(s)[0]
 
 
 def smoothed_argmax(omega, s):
