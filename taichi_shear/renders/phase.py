@@ -64,15 +64,24 @@ def _draw_thresholds(ax, refined, line, Ps, P_main):
     """Fig. 3's open/closed lines: dashed under the maps' lid, dotted under the others; from
     the refined transitions when the run has them, else from the grid's cases (line(P))."""
     lines = refined or {P: line(P) for P in Ps}
+    main = next(((gl, Hl) for P, (gl, Hl) in lines.items() if same_value(P, P_main)), None)
     for P, (gl, Hl) in lines.items():
         if not np.isfinite(Hl).any():
             continue
         main_lid = same_value(P, P_main)
         ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=HALO,
                 label=rf"open/closed, $\tilde P$ = {P:g}")
-        if not main_lid:        # two dotted lines: each says its lid at its right end
-            end = np.flatnonzero(np.isfinite(Hl))[-1]
-            ax.annotate(rf"$\tilde P$={P:g}", (gl[end], Hl[end]), xytext=(3, 2),
+        if not main_lid:
+            # each dotted line says its lid where it lies farthest from the dashed one: the
+            # lines meet where H* saturates (both ends of g~), so labels there would overlap
+            ok = np.flatnonzero(np.isfinite(Hl))
+            at, up = ok[-1], True
+            if main is not None and np.isfinite(main[1]).sum() >= 2:
+                finite = np.isfinite(main[1])
+                gap = Hl[ok] - np.interp(np.log(gl[ok]), np.log(main[0][finite]),
+                                         main[1][finite])
+                at, up = ok[int(np.argmax(np.abs(gap)))], bool(gap[np.argmax(np.abs(gap))] >= 0)
+            ax.annotate(rf"$\tilde P$={P:g}", (gl[at], Hl[at]), xytext=(-8, 6 if up else -11),
                         textcoords="offset points", fontsize=7, path_effects=HALO)
 
 
