@@ -1,4 +1,5 @@
 """Figures redrawn from small real runs saved on disk (Agg only, no window)."""
+import contextlib
 import json
 import math
 
@@ -9,6 +10,25 @@ import pytest
 from taichi_shear import renders
 from taichi_shear.renders.laws import draw_fits, render_fits
 from taichi_shear.renders import FIGURES, render_run
+
+@contextlib.contextmanager
+def _saved_figures():
+    """{file name: Figure} of every figure saved inside the block, to inspect what was drawn."""
+    import matplotlib.pyplot as plt
+
+    seen = {}
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, path, **kw):
+        seen[str(path).rsplit("/", 1)[-1]] = fig
+        return real_savefig(fig, path, **kw)
+
+    plt.Figure.savefig = spy
+    try:
+        yield seen
+    finally:
+        plt.Figure.savefig = real_savefig
+
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
@@ -214,8 +234,6 @@ def test_render_fits(runs, tmp_path):
 def test_fig4f_draws_the_refined_rows_on_a_log_axis(tmp_path):
     """Transition rows from the law itself (and a row with no open band) on Fig. 4f: the
     points follow the dashed curve over three decades, the empty row is a bound marker."""
-    import matplotlib.pyplot as plt
-
     fits = _paper_fits()
     rows = []
     for n in range(58, 72):
@@ -226,19 +244,9 @@ def test_fig4f_draws_the_refined_rows_on_a_log_axis(tmp_path):
         rows.append({"row": n, "H_over_R": H, "n_open": int(round(p * N)), "n_bands": N})
     summary = {"cases": [], "transitions": {"lams": [{"lam": "inf", "rows": rows}]}}
     fits["axial"]["params"]["sigma"] = 0.03
-    seen = {}
-    real_savefig = plt.Figure.savefig
-
-    def spy(fig, path, **kw):
-        seen[str(path).rsplit("/", 1)[-1]] = fig
-        return real_savefig(fig, path, **kw)
-
-    plt.Figure.savefig = spy
-    try:
+    with _saved_figures() as seen:
         paths = draw_fits(summary, {"position": fits["position"], "axial": fits["axial"]},
                           tmp_path)
-    finally:
-        plt.Figure.savefig = real_savefig
     assert [p.name for p in paths] == ["fig4c_collapse.png", "fig4e_axial.png",
                                        "fig4f_collapse.png"]
     ax = seen["fig4f_collapse.png"].axes[0]
@@ -283,25 +291,13 @@ def linear_run(tmp_path_factory):
 def test_linear_law_draws_each_lam_with_its_fit(linear_run, tmp_path):
     """W_H/d against H/d per lam, on log-log axes, with the fit of study.linear_width (its
     beta and interval in the legend) and the slope 2/3 for reference."""
-    import matplotlib.pyplot as plt
-
     from taichi_shear.results import read_summary
     from taichi_shear.study.linear_width import fit_summary
 
     fits = fit_summary(read_summary(linear_run))
     assert sorted(fits) == ["0.0", "inf"] and all(f["points"] == 3 for f in fits.values())
-    seen = {}
-    real_savefig = plt.Figure.savefig
-
-    def spy(fig, path, **kw):
-        seen[str(path).rsplit("/", 1)[-1]] = fig
-        return real_savefig(fig, path, **kw)
-
-    plt.Figure.savefig = spy
-    try:
+    with _saved_figures() as seen:
         (path,) = render_run(linear_run, out_dir=tmp_path, figures=["linear_law"])
-    finally:
-        plt.Figure.savefig = real_savefig
     assert path.name == "linear_law.png"
     _check_png(path, min_w=800)
     ax = seen["linear_law.png"].axes[0]
