@@ -399,6 +399,11 @@ def _check_cases(sc: Scenario, ctx):
         ctx.fail(["renders"], "'linear_law' is the linear cell's W_H(H) law and needs "
                  f"geometry: linear (got geometry: {settings['geometry']}); a disk draws "
                  + ", ".join(f for f in FIGURE_NAMES if f != "linear_law"))
+    if settings["model"] == "narrow" and settings["geometry"] == "linear" \
+            and set(settings["renders"]) - {"cases"}:
+        # the linear cell's narrow band is the vertical line: W_H = 0, no law to fit
+        ctx.fail(["renders"], "the narrow model of the linear cell is the vertical line above "
+                 "the split (W_H = 0); allowed renders: cases")
     if settings["model"] == "narrow" and set(settings["renders"]) - {"cases", "fig4", "fig3"}:
         ctx.fail(["renders"], "the narrow model has no maps; allowed renders: cases, fig3, fig4")
 

@@ -114,6 +114,15 @@ def test_the_narrow_model_of_the_linear_cell_is_the_vertical_line(tmp_path):
     assert entry["dissipation"] == pytest.approx(0.5 ** 2 / 2)      # int_0^H (H - h) dh
 
 
+def test_the_narrow_linear_cell_draws_only_its_maps(tmp_path, capsys):
+    """Its band is the vertical line (W_H = 0): no law to fit; the refusal says what the
+    linear cell's narrow model allows, not the disk's list."""
+    path = write(tmp_path, renders="[linear_law]", extra="model: narrow\n")
+    err = refused(["run", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert "renders" in err and "allowed renders: cases" in err and "fig3, fig4" not in err
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_disk_scenario_resolves_to_geometry_disk(tmp_path):
     path = tmp_path / "d.yaml"
     path.write_text("name: d\ncases: [{H_over_R: 0.5, lam: 1}]\n")
