@@ -113,7 +113,8 @@ class BandEngine:
         self.want_occurrence, self.want_omega = want_occurrence, want_omega
         self.w_r = self._upload(lattice.radial_weight)
         self.p_row = self._upload(lattice.row_factor)    # p(h) s(h): layers.py
-        self.qtab = self._upload(strengths.quantile_table())
+        qtab = strengths.quantile_table()     # a scipy ppf for the skewed families: once
+        self.qtab = self._upload(qtab)
         # The grains each move pays for, and their weights, as data, not literals (a Python
         # float literal would be rounded to Taichi's default_fp before any cast); padded to
         # the longest move, mnc[m] of them used.
@@ -130,7 +131,7 @@ class BandEngine:
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
         # the moves' cost bounds and the flat table of interior crossers (stencil.py)
-        mlb, G, xm, xcell = host_tables(lattice, float(np.min(strengths.quantile_table())))
+        mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
         self.mlb = self._upload(mlb)
         self.G = ti.ndarray(self.fp, G.shape)
         self.G.from_numpy(G.astype(self.np_fp))

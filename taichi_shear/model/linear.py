@@ -38,19 +38,18 @@ import math
 import numpy as np
 
 from .lattice import HALF_WIDTH_MIN, HALF_WIDTH_PER_ROW, default_half_width
-from .observables import MIN_CROSSING, Estimate, band_center_width, jackknife, shear_profile
+from .observables import MIN_CROSSING, Estimate, band_center_width, zone_center_width
 from .physics import format_lam, pressure
 
 __all__ = ["default_half_width", "center_width", "peak_center_width", "side_edge_bands", "farthest_excursion",
            "narrow_line", "narrow_summary", "summary_entry", "HALF_WIDTH_MIN",
            "HALF_WIDTH_PER_ROW"]
 
-def _mean_and_width(total, x):
-    """(mean, standard deviation) of the shear rate over x from a row's tally (last entry:
-    the bands in it), or None where fewer than MIN_CROSSING of the bands cross the row.
-    Negative samples (a band crossing the row more than once) get no weight, as in the
-    disk's width."""
-    w = np.clip(shear_profile(total[:-1], total[-1]), 0.0, None)
+def _mean_and_width(s, x):
+    """(mean, standard deviation) over x of a row's shear-rate sample s, or None where fewer
+    than MIN_CROSSING of the bands cross the row. Negative samples (a band crossing the row
+    more than once) get no weight, as in the disk's width."""
+    w = np.clip(s, 0.0, None)
     if w.sum() < MIN_CROSSING:
         return None
     mean = float(np.sum(w * x) / w.sum())
@@ -59,26 +58,11 @@ def _mean_and_width(total, x):
 
 def center_width(omega_halves: np.ndarray, n_bands: int, lattice, j: int):
     """X_h/R and W_h/R at row j: the mean and the standard deviation of the shear rate, each
-    an Estimate with its jackknife stderr over replicas (None where fewer than 1 % of the
-    bands cross the row)."""
-    B = omega_halves.shape[0]
-    per = np.concatenate([omega_halves[:, :, j].astype(np.float64), np.full((B, 1), n_bands)],
-                         axis=1)
+    an Estimate with its jackknife stderr over replicas (observables.zone_center_width; None
+    where fewer than 1 % of the bands cross the row)."""
     # shear-rate samples sit between columns, at x = (i + 1/2 - i_split) d
     x = (np.arange(lattice.n_r - 1) + 0.5 - lattice.i_split) / lattice.R_over_d
-
-    def part(k):
-        def stat(total):
-            mw = _mean_and_width(total, x)
-            return None if mw is None else mw[k]
-        return stat
-
-    centre, width = jackknife(part(0), per), jackknife(part(1), per)
-    if width is not None and width.stderr is not None and n_bands * (B - 1) < 2 \
-            and not np.all(per == per[0]):
-        # every leave-one-out subset is one band, whose width is 0 whatever the zone's
-        width = Estimate(width.value, None)
-    return centre, width
+    return zone_center_width(omega_halves, n_bands, j, lambda s: _mean_and_width(s, x))
 
 
 def peak_center_width(omega_halves: np.ndarray, n_bands: int, lattice, j: int):
@@ -122,16 +106,16 @@ def narrow_line(H_over_R: float, lam: float, n: int = 65) -> dict:
             "profile": np.stack([np.zeros_like(h), h], axis=1)}
 
 
-def narrow_summary(case, seconds: float) -> dict:
+def narrow_summary(case) -> dict:
     """summary.json entry of a linear case solved by the continuum narrow band (exact: every
-    stderr 0)."""
+    stderr 0), but its "seconds", which the caller times around it."""
     band = narrow_line(case.H_over_R, case.lam)
     exact = lambda v: {"value": float(v), "stderr": 0.0}  # noqa: E731
     return {"geometry": "linear", "H_over_R": case.H_over_R, "g": case.g, "P": case.P,
             "lam": format_lam(case.lam), "R_over_d": None, "stencil": None, "bands": 1,
             "replicas": 1, "X_H_over_R": exact(band["X_H_over_R"]),
             "W_H_over_R": exact(0.0), "fraction_open": 1.0,
-            "dissipation": band["dissipation"], "seconds": seconds}
+            "dissipation": band["dissipation"]}
 
 
 def summary_entry(result) -> dict:

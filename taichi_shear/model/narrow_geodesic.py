@@ -35,6 +35,8 @@ from .physics import LID_OVERBURDEN, format_lam
 
 __all__ = [
     "NarrowBand",
+    "geodesic_rhs",
+    "sign_change_roots",
     "uniform_height",
     "uniform_open_height",
     "p_dlogp",
@@ -190,13 +192,20 @@ def p_dlogp(h: float, H: float, lam: float):
     return p, -slope / max(p, 1e-12)
 
 
-def _rhs(H: float, lam: float):
+def geodesic_rhs(weight):
+    """The geodesic ODE in arc length for state (r, h, t, E), given weight(h) -> (w, d ln w/dh)
+    with the band's weight r^2 w(h): dt/ds = -2 sin t / r + (ln w)' cos t, dE/ds = r^2 w.
+    One layer: w = p (`_rhs`); a layered stack: w = q = p s inside one layer (narrow_layers)."""
     def f(_s, y):
         r, h, t, _e = y
-        p, g = p_dlogp(h, H, lam)
+        w, g = weight(h)
         c, s = math.cos(t), math.sin(t)
-        return [c, s, -2.0 * s / r + g * c, r * r * p]
+        return [c, s, -2.0 * s / r + g * c, r * r * w]
     return f
+
+
+def _rhs(H: float, lam: float):
+    return geodesic_rhs(lambda h: p_dlogp(h, H, lam))
 
 
 def _event(fun, direction):
@@ -273,21 +282,25 @@ def shoot_closed(h_a: float, H: float, lam: float, dense=False) -> _Shot:
     return _Shot(g, E, sol if dense else None, (0.0, h_a))
 
 
-def _roots(shoot, grid):
-    """All parameters on `grid` (increasing) where the residual changes sign, refined."""
-    shots = [shoot(x) for x in grid]
-    gs = np.array([s.g for s in shots])
+def sign_change_roots(f, grid, values):
+    """Every interval of `grid` (increasing) where `values` (f on the grid) changes sign,
+    refined with brentq on f; a value exactly 0 is a root, nan values are skipped."""
     roots = []
     for i in range(len(grid) - 1):
-        a, b = gs[i], gs[i + 1]
-        if np.isnan(a) or np.isnan(b):
+        a, b = values[i], values[i + 1]
+        if math.isnan(a) or math.isnan(b):
             continue
         if a == 0.0:
             roots.append(grid[i])
         elif a * b < 0.0:
-            roots.append(brentq(lambda x: shoot(x).g, grid[i], grid[i + 1],
-                                xtol=1e-15, rtol=1e-14, maxiter=200))
-    return roots, gs
+            roots.append(brentq(f, grid[i], grid[i + 1], xtol=1e-15, rtol=1e-14, maxiter=200))
+    return roots
+
+
+def _roots(shoot, grid):
+    """All parameters on `grid` (increasing) where the residual changes sign, refined."""
+    gs = np.array([shoot(x).g for x in grid])
+    return sign_change_roots(lambda x: shoot(x).g, grid, gs), gs
 
 
 def _open_grid():

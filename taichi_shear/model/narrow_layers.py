@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 # the shooting grids and tolerances of the single-layer solver: the same resolution
-from .narrow_geodesic import _ATOL, _RTOL, N_PROFILE, NarrowBand, _closed_grid, _open_grid
+from .narrow_geodesic import (_ATOL, _RTOL, N_PROFILE, NarrowBand, _closed_grid, _open_grid,
+                              geodesic_rhs, sign_change_roots)
 from .layers import Stack
 from .physics import pressure_at_depth
 
@@ -87,11 +87,7 @@ class _Solver:
         return -self.a * self.st.rho[k] / max(self.p(k, h), 1e-12)
 
     def _rhs(self, k):
-        def f(_s, y):
-            r, h, t, _e = y
-            c, s = math.cos(t), math.sin(t)
-            return [c, s, -2.0 * s / r + self.dlogq(k, h) * c, r * r * self.q(k, h)]
-        return f
+        return geodesic_rhs(lambda h: (self.q(k, h), self.dlogq(k, h)))
 
     # --- one piece, refracting at every interface it meets ---
     def trace(self, y0, k, axis_eps, stop=None, dense=False) -> _Trace:
@@ -182,16 +178,7 @@ class _Solver:
 
 def _roots(f, grid):
     """Every parameter on `grid` where f changes sign, refined (nan values skipped)."""
-    vals = [f(x) for x in grid]
-    out = []
-    for x0, x1, a, b in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
-        if math.isnan(a) or math.isnan(b):
-            continue
-        if a == 0.0:
-            out.append(x0)
-        elif a * b < 0.0:
-            out.append(brentq(f, x0, x1, xtol=1e-15, rtol=1e-14, maxiter=200))
-    return out
+    return sign_change_roots(f, grid, [f(x) for x in grid])
 
 
 def _h_grid(sv: _Solver):

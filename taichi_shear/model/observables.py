@@ -18,7 +18,7 @@ import numpy as np
 
 from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
 
-__all__ = ["Estimate", "jackknife", "shear_profile", "band_center_width", "fractions",
+__all__ = ["Estimate", "jackknife", "shear_profile", "zone_center_width", "band_center_width", "fractions",
            "axis_height"]
 
 
@@ -92,9 +92,42 @@ def _peak_and_width(s: np.ndarray):
     return x, width
 
 
+def zone_center_width(omega_halves: np.ndarray, n_bands: int, j: int, locate):
+    """The zone's centre and width at row j, each an Estimate with its jackknife stderr over
+    replicas (None where no band crosses the row). W's stderr is None where every
+    leave-one-out subset holds a single band (2 replicas of 1 band).
+
+    Args:
+        omega_halves: (B, n_r, n_h) rotating-side counts in halves.
+        n_bands: bands recorded per replica.
+        j: row index (h = j d).
+        locate: the geometry's statistic: locate(s) -> (centre, width) in units of R from one
+            row's shear-rate sample s (`shear_profile`), or None where (almost) no band
+            crosses. The disk's is the peak (band_center_width), the linear cell's the mean.
+    """
+    B = omega_halves.shape[0]
+    # Last channel: the number of bands in the tally, so any (leave-one-out) sum normalises itself.
+    per = np.concatenate([omega_halves[:, :, j].astype(np.float64), np.full((B, 1), n_bands)], axis=1)
+
+    def part(k):
+        def stat(total):
+            cw = locate(shear_profile(total[:-1], total[-1]))
+            return None if cw is None else cw[k]
+        return stat
+
+    w = jackknife(part(1), per)
+    if w is not None and w.stderr is not None and n_bands * (B - 1) < 2 \
+            and not np.all(per == per[0]):
+        # Each leave-one-out subset is one band, whose width is 0 whatever the zone's: their
+        # spread (0) is no error estimate. (Identical replicas, the deterministic model's
+        # bands, keep their exact 0.)
+        w = Estimate(w.value, None)
+    return jackknife(part(0), per), w
+
+
 def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: int):
-    """R_h/R and W_h/R at row j, each an Estimate (None where no band crosses the row). W_h's
-    stderr is None where every leave-one-out subset holds a single band (2 replicas of 1 band).
+    """R_h/R and W_h/R at row j (zone_center_width): the peak of the shear rate and the
+    standard deviation about it.
 
     Args:
         omega_halves: (B, n_r, n_h) rotating-side counts in halves.
@@ -102,26 +135,11 @@ def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: 
         R_over_d: lattice units per R.
         j: row index (h = j d).
     """
-    B = omega_halves.shape[0]
-    # Last channel: the number of bands in the tally, so any (leave-one-out) sum normalises itself.
-    per = np.concatenate([omega_halves[:, :, j].astype(np.float64), np.full((B, 1), n_bands)], axis=1)
+    def locate(s):
+        pw = _peak_and_width(s)
+        return None if pw is None else (pw[0] / R_over_d, pw[1] / R_over_d)
 
-    def center(total):
-        pw = _peak_and_width(shear_profile(total[:-1], total[-1]))
-        return None if pw is None else pw[0] / R_over_d
-
-    def width(total):
-        pw = _peak_and_width(shear_profile(total[:-1], total[-1]))
-        return None if pw is None else pw[1] / R_over_d
-
-    w = jackknife(width, per)
-    if w is not None and w.stderr is not None and n_bands * (B - 1) < 2 \
-            and not np.all(per == per[0]):
-        # Each leave-one-out subset is one band, whose width is 0 whatever the zone's: their
-        # spread (0) is no error estimate. (Identical replicas, the deterministic model's
-        # bands, keep their exact 0.)
-        w = Estimate(w.value, None)
-    return jackknife(center, per), w
+    return zone_center_width(omega_halves, n_bands, j, locate)
 
 
 def fractions(records_kind: np.ndarray):

@@ -33,7 +33,7 @@ def narrow_summary(case) -> dict:
     if case.geometry == "linear":
         from ..model.linear import narrow_summary as linear_narrow
 
-        return linear_narrow(case, time.perf_counter() - t0)
+        return {**linear_narrow(case), "seconds": time.perf_counter() - t0}
     band = narrow_band(case.H_over_R, case.lam, case.layers)
     exact = lambda v: {"value": float(v), "stderr": 0.0}  # noqa: E731
     is_open = band.kind == "open"
