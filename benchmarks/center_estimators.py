@@ -38,10 +38,10 @@ def _profile(total, n_bands):
 
 
 def argmax(omega, s):
-    """Today's R_H: the model's own peak finder (argmax refined by a parabola)."""
+    """The former R_H: the model's raw peak finder (argmax refined by a parabola)."""
     from taichi_shear.model.observables import _peak_and_width
 
-    return _peak_and_width(s)[0]
+    return _peak_and_width(s, "raw")[0]
 
 
 def smoothed_argmax(omega, s):

@@ -3,10 +3,13 @@
 name: laws
 description: Heights x lam grid for the position, width and axial-velocity laws
 model: fluctuating
-accuracy: standard               # stencil, replicas, bands, burn-in: the measured 'standard' level (many cases)
-lattice: {R_over_d: 100}         # the paper's grain size
+accuracy: standard
+# The knobs pinned (the 'standard' level's when the laws were calibrated), so the laws stay this
+# run when a level is re-chosen: the fits weigh each point by its own jackknife error.
+lattice: {R_over_d: 100, stencil: 32}   # the paper's grain size
 fluctuations: {distribution: lognormal, width: 0.25, radius: 1.3}   # the calibrated default
-sampling: {seed: 6}
+sampling: {replicas: 8, bands: 500, burn_in: 200, seed: 6}
+numerics: {precision: f64}
 grid:
   H_over_R: [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.1, 1.2]
   lam: [0.01, 0.03, 0.1, 0.3, 1, 3, 10, 100, inf]

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 from .accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL, KNOBS, LEVELS
 from .lattice import GEOMETRIES, MOVE_COSTS, STENCILS, Lattice
+from .observables import DEFAULT_PEAK, PEAKS
 from .physics import format_lam, lam_from
 from .strengths import DISTRIBUTIONS, Strengths, read_table
 
@@ -85,6 +86,9 @@ class Case:
             the sampling back nor ends it (with only such targets the case runs to `bands`);
             one without an error estimate yet holds it back.
         seed: reproduces the run exactly on the same machine, precision and arch.
+        peak: how R_h locates the shear rate's maximum: "smoothed" (default: the peak of the
+            sampled profile smoothed over half the zone's width, whose error bars are honest on
+            broad zones) or "raw" (the largest sample, the former definition); observables.PEAKS.
     Numerics:
         accuracy: "draft", "standard" (default) or "paper": the setting of stencil, replicas,
             bands, burn_in and precision that the speed/accuracy front chose for a stated
@@ -116,6 +120,7 @@ class Case:
     burn_in: int | None = None
     seed: int = 1
     target_stderr: tuple = ()
+    peak: str = DEFAULT_PEAK
     precision: str | None = None
     accuracy: str = DEFAULT_LEVEL
     arch: str = "cpu"
@@ -154,7 +159,8 @@ class Case:
                 object.__setattr__(self, knob, LEVELS[self.accuracy][knob])
 
     def _check_controls(self):
-        """H/R, and lam (or g and P, from which lam follows)."""
+        """H/R, and lam (or g and P, from which lam follows); the peak estimator."""
+        _check(self.peak in PEAKS, "peak", f"one of {PEAKS}", self.peak)
         _check(isinstance(self.H_over_R, (int, float)) and 0 < self.H_over_R <= 10,
                "H_over_R", "a number in (0, 10]", self.H_over_R)
         if self.lam is None:

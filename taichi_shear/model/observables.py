@@ -5,9 +5,10 @@ error bar is a leave-one-replica-out jackknife of the pooled estimate.
 
 Definitions (README.md, "The model"): omega(r, h)/Omega is the fraction of bands for which (r, h) is on the
 rotating side. At height h the shear rate is s = -d omega / dr, sampled between columns
-(r = (i + 1/2) d). R_h: where s peaks (parabolic refinement of the largest sample); W_h: the
-standard deviation of s around R_h. Both are None at heights crossed by fewer than
-MIN_CROSSING of the bands. Omega_H(0)/Omega: omega on the axis node of the top row.
+(r = (i + 1/2) d). R_h: where s peaks (PEAKS: by default the peak of s smoothed over half the
+zone's width, else of s itself; each refined by a parabola); W_h: the standard deviation of s
+around R_h. Both are None at heights crossed by fewer than MIN_CROSSING of the bands.
+Omega_H(0)/Omega: omega on the axis node of the top row.
 """
 from __future__ import annotations
 
@@ -19,7 +20,20 @@ import numpy as np
 from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
 
 __all__ = ["Estimate", "jackknife", "shear_profile", "zone_center_width", "band_center_width", "fractions",
-           "axis_height"]
+           "axis_height", "PEAKS", "DEFAULT_PEAK", "smoothed_profile"]
+
+#: How R_h locates the peak of the sampled shear rate s:
+#: "smoothed" (default): the argmax of s smoothed by a Gaussian of standard deviation W/2
+#:   (W: the standard deviation of s about its mean; at least one grain). On a broad zone the
+#:   raw samples have several near-equal maxima; their argmax jumps between them from replica
+#:   to replica, and the replica jackknife, which needs a smooth statistic, misjudges that
+#:   scatter (benchmarks/center_estimators.py: sd over 24 seeds 0.0110 R against a stderr of
+#:   0.0176 R; smoothed 0.0042 R against 0.0042 R). A Gaussian zone keeps its peak under the
+#:   smoothing, so it is still "where the shear rate reaches its maximum".
+#: "raw": the argmax of s itself (the definition before the smoothed one; the paper does not
+#:   say how it located the maximum).
+PEAKS = ("smoothed", "raw")
+DEFAULT_PEAK = "smoothed"
 
 
 @dataclass(frozen=True)
@@ -75,12 +89,34 @@ def shear_profile(omega_halves_row: np.ndarray, n_bands: int) -> np.ndarray:
 MIN_CROSSING = 0.01
 
 
-def _peak_and_width(s: np.ndarray):
+def smoothed_profile(s: np.ndarray) -> np.ndarray:
+    """s convolved with a Gaussian of standard deviation max(1, W/2) samples (W: the standard
+    deviation of s about its mean), normalised by the kernel's weight inside the lattice: an
+    edge (the axis, the outer wall) neither pulls the peak in nor pushes it out where s is
+    flat there."""
+    n = len(s)
+    xs = np.arange(n) + 0.5
+    weight = np.clip(s, 0.0, None)
+    mean = float(np.sum(weight * xs) / weight.sum())
+    sigma = max(1.0, 0.5 * math.sqrt(float(np.sum(weight * (xs - mean) ** 2) / weight.sum())))
+    half = int(math.ceil(4.0 * sigma))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / sigma) ** 2)
+    # "full" then the centred slice: valid for any n, also one shorter than the kernel
+    num = np.convolve(s, kernel)[half:half + n]
+    den = np.convolve(np.ones(n), kernel)[half:half + n]
+    return num / den
+
+
+def _peak_and_width(s: np.ndarray, peak: str = DEFAULT_PEAK):
     """(R, W) in lattice units of a shear-rate sample s at x = i + 1/2, or None where (almost)
     no band crosses: sum(s) = omega on the axis = the fraction of bands crossing this row."""
     weight = np.clip(s, 0.0, None)
     if weight.sum() < MIN_CROSSING:
         return None
+    if peak == "smoothed":
+        s = smoothed_profile(s)
+    elif peak != "raw":
+        raise ValueError(f"peak must be one of {PEAKS} (got {peak!r})")
     k = int(np.argmax(s))
     x = k + 0.5
     if 0 < k < len(s) - 1:
@@ -125,18 +161,20 @@ def zone_center_width(omega_halves: np.ndarray, n_bands: int, j: int, locate):
     return jackknife(part(0), per), w
 
 
-def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: int):
-    """R_h/R and W_h/R at row j (zone_center_width): the peak of the shear rate and the
-    standard deviation about it.
+def band_center_width(omega_halves: np.ndarray, n_bands: int, R_over_d: int, j: int,
+                      peak: str = DEFAULT_PEAK):
+    """R_h/R and W_h/R at row j (zone_center_width): the peak of the shear rate (located as
+    `peak` says, PEAKS) and the standard deviation about it.
 
     Args:
         omega_halves: (B, n_r, n_h) rotating-side counts in halves.
         n_bands: bands recorded per replica.
         R_over_d: lattice units per R.
         j: row index (h = j d).
+        peak: "smoothed" or "raw" (PEAKS).
     """
     def locate(s):
-        pw = _peak_and_width(s)
+        pw = _peak_and_width(s, peak)
         return None if pw is None else (pw[0] / R_over_d, pw[1] / R_over_d)
 
     return zone_center_width(omega_halves, n_bands, j, locate)

@@ -111,7 +111,7 @@ class Result:
             from .linear import center_width
 
             return center_width(self.omega_halves, self.n_bands, self.lattice, j)
-        return band_center_width(self.omega_halves, self.n_bands, self.R_over_d, j)
+        return band_center_width(self.omega_halves, self.n_bands, self.R_over_d, j, self.case.peak)
 
     @cached_property
     def _top(self):
@@ -203,7 +203,7 @@ class Result:
         return {
             "H_over_R": c.H_over_R, "g": c.g, "P": c.P,
             "lam": c.to_json()["lam"], "R_over_d": c.R_over_d, "stencil": c.stencil,
-            "move_cost": c.move_cost,
+            "move_cost": c.move_cost, "peak": c.peak,
             "bands": c.bands, "replicas": c.replicas,
             # bands recorded per replica (fewer than `bands` when a target stopped it early)
             "bands_used": self.n_bands, "target_met": self.target_met(),

@@ -36,7 +36,9 @@ def fingerprint_of(resolved: dict, table: str = "") -> str:
 def filled(resolved: dict) -> dict:
     """A resolved scenario with every key of today's schema that it lacks at its default: a
     run directory written before a key existed (a new option whose default keeps the old
-    behaviour) then has the identity it would have now."""
+    behaviour) then has the identity it would have now. A key whose default changed what is
+    computed names the old behaviour as its "legacy" value, which an absent key takes: such a
+    directory is then another run, not today's."""
     from .scenario import SCHEMA
 
     out = copy.deepcopy(resolved)
@@ -46,7 +48,7 @@ def filled(resolved: dict) -> dict:
                         else copy.deepcopy(spec.get("default")))
         if spec["kind"] == "section" and isinstance(out[key], dict):
             for sub, sspec in spec["keys"].items():
-                out[key].setdefault(sub, copy.deepcopy(sspec.get("default")))
+                out[key].setdefault(sub, copy.deepcopy(sspec.get("legacy", sspec.get("default"))))
     return out
 
 

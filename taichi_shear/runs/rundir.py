@@ -207,7 +207,8 @@ class RunDir:
             return what
         if name != self.scenario.name:
             return f"{what} of scenario {name!r}"
-        diff = differences(identity(resolved), identity(self.resolved))
+        # keys the older file lacks count at their (legacy) values: only real differences
+        diff = differences(identity(filled(resolved)), identity(self.resolved))
         shown = ", ".join(diff[:4]) + (", ..." if len(diff) > 4 else "")
         return f"{what} of scenario {name!r} with other settings ({shown or 'the strength table'})"
 

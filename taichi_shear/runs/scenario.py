@@ -143,7 +143,7 @@ class Scenario:
                       distribution=fl["distribution"], width=fl["width"], radius=fl["radius"],
                       tail=fl["tail"],
                       replicas=sa["replicas"], bands=sa["bands"], burn_in=sa["burn_in"],
-                      seed=sa["seed"], precision=nu["precision"], arch=nu["arch"],
+                      seed=sa["seed"], peak=sa["peak"], precision=nu["precision"], arch=nu["arch"],
                       accuracy=s["accuracy"], geometry=s["geometry"],
                       target_stderr={k: v for k, v in (sa["target_stderr"] or {}).items()
                                      if v is not None})

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from ..model.accuracy import ACCURACY_LEVELS, DEFAULT_LEVEL
 from ..model.case import TARGET_OBSERVABLES
 from ..model.lattice import GEOMETRIES, MOVE_COSTS, STENCILS
+from ..model.observables import DEFAULT_PEAK, PEAKS
 from ..model.strengths import DISTRIBUTIONS
 from ..results import FIGURES
 from .yamlcheck import check_num, num
@@ -64,6 +65,9 @@ SCHEMA = {
         "bands": dict(num(1, 10**8, integer=True), default=None, nullable=True),
         "burn_in": dict(num(0, 10**8, integer=True), default=None, nullable=True),
         "seed": dict(num(0, 2**32 - 1, integer=True), default=1),
+        # how R_h locates the shear rate's peak (model/observables.py, PEAKS); "legacy": what
+        # a run directory written before this key computed, so it is not taken for today's
+        "peak": {"kind": "enum", "values": PEAKS, "default": DEFAULT_PEAK, "legacy": "raw"},
         # sample each case until these jackknife stderrs are met (bands is then the cap)
         "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
             name: dict(num(0, lo_open=True), default=None, nullable=True)
@@ -219,6 +223,7 @@ class SamplingSection:
     bands: int               # recorded bands per replica (the cap with a target)
     burn_in: int             # bands per replica discarded first
     seed: int                # reproduces a run exactly on the same machine
+    peak: str                # how R_h locates the shear rate's peak: "smoothed" or "raw"
     target_stderr: dict | None   # {observable: stderr}: sample until met
 
 
