@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from taichi_shear.model.observables import MIN_CROSSING, band_center_width, fractions, jackknife
+from taichi_shear.model.observables import (MIN_CROSSING, band_center_width, fractions, jackknife,
+                                            smoothed_profile)
 
 
 def omega_rows(ends_per_replica, n_r=20):
@@ -42,6 +43,57 @@ def test_rows_crossed_by_too_few_bands_have_no_position():
     ends = [8] * many + [None] * (n - many)
     R, _ = band_center_width(omega_rows([ends, ends]), n_bands=n, R_over_d=10, j=0)
     assert R.value == pytest.approx(0.8)
+
+
+def zone_of(counts):
+    """One replica's bands ending at column c counts[c] times (a zone's histogram)."""
+    return omega_rows([[c for c, n in enumerate(counts) for _ in range(n)]], n_r=len(counts) + 2)
+
+
+def gaussian_counts(centre, sd, n_r=40, total=20000):
+    c = np.arange(n_r)
+    return np.rint(total * np.exp(-0.5 * ((c - centre) / sd) ** 2)).astype(int)
+
+
+def test_the_smoothed_peak_keeps_a_gaussian_zones_centre():
+    """Smoothing by a Gaussian keeps a Gaussian's peak: the smoothed R_h is the raw one."""
+    counts = gaussian_counts(18.3, 4.0)
+    n = int(counts.sum())
+    raw, _ = band_center_width(zone_of(counts), n_bands=n, R_over_d=1, j=0, peak="raw")
+    smooth, _ = band_center_width(zone_of(counts), n_bands=n, R_over_d=1, j=0)
+    # a band on node c gives half of omega there: its shear sits at column c
+    assert smooth.value == pytest.approx(18.3, abs=0.02)
+    assert raw.value == pytest.approx(18.3, abs=0.05)
+
+
+def test_a_spike_on_a_broad_zone_moves_the_raw_peak_but_not_the_smoothed_one():
+    """The failure the smoothed peak mends: on a broad zone the largest sample can be a
+    fluctuation a few grains off the centre; the raw argmax jumps to it."""
+    counts = gaussian_counts(18.3, 4.0)
+    counts[20] += int(0.15 * counts.max())           # one stray maximum 1.7 grains out
+    n = int(counts.sum())
+    raw, _ = band_center_width(zone_of(counts), n_bands=n, R_over_d=1, j=0, peak="raw")
+    smooth, _ = band_center_width(zone_of(counts), n_bands=n, R_over_d=1, j=0)
+    assert raw.value > 19.0                          # the parabola through 19, 20, 21
+    assert abs(smooth.value - 18.3) < 0.4
+
+
+def test_the_smoothed_profile_is_flat_where_the_shear_rate_is_flat_up_to_an_edge():
+    """The kernel is normalised by its weight inside the lattice: a flat profile stays flat
+    at the axis and at the outer edge (zero padding would bend it down there)."""
+    s = np.ones(12)
+    assert np.allclose(smoothed_profile(s), 1.0)
+    # a zone piled against the axis keeps its peak at the axis
+    counts = np.array([400, 300, 200, 100, 50, 20, 5, 0, 0, 0])
+    R, _ = band_center_width(zone_of(counts), n_bands=int(counts.sum()), R_over_d=1, j=0)
+    assert R.value < 0.75
+
+
+def test_an_unknown_peak_estimator_is_refused():
+    from taichi_shear import Case
+
+    with pytest.raises(ValueError, match="peak"):
+        Case(H_over_R=0.5, lam=1.0, peak="max")
 
 
 def test_jackknife_of_a_mean_is_the_standard_error():

@@ -254,3 +254,28 @@ def test_a_run_interrupted_before_an_upgrade_resumes_after_it(tmp_path, capsys, 
     # a real difference is still refused
     other = tiny(tmp_path, renders="[]", bands=9, file="other.yaml")
     assert main(["run", str(other), "--out", str(out), "--quiet"]) == 2
+
+
+def test_results_written_before_the_smoothed_peak_are_another_run(tmp_path, capsys):
+    """A run directory written before `sampling.peak` existed located R_H by the raw argmax:
+    a rerun must not call it complete (its R_H is not today's). It is refused naming the key,
+    and replaced with --overwrite."""
+    import json
+
+    import yaml
+
+    path = tiny(tmp_path, renders="[]")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    old = yaml.safe_load((out / "scenario.yaml").read_text())
+    del old["sampling"]["peak"]
+    (out / "scenario.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
+    prov = json.loads((out / "provenance.json").read_text())
+    prov.pop("scenario_fingerprint")                  # an older directory, without one
+    (out / "provenance.json").write_text(json.dumps(prov))
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "other settings (sampling.peak)" in err and "--overwrite" in err, err
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--overwrite"]) == 0
+    assert yaml.safe_load((out / "scenario.yaml").read_text())["sampling"]["peak"] == "smoothed"

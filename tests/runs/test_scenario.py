@@ -60,6 +60,7 @@ def test_good_scenario_expands_cases_and_grid(tmp_path):
     (lambda s: s.replace("name: tiny", "name: 'a b'"), "name", "letters, digits"),
     (lambda s: s.replace("case: 0, bands: 12", "case: 9, bands: 12"), "animation.case", "case index"),
     (lambda s: s + "speed: fast\n", "speed", "unknown key"),
+    (lambda s: s.replace("bands: 20", "bands: 20, peak: max"), "sampling.peak", "one of smoothed, raw"),
     (lambda s: s.replace("name: tiny\n", ""), "name", "missing"),
 ])
 def test_bad_scenarios_get_one_line_naming_the_key(tmp_path, capsys, edit, key, allowed):
