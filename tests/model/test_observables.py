@@ -130,3 +130,22 @@ def test_error_bars_match_the_scatter_between_independent_runs():
         errors = np.array([getattr(r, name).stderr for r in runs])
         ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
         assert 0.6 < ratio < 1.6, (name, ratio)
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("taichi_cpu")
+def test_error_bars_are_honest_on_a_broad_zone_at_the_papers_grain_size():
+    """The case the smoothed peak was made for: a deep free surface at R/d 100 sampled as
+    accuracy 'standard' samples it. The raw argmax's scatter over seeds was 0.60-0.63 of its
+    rms jackknife stderr there (benchmarks/error_bars.py, center_estimators.py); the smoothed
+    peak's must match its error bars (24 seeds: the sd is known to about +-15 %)."""
+    from taichi_shear import Case, simulate
+
+    runs = [simulate(Case(H_over_R=0.6, lam=float("inf"), R_over_d=100, replicas=8, bands=500,
+                          burn_in=200, seed=seed, accumulate=("omega",)))
+            for seed in range(1, 25)]
+    for name in ("R_H", "W_H"):
+        values = np.array([getattr(r, name).value for r in runs])
+        errors = np.array([getattr(r, name).stderr for r in runs])
+        ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
+        assert 0.7 < ratio < 1.45, (name, ratio)
