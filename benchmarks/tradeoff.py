@@ -127,8 +127,12 @@ def summarise(doc):
     return table
 
 
-#: The accuracy levels' stated errors: max error of R_H/R and of W_H/R over the open cases.
-LEVEL_TARGETS = {"draft": (0.02, 0.005), "standard": (0.005, 0.002), "paper": (0.002, 0.001)}
+def level_targets() -> dict:
+    """The accuracy levels' stated errors (max error of R_H/R and of W_H/R over the open
+    cases): the package's own table, so the choice and the levels cannot disagree."""
+    from taichi_shear.model.accuracy import STATED_ERRORS
+
+    return STATED_ERRORS
 
 
 def choose_levels(table) -> dict:
@@ -139,7 +143,7 @@ def choose_levels(table) -> dict:
     front = sorted((t for t in table if t.get("front") and t["burn_in"] == 200
                     and t["precision"] == "f64"), key=lambda t: t["seconds"])
     levels = {}
-    for name, (r_err, w_err) in LEVEL_TARGETS.items():
+    for name, (r_err, w_err) in level_targets().items():
         ok = [t for t in front if t["R_H"]["err"] <= r_err and t["W_H"]["err"] <= w_err]
         if ok:
             t = ok[0]

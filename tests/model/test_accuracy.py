@@ -9,18 +9,24 @@ from taichi_shear.model.accuracy import ACCURACY_LEVELS, KNOBS, LEVELS, STATED_E
 from taichi_shear.runs.scenario import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
-#: The measurement the levels were chosen on (the former default P(mu_eff), uniform 0.1, xi 1):
-#: with the calibrated default the argmax estimator of R_H misses the stated errors and the
-#: levels are not re-chosen on it (benchmarks/tradeoff.md).
-TRADEOFF = json.loads((ROOT / "benchmarks" / "tradeoff_uniform.json").read_text())
-#: Today's measurement, with the calibrated default.
-CALIBRATED = json.loads((ROOT / "benchmarks" / "tradeoff.json").read_text())
+#: The measurement the levels were chosen on: the calibrated default P(mu_eff), R_H by the
+#: smoothed peak (benchmarks/tradeoff.md).
+TRADEOFF = json.loads((ROOT / "benchmarks" / "tradeoff.json").read_text())
 
 
 def test_levels_are_the_measured_front_choice():
     """accuracy.py holds exactly what benchmarks/tradeoff.py chose on the measurement the levels
-    rest on, and each level's measured error there meets its stated error."""
+    rest on, and each level's measured error there meets its stated error; and the stored
+    choice is what the chooser makes of the stored rows with today's stated errors."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import tradeoff
+    finally:
+        sys.path.pop(0)
     measured = TRADEOFF["levels"]
+    assert tradeoff.choose_levels(tradeoff.summarise(TRADEOFF)) == measured
     assert set(measured) == set(ACCURACY_LEVELS)
     for name in ACCURACY_LEVELS:
         assert LEVELS[name] == measured[name]["setting"]
@@ -36,8 +42,8 @@ def _row(table, stencil, replicas, bands, burn_in=200, precision="f64"):
                 == (stencil, replicas, bands, burn_in, precision, 100))
 
 
-def test_with_the_calibrated_default_32_neighbours_still_beat_8_and_16_at_every_sampling():
-    """Why the levels keep 32 neighbours: at each sampling of the calibrated default's table,
+def test_32_neighbours_beat_8_and_16_at_every_sampling():
+    """Why the levels keep 32 neighbours: at each sampling of the measured table,
     8 and 16 neighbours have the larger R_H error and the larger crossover open-fraction
     error (their bias, which bands do not buy back), and f32 does f64's work."""
     import sys
@@ -47,7 +53,7 @@ def test_with_the_calibrated_default_32_neighbours_still_beat_8_and_16_at_every_
         import tradeoff
     finally:
         sys.path.pop(0)
-    table = tradeoff.summarise(CALIBRATED)
+    table = tradeoff.summarise(TRADEOFF)
     for r, b in tradeoff.SAMPLING:
         best = _row(table, 32, r, b)
         for stencil in (8, 16):
