@@ -1,7 +1,9 @@
 name: laws
 description: Heights x lam grid for the position, width and axial-velocity laws
 model: fluctuating
+geometry: disk
 accuracy: standard
+layers: null
 lattice:
   R_over_d: 100
   stencil: 32
@@ -18,6 +20,7 @@ sampling:
   bands: 500
   burn_in: 200
   seed: 8
+  peak: smoothed
   target_stderr: null
 numerics:
   precision: f64
@@ -55,9 +58,7 @@ grid:
   - 10.0
   - 100.0
   - inf
-renders:
-- fig4
-- laws
+renders: []
 animation: null
 transitions:
   lam: null
