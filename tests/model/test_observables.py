@@ -117,9 +117,10 @@ def test_fractions_add_up():
 def test_error_bars_match_the_scatter_between_independent_runs():
     """The jackknife stderr of one run predicts how much independent runs (other seeds) differ.
 
-    Measured: sd across 48 seeds / rms stderr = 0.98 for R_H (R/d 40, H/R 0.3, lam 1), 1.05 at
-    H/R 0.5, lam 100, 0.97 at R/d 100. With 48 runs the sd is known to about 10 %, the jackknife
-    of 6 replicas has heavier tails, hence the bounds.
+    Measured (benchmarks/error_bars.py, the calibrated default, the smoothed peak): sd across 48
+    seeds / rms stderr = 1.02 for R_H and 0.98 for W_H here (R/d 40, H/R 0.3, lam 1), 0.88 and
+    0.89 at H/R 0.5, lam 100, 0.81 and 0.94 at R/d 100. With 48 runs the sd is known to about
+    10 %, the jackknife of 6 replicas has heavier tails, hence the bounds.
     """
     from taichi_shear import Case, simulate
 
