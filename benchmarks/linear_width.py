@@ -37,7 +37,7 @@ R_OVER_D = 40
 #: the exponents the measurement is compared with: a directed polymer's wandering, and the
 #: disk's beta at the default P(mu_eff) (benchmarks/calibration.md)
 DPRM = 2.0 / 3.0
-DISK_BETA = 0.664
+DISK_BETA = 0.673   # the seed mean of the smoothed-peak calibration (0.664 with the raw argmax)
 #: the upper decade, fitted alone: where the grain scale (a band is one grain wide) matters
 #: less, if the local slope still drifts at the bottom of the range
 UPPER_FROM = 40
