@@ -246,7 +246,7 @@ def main(argv=None):
     doc["cost_seconds"] = round(sum(r["seconds"] + r["setup_seconds"] for r in doc["rows"]), 1)
     js.write_text(json.dumps(doc, indent=1))
     lines = ["\n## Fits: W_H/d = A (H/d)^beta, weighted least squares in logs\n\n",
-             "| λ | β | 95 % interval | A | χ²/dof | points | 2/3 inside | disk β 0.664 inside |\n",
+             f"| λ | β | 95 % interval | A | χ²/dof | points | 2/3 inside | disk β {DISK_BETA} inside |\n",
              "|---|---|---|---|---|---|---|---|\n"]
     for lam, f in fits.items():
         if f:
@@ -266,7 +266,7 @@ def main(argv=None):
             lines.append(f"- λ = {lam}: β = {f['beta']:.3f} ± {f['stderr']:.3f}, 95 % "
                          f"[{f['interval95'][0]:.3f}, {f['interval95'][1]:.3f}], "
                          f"χ²/dof {f['chi2_per_dof']:.2f}, {f['points']} points; 2/3 inside: "
-                         f"{f['dprm_2_3_inside']}, 0.664 inside: {f['disk_beta_inside']}\n")
+                         f"{f['dprm_2_3_inside']}, {DISK_BETA} inside: {f['disk_beta_inside']}\n")
     lines.append("\nLocal slopes d ln W / d ln H between neighbouring heights:\n\n")
     for lam, sl in doc["local_slopes"].items():
         lines.append(f"- λ = {lam}: " + ", ".join(f"{a}-{b}: {v:.2f}" for a, b, v in sl) + "\n")
