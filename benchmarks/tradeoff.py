@@ -127,14 +127,6 @@ def summarise(doc):
     return table
 
 
-def level_targets() -> dict:
-    """The accuracy levels' stated errors (max error of R_H/R and of W_H/R over the open
-    cases): the package's own table, so the choice and the levels cannot disagree."""
-    from taichi_shear.model.accuracy import STATED_ERRORS
-
-    return STATED_ERRORS
-
-
 def choose_levels(table) -> dict:
     """Each level: the cheapest setting on the front that meets its stated errors, among the
     stencil x sampling grid (burn-in 200, f64). The burn-in and precision rows are measured
@@ -142,8 +134,12 @@ def choose_levels(table) -> dict:
     them, so that a difference of wall time under a shared machine's load cannot pick it."""
     front = sorted((t for t in table if t.get("front") and t["burn_in"] == 200
                     and t["precision"] == "f64"), key=lambda t: t["seconds"])
+    # the levels' stated errors (max error of R_H/R and of W_H/R over the open cases): the
+    # package's own table, so the choice and the levels cannot disagree
+    from taichi_shear.model.accuracy import STATED_ERRORS
+
     levels = {}
-    for name, (r_err, w_err) in level_targets().items():
+    for name, (r_err, w_err) in STATED_ERRORS.items():
         ok = [t for t in front if t["R_H"]["err"] <= r_err and t["W_H"]["err"] <= w_err]
         if ok:
             t = ok[0]

@@ -14,10 +14,8 @@ ROOT = Path(__file__).resolve().parents[2]
 TRADEOFF = json.loads((ROOT / "benchmarks" / "tradeoff.json").read_text())
 
 
-def test_levels_are_the_measured_front_choice():
-    """accuracy.py holds exactly what benchmarks/tradeoff.py chose on the measurement the levels
-    rest on, and each level's measured error there meets its stated error; and the stored
-    choice is what the chooser makes of the stored rows with today's stated errors."""
+def _tradeoff_script():
+    """benchmarks/tradeoff.py as a module (its summary and its choice of the levels)."""
     import sys
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -25,6 +23,14 @@ def test_levels_are_the_measured_front_choice():
         import tradeoff
     finally:
         sys.path.pop(0)
+    return tradeoff
+
+
+def test_levels_are_the_measured_front_choice():
+    """accuracy.py holds exactly what benchmarks/tradeoff.py chose on the measurement the levels
+    rest on, and each level's measured error there meets its stated error; and the stored
+    choice is what the chooser makes of the stored rows with today's stated errors."""
+    tradeoff = _tradeoff_script()
     measured = TRADEOFF["levels"]
     assert tradeoff.choose_levels(tradeoff.summarise(TRADEOFF)) == measured
     assert set(measured) == set(ACCURACY_LEVELS)
@@ -46,13 +52,7 @@ def test_32_neighbours_beat_8_and_16_at_every_sampling():
     """Why the levels keep 32 neighbours: at each sampling of the measured table,
     8 and 16 neighbours have the larger R_H error and the larger crossover open-fraction
     error (their bias, which bands do not buy back), and f32 does f64's work."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import tradeoff
-    finally:
-        sys.path.pop(0)
+    tradeoff = _tradeoff_script()
     table = tradeoff.summarise(TRADEOFF)
     for r, b in tradeoff.SAMPLING:
         best = _row(table, 32, r, b)
