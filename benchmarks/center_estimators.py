@@ -2,16 +2,17 @@
 
     python benchmarks/center_estimators.py [--seeds 24] [--json benchmarks/center_estimators.json]
 
-R_H is where the sampled shear-rate profile s(r) = -d omega/dr at the top peaks: an argmax with
-a parabolic refinement (model/observables.py). On the broad zone of the calibrated P(mu_eff)
-it jumps between neighbouring maxima, and the jackknife over replicas, known to fail for
+R_H is where the sampled shear-rate profile s(r) = -d omega/dr at the top peaks. Located by the
+raw argmax (with a parabolic refinement), on the broad zone of the calibrated P(mu_eff) it
+jumps between neighbouring maxima, and the jackknife over replicas, known to fail for
 non-smooth statistics, does not see it (benchmarks/tradeoff.md). This script runs one case
 (free surface, H/R = 0.6, R/d = 100, accuracy 'standard': 8 x 500 bands) with seeds 1 ... N and
-computes, from the same tallies, the current estimator and smooth alternatives:
+computes, from the same tallies, the raw argmax and smooth alternatives:
 
-* argmax: today's R_H;
-* smoothed argmax: the argmax of s convolved with a Gaussian of standard deviation W/2 (W the
-  zone's width), then refined by a parabola;
+* argmax: the former R_H (`sampling.peak: raw`);
+* smoothed argmax: today's R_H (`sampling.peak: smoothed`), the argmax of s convolved with a
+  Gaussian of standard deviation W/2 (W the zone's width, at least one grain), refined by a
+  parabola;
 * half-maximum fit: a least-squares parabola through every point with s >= s_max / 2, its vertex;
 * median: where omega(r) crosses 1/2 (the centre of an error-function fit to omega, as
   Fenistein and van Hecke located the zone), by linear interpolation.
@@ -45,13 +46,10 @@ def argmax(omega, s):
 
 
 def smoothed_argmax(omega, s):
-    xs = np.arange(len(s)) + 0.5
-    w = np.clip(s, 0, None)
-    mean = np.sum(w * xs) / w.sum()
-    sigma = max(1.0, 0.5 * math.sqrt(np.sum(w * (xs - mean) ** 2) / w.sum()))
-    k = np.arange(-int(4 * sigma), int(4 * sigma) + 1)
-    g = np.exp(-0.5 * (k / sigma) ** 2)
-    return argmax(omega, np.convolve(s, g / g.sum(), mode="same"))
+    """Today's R_H: the model's smoothed peak (observables.smoothed_profile, then the parabola)."""
+    from taichi_shear.model.observables import _peak_and_width
+
+    return _peak_and_width(s, "smoothed")[0]
 
 
 def half_max_fit(omega, s):
