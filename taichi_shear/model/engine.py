@@ -18,13 +18,24 @@ from .kernels import kernels
 from .lattice import Lattice
 from .stencil import host_tables
 
-__all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
+__all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets", "children_masks"]
 
 
 def refresh_offsets(xi: float):
     """Lattice offsets within Euclidean distance xi (in grains) of a band node."""
     m = int(math.floor(xi))
     return [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1) if a * a + b * b <= xi * xi]
+
+
+def children_masks(succ: np.ndarray, moves) -> np.ndarray:
+    """The engine's `child` array from its successors: bit m of child[b, v] is set iff the
+    node v - moves[m] has successor move m. Derived state, so a checkpoint need not hold it
+    (and checkpoints written before it existed still resume)."""
+    child = np.zeros(succ.shape, dtype=np.int64)
+    for m, (a, b, _) in enumerate(moves):
+        rb, i, j = np.nonzero(succ == m)       # distinct nodes, so distinct children
+        child[rb, i + a, j + b] |= np.int64(1) << np.int64(m)
+    return child
 
 
 _TI_DTYPES = {"f32": ti.f32, "f64": ti.f64, "i32": ti.i32, "i8": ti.i8, "i64": ti.i64}
@@ -46,6 +57,8 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
     return {
         "mu": (fp, grid), "c": (fp, grid), "T": (fp, grid),
         "succ": ("i32", grid), "flag": ("i8", grid),
+        # each node's children in the successor tree, one bit per move (derived from succ)
+        "child": ("i64", grid),
         "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
         "stack": ("i32", (B, n, 2)),          # the invalid set, as a list
         "ntop": ("i32", (B,)),                # its length, between two steps of a band
@@ -132,7 +145,8 @@ class BandEngine:
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
         # the moves' cost bounds and the flat table of interior crossers (stencil.py)
         mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
-        self.mlb = self._upload(mlb)
+        self.mlb = ti.ndarray(self.fp, mlb.shape)
+        self.mlb.from_numpy(mlb.astype(self.np_fp))
         self.G = ti.ndarray(self.fp, G.shape)
         self.G.from_numpy(G.astype(self.np_fp))
         self.xm = ti.ndarray(ti.i32, xm.shape)
@@ -144,9 +158,9 @@ class BandEngine:
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
         self.offsets = self._upload_int(refresh_offsets(xi))
-        self._k["init"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
-                        self.hpos, self.hsize, self.w_r, self.p_row, self.qtab, self.mstep, self.mcell,
-                        self.mcw, self.mnc, self.mlb, self.G, self.work,
+        self._k["init"](self.mu, self.c, self.T, self.succ, self.child, self.flag, self.hkey,
+                        self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
+                        self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G, self.work,
                         self.seed, lattice.i_split, lattice.j_top)
         self.steps = 0
 
@@ -192,10 +206,10 @@ class BandEngine:
 
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
-        self._k["advance"](self.mu, self.c, self.T, self.succ, self.flag, self.hkey, self.hnode,
-                           self.hpos, self.hsize, self.stack, self.ntop, self.w_r, self.p_row,
-                           self.qtab, self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G,
-                           self.xm, self.xcell, self.offsets,
+        self._k["advance"](self.mu, self.c, self.T, self.succ, self.child, self.flag, self.hkey,
+                           self.hnode, self.hpos, self.hsize, self.stack, self.ntop, self.w_r,
+                           self.p_row, self.qtab, self.mstep, self.mcell, self.mcw, self.mnc,
+                           self.mlb, self.G, self.xm, self.xcell, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.rec_span, self.steps_done, self.err, self.work,
@@ -267,6 +281,7 @@ class BandEngine:
                 raise ValueError(f"checkpoint does not match this case: array {name!r}")
         for name in self.state_arrays:
             getattr(self, name).from_numpy(np.ascontiguousarray(state[name]))
+        self.child.from_numpy(children_masks(state["succ"], self.lattice.moves))
         self.steps = int(state["steps"])
 
     # Introspection used by tests and the benchmark (not needed for runs).

@@ -89,12 +89,13 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
 
     # an indexed binary min-heap per replica (key == T of the node while it is queued)
     heap_set, heap_pop = heap_funcs(fp)
-    is_target, edge_cost, best_out = stencil_funcs(fp)
+    is_target, edge_cost, end_bound, best_out, set_succ = stencil_funcs(fp)
     invalidate, requeue_invalid, reseed = repair_funcs(fp, heap_set, is_target, edge_cost,
-                                                       best_out)
+                                                       end_bound, best_out, set_succ)
 
     @ti.func
-    def relax(b, c: ti.template(), T: ti.template(), succ: ti.template(), mstep: ti.template(),
+    def relax(b, c: ti.template(), T: ti.template(), succ: ti.template(), child: ti.template(),
+              mstep: ti.template(),
               mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), mlb: ti.template(),
               G: ti.template(), hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
               hsize: ti.template(), n_r, n_h, i_split, j_top):
@@ -110,15 +111,19 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             xi = x // n_h
             xj = x % n_h
             Tx = T[b, xi, xj]
+            cx = c[b, xi, xj]
             for m in range(mstep.shape[0]):
                 yi = xi - mstep[m, 0]
                 yj = xj - mstep[m, 1]
                 if 0 <= yi < n_r and 0 <= yj < n_h:
-                    if not is_target(yi, yj, j_top) and Tx + mlb[m] * G[yi, yj] < T[b, yi, yj]:
+                    Ty = T[b, yi, yj]
+                    gy = G[yi, yj]
+                    if not is_target(yi, yj, j_top) and Tx + mlb[m, 0] * gy < Ty \
+                            and Tx + end_bound(m, c[b, yi, yj], cx, gy, mlb) < Ty:
                         cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
-                        if cand < T[b, yi, yj]:
+                        if cand < Ty:
                             T[b, yi, yj] = cand
-                            succ[b, yi, yj] = m
+                            set_succ(b, yi, yj, m, succ, child, mstep)
                             heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
         return n_settled
 
@@ -248,7 +253,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     c[b, ni, nj] = new_c
 
     @ti.kernel
-    def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+    def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), child: nd(), flag: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
                       mnc: nd(), mlb: nd(), G: nd(), work: nd(), seed: ti.u32,
@@ -264,13 +269,14 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 flag[b, i, j] = ti.i8(0)
                 hpos[b, i * n_h + j] = -1
                 succ[b, i, j] = -1
+                child[b, i, j] = ti.i64(0)
                 T[b, i, j] = ti.cast(INF, fp)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
                     T[b, i, j] = ti.cast(0.0, fp)
                     heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode, hpos,
-                                hsize, n_r, n_h, i_split, j_top)
+            work[b, 0] += relax(b, c, T, succ, child, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode,
+                                hpos, hsize, n_r, n_h, i_split, j_top)
 
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
@@ -278,7 +284,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     PH_RELAX, PH_TRACE, PH_RECORD, PH_REFRESH, PH_INVALIDATE, PH_REQUEUE, PH_RESEED = range(7)
 
     @ti.kernel
-    def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), flag: nd(),
+    def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), child: nd(), flag: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), ntop: nd(),
                 w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
                 mlb: nd(), G: nd(), xm: nd(), xcell: nd(), offsets: nd(),
@@ -296,8 +302,8 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             for _s in range(n_loop):
                 step = steps_done[b]
                 if phase < 0 or phase == PH_RELAX:
-                    work[b, 0] += relax(b, c, T, succ, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode,
-                                        hpos, hsize, n_r, n_h, i_split, j_top)
+                    work[b, 0] += relax(b, c, T, succ, child, mstep, mcell, mcw, mnc, mlb, G, hkey,
+                                        hnode, hpos, hsize, n_r, n_h, i_split, j_top)
                 if phase < 0 or phase == PH_TRACE:
                     trace(b, succ, mstep, mcell, mnc, path, path_len, err, n_nodes, i_split, j_top)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
@@ -308,15 +314,16 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
                             flag, n_r, n_h)
                 if phase < 0 or phase == PH_INVALIDATE:
-                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, mstep, xm,
-                                         xcell, stack, n_r, n_h, j_top)
+                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, child, mstep,
+                                         xm, xcell, stack, n_r, n_h, j_top)
                     work[b, 1] += ntop[b]
                 if phase < 0 or phase == PH_REQUEUE:
-                    requeue_invalid(b, ntop[b], stack, flag, c, T, succ, mstep, mcell, mcw, mnc,
-                                    mlb, G, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                    requeue_invalid(b, ntop[b], stack, flag, c, T, succ, child, mstep, mcell, mcw,
+                                    mnc, mlb, G, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
                 if phase < 0 or phase == PH_RESEED:
-                    reseed(b, ntop[b], stack, path, path_len, offsets, flag, c, T, succ, mstep, mcell, mcw, mnc,
-                           mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
+                    reseed(b, ntop[b], stack, path, path_len, offsets, flag, c, T, succ, child,
+                           mstep, mcell, mcw, mnc, mlb, G, xm, xcell, hkey, hnode, hpos, hsize,
+                           n_r, n_h, j_top)
                     steps_done[b] = step + 1
 
     kernels = {"init": init_replicas, "advance": advance,

@@ -25,13 +25,14 @@ __all__ = ["repair_funcs"]
 INF = float("inf")
 
 
-def repair_funcs(fp, heap_set, is_target, edge_cost, best_out):
+def repair_funcs(fp, heap_set, is_target, edge_cost, end_bound, best_out, set_succ):
     """(invalidate, requeue_invalid, reseed) as ti.funcs."""
-    return (invalidate_func(fp, is_target), requeue_func(fp, heap_set, is_target, best_out),
-            reseed_func(heap_set, is_target, edge_cost, best_out))
+    return (invalidate_func(fp, is_target, set_succ),
+            requeue_func(fp, heap_set, is_target, best_out, set_succ),
+            reseed_func(heap_set, is_target, edge_cost, end_bound, best_out, set_succ))
 
 
-def invalidate_func(fp, is_target):
+def invalidate_func(fp, is_target, set_succ):
     """Step 5 as a ti.func."""
 
     @ti.func
@@ -74,28 +75,29 @@ def invalidate_func(fp, is_target):
     @ti.func
     def invalidate(b, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
                    flag: ti.template(), T: ti.template(), succ: ti.template(),
-                   mstep: ti.template(), xm: ti.template(), xcell: ti.template(),
-                   stack: ti.template(), n_r, n_h, j_top):
+                   child: ti.template(), mstep: ti.template(), xm: ti.template(),
+                   xcell: ti.template(), stack: ti.template(), n_r, n_h, j_top):
         """5. Invalidate every node whose value runs through an increase: the seeds (5a),
-        then their descendants in the successor tree, by a breadth-first walk over
-        predecessors, and reset them to infinity (their values were too low). Work is
-        O(|invalid| x stencil), not O(lattice). Returns the length of the invalid list."""
+        then their descendants in the successor tree, by a breadth-first walk that reads
+        each node's children from its mask (lowest move first: the order of a scan of its
+        predecessors), and reset them to infinity (their values were too low). Work is
+        O(|invalid|), not O(lattice). Returns the length of the invalid list."""
         top = invalidate_seeds(b, path, path_len, offsets, flag, succ, xm, xcell, stack, n_r, n_h)
         head = 0
         while head < top:
             xi, xj = stack[b, head, 0], stack[b, head, 1]
             head += 1
-            for m in range(mstep.shape[0]):
-                yi = xi - mstep[m, 0]
-                yj = xj - mstep[m, 1]
-                if 0 <= yi < n_r and 0 <= yj < n_h:
-                    if not is_target(yi, yj, j_top) and succ[b, yi, yj] == m:
-                        top = push_invalid(b, yi, yj, top, flag, stack)
+            mask = child[b, xi, xj]
+            while mask != 0:
+                low = mask & (-mask)
+                m = ti.math.popcnt(low - 1)
+                mask ^= low
+                top = push_invalid(b, xi - mstep[m, 0], xj - mstep[m, 1], top, flag, stack)
         for q in range(top):
             xi, xj = stack[b, q, 0], stack[b, q, 1]
             if not is_target(xi, xj, j_top):
                 T[b, xi, xj] = ti.cast(INF, fp)
-                succ[b, xi, xj] = -1
+                set_succ(b, xi, xj, -1, succ, child, mstep)
             else:       # listed for the walk only: its value (0) stands, the requeue uses it
                 flag[b, xi, xj] &= ti.i8(~8)
         return top
@@ -103,16 +105,16 @@ def invalidate_func(fp, is_target):
     return invalidate
 
 
-def requeue_func(fp, heap_set, is_target, best_out):
+def requeue_func(fp, heap_set, is_target, best_out, set_succ):
     """Step 6a as a ti.func."""
 
     @ti.func
     def requeue_invalid(b, top, stack: ti.template(), flag: ti.template(), c: ti.template(),
-                        T: ti.template(), succ: ti.template(), mstep: ti.template(),
-                        mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
-                        mlb: ti.template(), G: ti.template(), hkey: ti.template(),
-                        hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
-                        n_r, n_h, j_top):
+                        T: ti.template(), succ: ti.template(), child: ti.template(),
+                        mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
+                        mnc: ti.template(), mlb: ti.template(), G: ti.template(),
+                        hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
+                        hsize: ti.template(), n_r, n_h, j_top):
         """6a. Re-evaluate each reset node from its valid neighbours (a real path: an upper
         bound) and queue it if it has one (see the module docstring). The flags stay for 6b,
         which clears them."""
@@ -123,7 +125,7 @@ def requeue_func(fp, heap_set, is_target, best_out):
                                      mlb, G, n_r, n_h)
                 if arg >= 0:
                     T[b, xi, xj] = best
-                    succ[b, xi, xj] = arg
+                    set_succ(b, xi, xj, arg, succ, child, mstep)
                     heap_set(b, xi * n_h + xj, best, hkey, hnode, hpos, hsize)
                 else:
                     # stays at infinity: out of the queue if a previous band left it there
@@ -132,12 +134,12 @@ def requeue_func(fp, heap_set, is_target, best_out):
     return requeue_invalid
 
 
-def reseed_func(heap_set, is_target, edge_cost, best_out):
+def reseed_func(heap_set, is_target, edge_cost, end_bound, best_out, set_succ):
     """Step 6b as a ti.func."""
 
     @ti.func
     def improve_crossers(b, ni, nj, flag: ti.template(), c: ti.template(), T: ti.template(),
-                         succ: ti.template(),
+                         succ: ti.template(), child: ti.template(),
                          mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
                          mnc: ti.template(), mlb: ti.template(), G: ti.template(),
                          xm: ti.template(), xcell: ti.template(), hkey: ti.template(),
@@ -155,18 +157,21 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
             if 0 <= yi < n_r and 0 <= yj < n_h and 0 <= vi < n_r \
                     and 0 <= vj < n_h and not is_target(yi, yj, j_top) \
                     and (flag[b, yi, yj] & 8) == 0 \
-                    and T[b, vi, vj] + mlb[m] * G[yi, yj] < T[b, yi, yj]:
+                    and T[b, vi, vj] + mlb[m, 0] * G[yi, yj] < T[b, yi, yj] \
+                    and T[b, vi, vj] + end_bound(m, c[b, yi, yj], c[b, vi, vj], G[yi, yj],
+                                                 mlb) < T[b, yi, yj]:
                 cand = T[b, vi, vj] + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
                 if cand < T[b, yi, yj]:
                     T[b, yi, yj] = cand
-                    succ[b, yi, yj] = m
+                    set_succ(b, yi, yj, m, succ, child, mstep)
                     heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
 
     @ti.func
     def reseed(b, top, stack: ti.template(), path: ti.template(), path_len: ti.template(),
                offsets: ti.template(),
                flag: ti.template(), c: ti.template(), T: ti.template(),
-               succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
+               succ: ti.template(), child: ti.template(), mstep: ti.template(),
+               mcell: ti.template(),
                mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
                xm: ti.template(), xcell: ti.template(), hkey: ti.template(),
                hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), n_r, n_h, j_top):
@@ -190,11 +195,11 @@ def reseed_func(heap_set, is_target, edge_cost, best_out):
                                                      n_r, n_h)
                                 if arg >= 0:
                                     T[b, ni, nj] = best
-                                    succ[b, ni, nj] = arg
+                                    set_succ(b, ni, nj, arg, succ, child, mstep)
                             heap_set(b, ni * n_h + nj, T[b, ni, nj], hkey, hnode, hpos, hsize)
-                        improve_crossers(b, ni, nj, flag, c, T, succ, mstep, mcell, mcw, mnc,
-                                         mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r, n_h,
-                                         j_top)
+                        improve_crossers(b, ni, nj, flag, c, T, succ, child, mstep, mcell, mcw,
+                                         mnc, mlb, G, xm, xcell, hkey, hnode, hpos, hsize, n_r,
+                                         n_h, j_top)
                     flag[b, ni, nj] &= ti.i8(~3)
         for q in range(top):
             flag[b, stack[b, q, 0], stack[b, q, 1]] = ti.i8(0)

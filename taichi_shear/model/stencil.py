@@ -4,12 +4,18 @@ A move m from node u pays sum_k w[m, k] * c(u + cell[m, k]) (`mcell`, `mcw`, `mn
 grains it pays for, padded). Two tables make the loops over moves cheaper without changing
 any result:
 
-* a lower bound of every move's cost, `mlb[m] * G[u]`: `mlb[m]` is the move's total weight
-  (its length) and G[u] the smallest c any grain of any move from u can have (the smallest
-  strength times the smallest (r/R)^2 p(h) s(h) within the stencil's reach), both shrunk by a
-  safety margin far above rounding. A candidate T[v] + cost can only win if T[v] + bound
-  does, so the grains of a move whose bound already loses are never summed: the same
-  comparisons come out the same way, only fewer of them are made (`host_tables`);
+* two lower bounds of every move's cost, tried in turn before its grains are summed:
+  - `mlb[m, 0] * G[u]`: `mlb[m, 0]` is the move's total weight (its length) and G[u] the
+    smallest c any grain of any move from or to u can have (the smallest strength times the
+    smallest (r/R)^2 p(h) s(h) within the stencil's reach);
+  - `mlb[m, 1] * c(start) + mlb[m, 2] * c(end) + mlb[m, 3] * G[u]`: the move's two end grains
+    exactly, its interior grains at the bound (`end_bound`). The ends are the whole move for
+    the eight nearest moves and for the "endpoints" convention, and both of their c are at
+    hand where the bound is used, so it costs two loads where the sum costs ~4 grains of 3.
+  Every weight is shrunk by a safety margin far above rounding. A candidate T[v] + cost can
+  only win if T[v] + bound does, so the grains of a move whose bound already loses are
+  never summed: the same comparisons come out the same way, only fewer of them are made
+  (`host_tables`); in the relaxation 4 of 5 summed moves used to lose;
 * the interior crossers, flat: every (move, cell strictly between its ends) pair in the
   order (move, then cell along it) of the nested loop it replaces (`xm`, `xcell`).
 """
@@ -25,10 +31,12 @@ LOWER_BOUND_MARGIN = 1e-4
 
 
 def host_tables(lattice, qmin: float):
-    """The NumPy tables of the module docstring: (mlb (n_moves,), G (n_r, n_h), xm (n_x + 1,)
+    """The NumPy tables of the module docstring: (mlb (n_moves, 4): the weights of the
+    bounds [length, first grain, last grain, interior grains], G (n_r, n_h), xm (n_x + 1,)
     with a -1 sentinel at the end, xcell (n_x + 1, 2)), float64 / int32."""
-    lengths = np.array([sum(w for _, _, w in cells) for cells in lattice.cells])
-    mlb = lengths * (1.0 - LOWER_BOUND_MARGIN)
+    mlb = np.array([(sum(w for _, _, w in cells), cells[0][2], cells[-1][2],
+                     sum(w for _, _, w in cells[1:-1])) for cells in lattice.cells])
+    mlb *= 1.0 - LOWER_BOUND_MARGIN
     reach = max(max(abs(di), abs(dj)) for cells in lattice.cells for di, dj, _ in cells)
 
     def window_min(values):
@@ -47,8 +55,21 @@ def host_tables(lattice, qmin: float):
 
 
 def stencil_funcs(fp):
-    """(is_target, edge_cost, best_out) as ti.funcs for precision fp."""
+    """(is_target, edge_cost, end_bound, best_out, set_succ) as ti.funcs for precision fp."""
     INF = float("inf")
+
+    @ti.func
+    def set_succ(b, i, j, m, succ: ti.template(), child: ti.template(), mstep: ti.template()):
+        """succ[b, i, j] = m (-1: none), keeping the children masks exact: bit m of
+        child[b, v] is set iff the node v - mstep[m] has successor move m. The invalidation
+        walk then reads a node's children (one on average) from its mask instead of testing
+        the successor of each of its stencil's predecessors."""
+        old = succ[b, i, j]
+        if old >= 0:
+            child[b, i + mstep[old, 0], j + mstep[old, 1]] &= ~(ti.i64(1) << ti.cast(old, ti.i64))
+        if m >= 0:
+            child[b, i + mstep[m, 0], j + mstep[m, 1]] |= ti.i64(1) << ti.cast(m, ti.i64)
+        succ[b, i, j] = m
 
     @ti.func
     def is_target(i, j, j_top):
@@ -66,6 +87,11 @@ def stencil_funcs(fp):
         return cost
 
     @ti.func
+    def end_bound(m, c_start, c_end, g, mlb: ti.template()):
+        """The second lower bound of move m's cost (module docstring)."""
+        return mlb[m, 1] * c_start + mlb[m, 2] * c_end + mlb[m, 3] * g
+
+    @ti.func
     def best_out(b, i, j, best0, skip_reset: ti.template(), c: ti.template(), T: ti.template(),
                  flag: ti.template(), mstep: ti.template(), mcell: ti.template(),
                  mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
@@ -77,17 +103,19 @@ def stencil_funcs(fp):
         best = ti.cast(best0, fp)
         arg = -1
         g = G[i, j]
+        cu = c[b, i, j]
         for m in range(mstep.shape[0]):
             vi = i + mstep[m, 0]
             vj = j + mstep[m, 1]
-            # costs are >= their bound: a neighbour whose T plus the bound already loses
+            # costs are >= their bounds: a neighbour whose T plus a bound already loses
             # cannot win, and its move's grains need not be summed (the same result)
-            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] + mlb[m] * g < best:
+            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] + mlb[m, 0] * g < best:
                 if ti.static(not skip_reset) or (flag[b, vi, vj] & 8) == 0:
-                    cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
-                    if cand < best:
-                        best = cand
-                        arg = m
+                    if T[b, vi, vj] + end_bound(m, cu, c[b, vi, vj], g, mlb) < best:
+                        cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
+                        if cand < best:
+                            best = cand
+                            arg = m
         return best, arg
 
-    return is_target, edge_cost, best_out
+    return is_target, edge_cost, end_bound, best_out, set_succ

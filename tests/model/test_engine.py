@@ -247,10 +247,11 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
 @pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
 @pytest.mark.parametrize("lam", [1.0, np.inf, 0.0])
 def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
-    """The pruning bound mlb[m] * G[u] is below the cost of every move from every node, for
-    the weakest strengths a draw can give, in both precisions (so a pruned move could never
-    have won); the flat crossers table is the (move, interior grain) pairs in the order of
-    the nested loop it replaces."""
+    """Both pruning bounds are below the cost of every move from every node, for the
+    weakest strengths a draw can give and for random ones, in both precisions (so a pruned
+    move could never have won): mlb[m, 0] * G and the end-grain bound mlb[m, 1] c(start) +
+    mlb[m, 2] c(end) + mlb[m, 3] G. The flat crossers table is the (move, interior grain)
+    pairs in the order of the nested loop it replaces."""
     from taichi_shear.model.stencil import host_tables
 
     lattice = Lattice(0.6, 20, stencil, lam, move_cost=move_cost)
@@ -268,8 +269,16 @@ def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
                 cost = np.zeros((i1 - i0, j1 - j0), dtype=dtype)
                 for di, dj, w in lattice.cells[m]:
                     cost += dtype(w) * c[i0 + di:i1 + di, j0 + dj:j1 + dj]
-                bound = dtype(mlb[m]) * G[i0:i1, j0:j1].astype(dtype)
-                assert (cost >= bound).all()
+                start = c[i0:i1, j0:j1]
+                end = c[i0 + a:i1 + a, j0 + b:j1 + b]
+                g = G[i0:i1, j0:j1].astype(dtype)       # G at the move's start, as used
+                w = mlb[m].astype(dtype)
+                assert (cost >= w[0] * g).all()
+                assert (cost >= w[1] * start + w[2] * end + w[3] * g).all()
+                # the end-grain bound is the cost itself, up to the margin, where a move
+                # pays for nothing between its ends
+                if len(lattice.cells[m]) == 2 and dtype == np.float64:
+                    np.testing.assert_allclose(w[1] * start + w[2] * end, cost, rtol=2e-4)
     pairs = [(m, di, dj) for m, cells in enumerate(lattice.cells) for di, dj, _ in cells[1:-1]]
     assert list(zip(xm[:-1], xcell[:-1, 0], xcell[:-1, 1])) == pairs and xm[-1] == -1
     if move_cost == "endpoints":
