@@ -243,6 +243,25 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
         b.advance_phase("relax")
 
 
+@pytest.mark.parametrize("stencil", [8, 48])
+def test_children_masks_are_the_successor_tree(stencil):
+    """The kernels keep each node's children mask equal to what its successors say (bit m
+    of child[v] set iff v - move m has successor m; 48 moves need the 64-bit mask), band
+    after band, and a resumed engine rebuilds the same masks from the successors alone."""
+    from taichi_shear.model.engine import BandEngine, children_masks
+
+    lattice = Lattice(0.6, 24, stencil, 1.0)
+    eng = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 30, 0, 1.3, 9)
+    for _ in range(3):
+        eng.advance(10)
+        succ = eng.succ.to_numpy()
+        assert (succ >= 0).mean() > 0.5          # a tree worth checking
+        np.testing.assert_array_equal(eng.child.to_numpy(), children_masks(succ, lattice.moves))
+    other = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 30, 0, 1.3, 10)
+    other.set_state(eng.get_state())
+    np.testing.assert_array_equal(other.child.to_numpy(), eng.child.to_numpy())
+
+
 @pytest.mark.parametrize("stencil", [4, 16, 32, 48])
 @pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
 @pytest.mark.parametrize("lam", [1.0, np.inf, 0.0])
