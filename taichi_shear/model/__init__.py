@@ -7,3 +7,10 @@ start), runtime (ti.init), observables (estimates with errors), simulate (Case -
 reference (the same band with scipy), narrow and narrow_geodesic (the continuum band).
 Nothing here knows scenarios, run directories or figures.
 """
+import os as _os
+
+# Every `import taichi` of the package is below this folder, and the first one decides: no
+# version check (these machines have no network) and no banner on stdout, which belongs to
+# --json output (`taichi-shear bench engine --breakdown --json` imports the engine first).
+_os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")

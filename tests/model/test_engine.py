@@ -243,6 +243,17 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
         b.advance_phase("relax")
 
 
+def test_importing_the_engine_prints_nothing_on_stdout():
+    """stdout belongs to --json output: whichever module imports Taichi first, its banner
+    stays off it (it used to lead the JSON of `bench engine --breakdown --json`)."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("ENABLE_TAICHI_HEADER_PRINT", "TI_SKIP_VERSION_CHECK")}
+    out = subprocess.run([sys.executable, "-c", "import taichi_shear.model.engine"], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == ""
+
+
 @pytest.mark.parametrize("stencil", [8, 48])
 def test_children_masks_are_the_successor_tree(stencil):
     """The kernels keep each node's children mask equal to what its successors say (bit m
