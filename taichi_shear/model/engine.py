@@ -4,9 +4,9 @@
 `memory_estimate`), uploads the lattice's data (radial weights, row pressures, the quantile
 table of P(mu_eff), the stencil's moves with the grains each pays for, the refresh offsets),
 and drives the kernels of kernels.py chunk by chunk; `export` is the one way out to NumPy and
-`get_state`/`set_state` the checkpoint of a case between chunks. The algorithm itself (warm-
-started label-setting relaxation, trace, record, refresh, invalidation) is described in
-kernels.py.
+`get_state`/`set_state` the checkpoint of a case between chunks. The algorithm itself (an
+A* search per band over a lower bound of the cost-to-go that the bands keep sharp, trace,
+record, refresh, repair) is described in kernels.py.
 """
 
 import math
@@ -18,24 +18,13 @@ from .kernels import kernels
 from .lattice import Lattice
 from .stencil import host_tables
 
-__all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets", "children_masks"]
+__all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
 
 
 def refresh_offsets(xi: float):
     """Lattice offsets within Euclidean distance xi (in grains) of a band node."""
     m = int(math.floor(xi))
     return [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1) if a * a + b * b <= xi * xi]
-
-
-def children_masks(succ: np.ndarray, moves) -> np.ndarray:
-    """The engine's `child` array from its successors: bit m of child[b, v] is set iff the
-    node v - moves[m] has successor move m. Derived state, so a checkpoint need not hold it
-    (and checkpoints written before it existed still resume)."""
-    child = np.zeros(succ.shape, dtype=np.int64)
-    for m, (a, b, _) in enumerate(moves):
-        rb, i, j = np.nonzero(succ == m)       # distinct nodes, so distinct children
-        child[rb, i + a, j + b] |= np.int64(1) << np.int64(m)
-    return child
 
 
 _TI_DTYPES = {"f32": ti.f32, "f64": ti.f64, "i32": ti.i32, "i8": ti.i8, "i64": ti.i64}
@@ -55,19 +44,24 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
     grid = (B, n_r, n_h)
     n_rec = max(n_bands, 1)
     return {
-        "mu": (fp, grid), "c": (fp, grid), "T": (fp, grid),
-        "succ": ("i32", grid), "flag": ("i8", grid),
-        # each node's children in the successor tree, one bit per move (derived from succ)
-        "child": ("i64", grid),
+        "mu": (fp, grid), "c": (fp, grid),
+        "h": (fp, grid),                      # the lower bound of the cost-to-go
+        # the search: cost from the split, stamp (search.py), the move into each node
+        "g": (fp, grid), "seen": ("i32", grid), "pred": ("i8", grid),
+        "flag": ("i8", grid),
         "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
-        "stack": ("i32", (B, n, 2)),          # the invalid set, as a list
-        "ntop": ("i32", (B,)),                # its length, between two steps of a band
         "hsize": ("i32", (B,)),
+        "stack": ("i32", (B, n, 2)),          # the nodes the search expanded
+        "ntop": ("i32", (B,)),                # how many, between two steps of a band
+        "chain": ("i32", (B, n, 2)),          # the band's move ends, target first
+        "nmoves": ("i32", (B,)), "goal": ("i32", (B,)),
+        "bcost": (fp, (B,)),                  # the band's cost
+        "ub": (fp, (B,)),                     # the next search's limit (search.py)
         # a band has at most n - 1 moves (a minimal path visits no node twice), each adding
         # at most max_cells - 1 grains
         "path": ("i32", (B, (n - 1) * (lattice.max_cells - 1) + 1, 2)), "path_len": ("i32", (B,)),
         "steps_done": ("i32", (B,)), "err": ("i32", (B,)),
-        # work done per replica: [nodes settled by the relaxation, nodes reset by a refresh]
+        # work done per replica: [nodes expanded by the searches, nodes lowered by repairs]
         "work": ("i64", (B, 2)),
         "occurrence": ("i32", grid if want_occurrence else (1, 1, 1)),
         "omega": ("i32", grid if want_omega else (1, 1, 1)),
@@ -158,10 +152,10 @@ class BandEngine:
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
         self.offsets = self._upload_int(refresh_offsets(xi))
-        self._k["init"](self.mu, self.c, self.T, self.succ, self.child, self.flag, self.hkey,
+        self._k["init"](self.mu, self.c, self.h, self.flag, self.seen, self.ub, self.hkey,
                         self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
-                        self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G, self.work,
-                        self.seed, lattice.i_split, lattice.j_top)
+                        self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G,
+                        self.seed, lattice.j_top)
         self.steps = 0
 
     @staticmethod
@@ -189,7 +183,7 @@ class BandEngine:
         return n_steps
 
     #: The steps of one band, in order (kernels.py): `advance_phase` runs one of them.
-    PHASES = ("relax", "trace", "record", "refresh", "invalidate", "requeue", "reseed")
+    PHASES = ("search", "trace", "record", "update", "refresh", "repair")
 
     def advance_phase(self, phase: str):
         """Run one step of the current band in every replica: the benchmark's way to time
@@ -206,8 +200,9 @@ class BandEngine:
 
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
-        self._k["advance"](self.mu, self.c, self.T, self.succ, self.child, self.flag, self.hkey,
-                           self.hnode, self.hpos, self.hsize, self.stack, self.ntop, self.w_r,
+        self._k["advance"](self.mu, self.c, self.h, self.g, self.seen, self.pred, self.flag,
+                           self.hkey, self.hnode, self.hpos, self.hsize, self.stack, self.chain,
+                           self.ntop, self.goal, self.nmoves, self.ub, self.bcost, self.w_r,
                            self.p_row, self.qtab, self.mstep, self.mcell, self.mcw, self.mnc,
                            self.mlb, self.G, self.xm, self.xcell, self.offsets,
                            self.path, self.path_len,
@@ -237,8 +232,8 @@ class BandEngine:
             "records_cost": self.rec_cost.to_numpy()[:, :n].astype(np.float64),
             # the engine's work, summed over replicas (burn-in included): a speed measure
             # that does not depend on the machine
-            "nodes_settled": int(self.work.to_numpy()[:, 0].sum()),
-            "nodes_reset": int(self.work.to_numpy()[:, 1].sum()),
+            "nodes_settled": int(self.work.to_numpy()[:, 0].sum()),   # expanded by a search
+            "nodes_lowered": int(self.work.to_numpy()[:, 1].sum()),   # lowered by a repair
         }
         if self.want_span:
             out["records_span"] = self.rec_span.to_numpy()[:, :n]
@@ -249,11 +244,11 @@ class BandEngine:
         return out
 
     # --- checkpoint / resume: the whole state of a case between two chunks ---
-    #: Every array a later step reads. The per-step scratch (flag, scratch, stack, ntop) is
-    #: back to zero (or unread) between steps and is not part of the state.
-    STATE_ARRAYS = ("mu", "c", "T", "succ", "hkey", "hnode", "hpos", "hsize", "steps_done",
-                    "err", "work", "occurrence", "omega", "rec_kind", "rec_end", "rec_cost", "path",
-                    "path_len")
+    #: Every array a later band reads. The per-band scratch (g, seen, pred, flag, scratch,
+    #: the heap, stack, chain and their lengths) is empty, zero or stamped with an older
+    #: step between bands and is not part of the state.
+    STATE_ARRAYS = ("mu", "c", "h", "ub", "steps_done", "err", "work", "occurrence", "omega",
+                    "rec_kind", "rec_end", "rec_cost", "path", "path_len")
 
     @property
     def state_arrays(self) -> tuple:
@@ -281,12 +276,11 @@ class BandEngine:
                 raise ValueError(f"checkpoint does not match this case: array {name!r}")
         for name in self.state_arrays:
             getattr(self, name).from_numpy(np.ascontiguousarray(state[name]))
-        self.child.from_numpy(children_masks(state["succ"], self.lattice.moves))
         self.steps = int(state["steps"])
 
     # Introspection used by tests and the benchmark (not needed for runs).
     def fields(self) -> dict:
-        return {"mu": self.mu.to_numpy(), "T": self.T.to_numpy(), "c": self.c.to_numpy()}
+        return {"mu": self.mu.to_numpy(), "h": self.h.to_numpy(), "c": self.c.to_numpy()}
 
     def last_band(self, b: int):
         """Nodes (i, j) of replica b's most recent band, split node first."""

@@ -1,31 +1,32 @@
 """The Taichi kernels of the engine: one fluctuating-band step, replica per thread.
 
-Each replica keeps its own strength field mu, node weights c, and the cost-to-go field T
-(minimal cost from a node to any target: top row or axis column) with successor pointers.
-A move m from node u costs sum_k w[m, k] * c(u + cell[m, k]) over the grains it pays for
-(`Lattice.cells`: every grain its segment crosses, weighted by the length inside it, or just
-its two ends for the "endpoints" convention); the kernels see only that table.
-One step (band) of one replica, one `ti.func` each, in this order:
-  1. relax: T (Bellman's equations, solved label-setting with a binary heap per replica),
-     warm-started from the previous step and stopped once the split node's value is final;
-  2. trace: the band from the split node along the successors to a target: every grain its
-     moves pay for, in order (the band is that chain);
+Each replica keeps its own strength field mu, node weights c, and h: a consistent lower
+bound of the cost-to-go (the minimal cost from a node to any target: top row or axis
+column), exact at the start. A move m from node u costs sum_k w[m, k] * c(u + cell[m, k])
+over the grains it pays for (`Lattice.cells`: every grain its segment crosses, weighted by
+the length inside it, or just its two ends for the "endpoints" convention); the kernels see
+only that table. One step (band) of one replica, one `ti.func` each, in this order:
+  1. search: an A* search from the split node with h as its heuristic, until the first
+     target is popped: the cheapest band, exactly (search.py);
+  2. trace: the band from the target back to the split node along the search's
+     predecessors: every grain its moves pay for, in order (the band is that chain), and
+     its cost, summed from the target as a cost-to-go is;
   3. record: it (accumulators, per-band records) once the burn-in is over;
-  4. refresh: redraw mu within the refresh radius xi of the band's grains;
-  5. invalidate: reset to infinity every node whose value ran through an increased weight;
-  6. requeue (the reset nodes) and reseed (what a decreased weight made cheaper): the
-     queue the next relaxation starts from.
-Steps 5-6 live in repair.py, the move costs and best move in stencil.py, the queue in heap.py.
-`advance` runs them all, band after band; with `phase` >= 0 it runs one step of one band,
-which is how the benchmark times each step (bench.bench_breakdown) with the same code.
+  4. update: h(x) = C* - g(x) on every node the search expanded (Adaptive A*: still a
+     consistent lower bound, and exact along the band) (search.py);
+  5. refresh: redraw mu within the refresh radius xi of the band's grains;
+  6. repair: where a weight went down, lower h until it is consistent again (repair.py);
+     the chain's cost under the new weights is the next search's limit.
+Move costs and their bounds are in stencil.py, the queue in heap.py. `advance` runs them
+all, band after band; with `phase` >= 0 it runs one step of one band, which is how the
+benchmark times each step (bench.bench_breakdown) with the same code.
 
-Why a warm start works: after a refresh only the nodes whose successor chain runs through a
-grain whose weight *increased* (at a move's start, end, or in between) hold a value that is
-too low; they are reset to infinity. Every
-other value is the cost of a real path under the new weights, hence an upper bound, and the
-relaxation from upper bounds converges to the exact field. Only the reset region and whatever
-a *decreased* weight improves are ever touched, instead of the whole lattice every step; and
-nodes dearer than the band are left queued (they cannot lie on it) for a later step.
+Why this is cheap: a weight that goes up never breaks a lower bound, so the only repair is
+where weights went down, and the search expands only the nodes whose f = g + h is below the
+band's cost: near the band, where the update keeps h sharp. The former engine kept the exact
+cost-to-go below the split and re-settled, after every refresh, every node whose route ran
+through a weight that went up (~850 nodes per band at R/d 100); the bands are the same
+(benchmarks/engine.md).
 
 Random numbers are counter-based (a hash of seed, replica, step, node), so a replica's
 sequence of bands does not depend on which thread runs it, on the thread count, or on the
@@ -40,6 +41,7 @@ import taichi as ti
 
 from .heap import heap_funcs
 from .repair import repair_funcs
+from .search import search_funcs
 from .stencil import stencil_funcs
 from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
 
@@ -87,71 +89,53 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         # assigned an f64 value makes Taichi warn at every compile
         return ti.cast(qtab[k] * (1.0 - f) + qtab[k + 1] * f, fp)
 
-    # an indexed binary min-heap per replica (key == T of the node while it is queued)
+    # an indexed binary min-heap per replica (key: f = g + h in the search, h in the repair)
     heap_set, heap_pop = heap_funcs(fp)
-    is_target, edge_cost, end_bound, best_out, set_succ = stencil_funcs(fp)
-    invalidate, requeue_invalid, reseed = repair_funcs(fp, heap_set, is_target, edge_cost,
-                                                       end_bound, best_out, set_succ)
+    is_target, edge_cost, end_bound = stencil_funcs(fp)
+    search, update = search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound)
+    lower_from, repair, chain_cost = repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost,
+                                                  end_bound)
 
     @ti.func
-    def relax(b, c: ti.template(), T: ti.template(), succ: ti.template(), child: ti.template(),
-              mstep: ti.template(),
-              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(), mlb: ti.template(),
-              G: ti.template(), hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
-              hsize: ti.template(), n_r, n_h, i_split, j_top):
-        """1. Label-setting relaxation from the queued (changed) nodes, stopped as soon as the
-        split node's value is final: nodes dearer than the band cannot lie on it, so they
-        stay queued for a later step instead of being settled now (the pruning). A move
-        whose cost bound (stencil.py) cannot improve its start is not summed.
-        Returns the number of nodes settled."""
-        n_settled = 0
-        while hsize[b] > 0 and hkey[b, 0] < T[b, i_split, 0]:
-            x = heap_pop(b, hkey, hnode, hpos, hsize)
-            n_settled += 1
-            xi = x // n_h
-            xj = x % n_h
-            Tx = T[b, xi, xj]
-            cx = c[b, xi, xj]
-            for m in range(mstep.shape[0]):
-                yi = xi - mstep[m, 0]
-                yj = xj - mstep[m, 1]
-                if 0 <= yi < n_r and 0 <= yj < n_h:
-                    Ty = T[b, yi, yj]
-                    gy = G[yi, yj]
-                    if not is_target(yi, yj, j_top) and Tx + mlb[m, 0] * gy < Ty \
-                            and Tx + end_bound(m, c[b, yi, yj], cx, gy, mlb) < Ty:
-                        cand = Tx + edge_cost(b, yi, yj, m, c, mcell, mcw, mnc)
-                        if cand < Ty:
-                            T[b, yi, yj] = cand
-                            set_succ(b, yi, yj, m, succ, child, mstep)
-                            heap_set(b, yi * n_h + yj, cand, hkey, hnode, hpos, hsize)
-        return n_settled
-
-    @ti.func
-    def trace(b, succ: ti.template(), mstep: ti.template(), mcell: ti.template(),
-              mnc: ti.template(), path: ti.template(), path_len: ti.template(), err: ti.template(),
-              n_nodes, i_split, j_top):
-        """2. The band from the split node along the successors: every grain its moves pay
-        for, in order (a move's first grain is the previous move's last, listed once).
-        The last entry of the path is the target the band ends on."""
-        i, j = i_split, 0
-        path[b, 0, 0] = i
-        path[b, 0, 1] = j
-        n_path = 1
+    def trace(b, goal, pred: ti.template(), c: ti.template(), mstep: ti.template(),
+              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
+              chain: ti.template(), path: ti.template(), path_len: ti.template(),
+              bcost: ti.template(), err: ti.template(), n_nodes, n_h, i_split):
+        """2. The band from the goal back to the split node along the predecessors (into
+        `chain`, target first), then written out from the split: every grain its moves pay
+        for, in order (a move's first grain is the previous move's last, listed once). The
+        last entry of the path is the target the band ends on. Returns the chain's moves.
+        Its cost is summed from the target, T(u) = T(v) + cost(u, m), as a cost-to-go field
+        sums it, so the recorded cost is the one the former engine's field gave."""
         n_moves = 0
-        while not is_target(i, j, j_top) and n_moves < n_nodes:
-            m = succ[b, i, j]
-            if m < 0:
-                err[b] = 1          # no path to a target: cannot happen on a valid lattice
-                break
+        if goal < 0:
+            err[b] = 1              # no path to a target: cannot happen on a valid lattice
+        else:
+            vi, vj = goal // n_h, goal % n_h
+            total = ti.cast(0.0, fp)
+            while not (vi == i_split and vj == 0) and n_moves < n_nodes:
+                m = ti.cast(pred[b, vi, vj], ti.i32)
+                chain[b, n_moves, 0] = vi
+                chain[b, n_moves, 1] = vj
+                n_moves += 1
+                vi -= mstep[m, 0]
+                vj -= mstep[m, 1]
+                total = total + edge_cost(b, vi, vj, m, c, mcell, mcw, mnc)
+            bcost[b] = total
+        path[b, 0, 0] = i_split
+        path[b, 0, 1] = 0
+        n_path = 1
+        for t in range(n_moves):
+            k = n_moves - 1 - t
+            vi, vj = chain[b, k, 0], chain[b, k, 1]
+            m = ti.cast(pred[b, vi, vj], ti.i32)
+            i, j = vi - mstep[m, 0], vj - mstep[m, 1]
             for kc in range(1, mnc[m]):
                 path[b, n_path, 0] = i + mcell[m, kc, 0]
                 path[b, n_path, 1] = j + mcell[m, kc, 1]
                 n_path += 1
-            i += mstep[m, 0]
-            j += mstep[m, 1]
-            n_moves += 1
         path_len[b] = n_path
+        return n_moves
 
     @ti.func
     def count_occurrence(b, path: ti.template(), n_path, flag: ti.template(),
@@ -201,7 +185,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 scratch[b, ir, jr] = ti.i8(0)
 
     @ti.func
-    def record(b, k, T: ti.template(), path: ti.template(), path_len: ti.template(),
+    def record(b, k, bcost: ti.template(), path: ti.template(), path_len: ti.template(),
                flag: ti.template(), occurrence: ti.template(), omega: ti.template(),
                scratch: ti.template(), rec_kind: ti.template(), rec_end: ti.template(),
                rec_cost: ti.template(), rec_span: ti.template(), n_r, n_h, i_split, j_top):
@@ -217,7 +201,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         rec_kind[b, k] = ti.i8(kind)
         rec_end[b, k, 0] = i
         rec_end[b, k, 1] = j
-        rec_cost[b, k] = T[b, i_split, 0]
+        rec_cost[b, k] = bcost[b]
         if ti.static(want_span):
             lo, hi = i_split, i_split
             for q in range(n_path):
@@ -253,45 +237,46 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     c[b, ni, nj] = new_c
 
     @ti.kernel
-    def init_replicas(mu: nd(), c: nd(), T: nd(), succ: nd(), child: nd(), flag: nd(),
+    def init_replicas(mu: nd(), c: nd(), h: nd(), flag: nd(), seen: nd(), ub: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
-                      mnc: nd(), mlb: nd(), G: nd(), work: nd(), seed: ti.u32,
-                      i_split: ti.i32, j_top: ti.i32):
-        """Draw mu (step 0), build c, and solve T from scratch (every target queued)."""
+                      mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32):
+        """Draw mu (step 0), build c, and solve h exactly: a Dijkstra from every target
+        (repair.lower_from from h = infinity, the targets at 0) over the whole lattice."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
         ti.loop_config(block_dim=1)
         for b in range(B):
             hsize[b] = 0
+            ub[b] = ti.cast(INF, fp)         # no previous band: the first search is unlimited
             for i, j in ti.ndrange(n_r, n_h):
                 mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
                 c[b, i, j] = w_r[i] * p_row[j] * mu[b, i, j]
                 flag[b, i, j] = ti.i8(0)
+                seen[b, i, j] = 0
                 hpos[b, i * n_h + j] = -1
-                succ[b, i, j] = -1
-                child[b, i, j] = ti.i64(0)
-                T[b, i, j] = ti.cast(INF, fp)
+                h[b, i, j] = ti.cast(INF, fp)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
-                    T[b, i, j] = ti.cast(0.0, fp)
-                    heap_set(b, i * n_h + j, T[b, i, j], hkey, hnode, hpos, hsize)
-            work[b, 0] += relax(b, c, T, succ, child, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode,
-                                hpos, hsize, n_r, n_h, i_split, j_top)
+                    h[b, i, j] = ti.cast(0.0, fp)
+                    heap_set(b, i * n_h + j, h[b, i, j], hkey, hnode, hpos, hsize)
+            lower_from(b, c, h, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize, n_r,
+                       n_h, j_top)
 
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
     # (bench.bench_breakdown). One kernel serves both, so the timed steps are the same code.
-    PH_RELAX, PH_TRACE, PH_RECORD, PH_REFRESH, PH_INVALIDATE, PH_REQUEUE, PH_RESEED = range(7)
+    PH_SEARCH, PH_TRACE, PH_RECORD, PH_UPDATE, PH_REFRESH, PH_REPAIR = range(6)
 
     @ti.kernel
-    def advance(mu: nd(), c: nd(), T: nd(), succ: nd(), child: nd(), flag: nd(),
-                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), ntop: nd(),
+    def advance(mu: nd(), c: nd(), h: nd(), g: nd(), seen: nd(), pred: nd(), flag: nd(),
+                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), chain: nd(),
+                ntop: nd(), goal: nd(), nmoves: nd(), ub: nd(), bcost: nd(),
                 w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
                 mlb: nd(), G: nd(), xm: nd(), xcell: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), rec_span: nd(), steps_done: nd(),
-                err: nd(), work: nd(), seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32, i_split: ti.i32, j_top: ti.i32,
-                phase: ti.i32):
+                err: nd(), work: nd(), seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32,
+                i_split: ti.i32, j_top: ti.i32, phase: ti.i32):
         """n_steps bands for every replica (phase < 0); bands past the burn-in are recorded.
         phase >= 0: only that step of the current band (n_steps ignored)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
@@ -301,33 +286,31 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             n_loop = n_steps if phase < 0 else 1
             for _s in range(n_loop):
                 step = steps_done[b]
-                if phase < 0 or phase == PH_RELAX:
-                    work[b, 0] += relax(b, c, T, succ, child, mstep, mcell, mcw, mnc, mlb, G, hkey,
-                                        hnode, hpos, hsize, n_r, n_h, i_split, j_top)
+                if phase < 0 or phase == PH_SEARCH:
+                    goal[b], ntop[b] = search(b, step, ub, c, h, g, seen, pred, stack, mstep,
+                                              mcell, mcw, mnc, mlb, G, hkey, hnode, hpos,
+                                              hsize, n_r, n_h, i_split, j_top)
+                    work[b, 0] += ntop[b]
                 if phase < 0 or phase == PH_TRACE:
-                    trace(b, succ, mstep, mcell, mnc, path, path_len, err, n_nodes, i_split, j_top)
+                    nmoves[b] = trace(b, goal[b], pred, c, mstep, mcell, mcw, mnc, chain, path,
+                                      path_len, bcost, err, n_nodes, n_h, i_split)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
-                    record(b, step - burn_in, T, path, path_len, flag, occurrence, omega,
+                    record(b, step - burn_in, bcost, path, path_len, flag, occurrence, omega,
                            scratch, rec_kind, rec_end, rec_cost, rec_span, n_r, n_h, i_split,
                            j_top)
+                if (phase < 0 or phase == PH_UPDATE) and goal[b] >= 0:
+                    update(b, goal[b], ntop[b], h, g, stack, n_h)
                 if phase < 0 or phase == PH_REFRESH:
                     refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
                             flag, n_r, n_h)
-                if phase < 0 or phase == PH_INVALIDATE:
-                    ntop[b] = invalidate(b, path, path_len, offsets, flag, T, succ, child, mstep,
-                                         xm, xcell, stack, n_r, n_h, j_top)
-                    work[b, 1] += ntop[b]
-                if phase < 0 or phase == PH_REQUEUE:
-                    requeue_invalid(b, ntop[b], stack, flag, c, T, succ, child, mstep, mcell, mcw,
-                                    mnc, mlb, G, hkey, hnode, hpos, hsize, n_r, n_h, j_top)
-                if phase < 0 or phase == PH_RESEED:
-                    reseed(b, ntop[b], stack, path, path_len, offsets, flag, c, T, succ, child,
-                           mstep, mcell, mcw, mnc, mlb, G, xm, xcell, hkey, hnode, hpos, hsize,
-                           n_r, n_h, j_top)
+                if phase < 0 or phase == PH_REPAIR:
+                    work[b, 1] += repair(b, path, path_len, offsets, flag, c, h, mstep, mcell,
+                                         mcw, mnc, mlb, G, xm, xcell, hkey, hnode, hpos, hsize,
+                                         n_r, n_h, j_top)
+                    ub[b] = chain_cost(b, nmoves[b], chain, pred, c, mstep, mcell, mcw, mnc)
                     steps_done[b] = step + 1
 
     kernels = {"init": init_replicas, "advance": advance,
-               "phases": ("relax", "trace", "record", "refresh", "invalidate", "requeue",
-                          "reseed")}
+               "phases": ("search", "trace", "record", "update", "refresh", "repair")}
     _KERNELS[key] = kernels
     return kernels

@@ -291,7 +291,7 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
 
 
 def _result(case, out, seconds, compile_seconds, arch, sample) -> Result:
-    extra = {"nodes_settled": out["nodes_settled"], "nodes_reset": out["nodes_reset"]}
+    extra = {"nodes_settled": out["nodes_settled"], "nodes_lowered": out["nodes_lowered"]}
     if sample:
         extra["bands_sample"] = sample
     return Result(case=case, records_kind=out["records_kind"], records_end=out["records_end"],

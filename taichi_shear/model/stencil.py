@@ -1,4 +1,4 @@
-"""The stencil's moves as Taichi functions: a move's cost, and a node's best move.
+"""The stencil's moves as Taichi functions: a move's cost and its lower bounds.
 
 A move m from node u pays sum_k w[m, k] * c(u + cell[m, k]) (`mcell`, `mcw`, `mnc`: the
 grains it pays for, padded). Two tables make the loops over moves cheaper without changing
@@ -12,10 +12,10 @@ any result:
     exactly, its interior grains at the bound (`end_bound`). The ends are the whole move for
     the eight nearest moves and for the "endpoints" convention, and both of their c are at
     hand where the bound is used, so it costs two loads where the sum costs ~4 grains of 3.
-  Every weight is shrunk by a safety margin far above rounding. A candidate T[v] + cost can
-  only win if T[v] + bound does, so the grains of a move whose bound already loses are
-  never summed: the same comparisons come out the same way, only fewer of them are made
-  (`host_tables`); in the relaxation 4 of 5 summed moves used to lose;
+  Every weight is shrunk by a safety margin far above rounding. A candidate g + cost (the
+  search) or h(v) + cost (the repair) can only win if it does with the bound in place of the
+  cost, so the grains of a move whose bound already loses are never summed: the same
+  comparisons come out the same way, only fewer of them are made (`host_tables`);
 * the interior crossers, flat: every (move, cell strictly between its ends) pair in the
   order (move, then cell along it) of the nested loop it replaces (`xm`, `xcell`).
 """
@@ -55,21 +55,7 @@ def host_tables(lattice, qmin: float):
 
 
 def stencil_funcs(fp):
-    """(is_target, edge_cost, end_bound, best_out, set_succ) as ti.funcs for precision fp."""
-    INF = float("inf")
-
-    @ti.func
-    def set_succ(b, i, j, m, succ: ti.template(), child: ti.template(), mstep: ti.template()):
-        """succ[b, i, j] = m (-1: none), keeping the children masks exact: bit m of
-        child[b, v] is set iff the node v - mstep[m] has successor move m. The invalidation
-        walk then reads a node's children (one on average) from its mask instead of testing
-        the successor of each of its stencil's predecessors."""
-        old = succ[b, i, j]
-        if old >= 0:
-            child[b, i + mstep[old, 0], j + mstep[old, 1]] &= ~(ti.i64(1) << ti.cast(old, ti.i64))
-        if m >= 0:
-            child[b, i + mstep[m, 0], j + mstep[m, 1]] |= ti.i64(1) << ti.cast(m, ti.i64)
-        succ[b, i, j] = m
+    """(is_target, edge_cost, end_bound) as ti.funcs for precision fp."""
 
     @ti.func
     def is_target(i, j, j_top):
@@ -91,31 +77,4 @@ def stencil_funcs(fp):
         """The second lower bound of move m's cost (module docstring)."""
         return mlb[m, 1] * c_start + mlb[m, 2] * c_end + mlb[m, 3] * g
 
-    @ti.func
-    def best_out(b, i, j, best0, skip_reset: ti.template(), c: ti.template(), T: ti.template(),
-                 flag: ti.template(), mstep: ti.template(), mcell: ti.template(),
-                 mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
-                 n_r, n_h):
-        """min over stencil moves of edge cost + T(neighbour) if below best0, and the first
-        move (in stencil order) reaching it; -1 if none is below best0. With skip_reset, the
-        neighbours flagged reset (bit 8 of flag) are left out: queued, they relax this node
-        when they settle."""
-        best = ti.cast(best0, fp)
-        arg = -1
-        g = G[i, j]
-        cu = c[b, i, j]
-        for m in range(mstep.shape[0]):
-            vi = i + mstep[m, 0]
-            vj = j + mstep[m, 1]
-            # costs are >= their bounds: a neighbour whose T plus a bound already loses
-            # cannot win, and its move's grains need not be summed (the same result)
-            if 0 <= vi < n_r and 0 <= vj < n_h and T[b, vi, vj] + mlb[m, 0] * g < best:
-                if ti.static(not skip_reset) or (flag[b, vi, vj] & 8) == 0:
-                    if T[b, vi, vj] + end_bound(m, cu, c[b, vi, vj], g, mlb) < best:
-                        cand = T[b, vi, vj] + edge_cost(b, i, j, m, c, mcell, mcw, mnc)
-                        if cand < best:
-                            best = cand
-                            arg = m
-        return best, arg
-
-    return is_target, edge_cost, end_bound, best_out, set_succ
+    return is_target, edge_cost, end_bound

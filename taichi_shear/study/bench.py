@@ -177,7 +177,7 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
     Returns:
         dict with "phases" {step: seconds per band}, "phase_sum" (their sum), "fused" (seconds
         per band of `advance`), "launch" (the subtracted launch cost per step), per band and
-        per replica: "nodes_settled", "nodes_reset", "ns_per_settled" (relax time per settled
+        per replica: "nodes_settled", "nodes_lowered", "ns_per_settled" (search time per expanded
         node, per thread), and the settings. Seconds per band are wall time per band of all
         replicas divided by replicas / threads: one replica's band on one thread.
     """
@@ -217,7 +217,7 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
     t0 = time.perf_counter()
     fused.advance(bands)
     t_fused = time.perf_counter() - t0
-    same = bool(np.array_equal(fused.T.to_numpy(), eng.T.to_numpy())
+    same = bool(np.array_equal(fused.h.to_numpy(), eng.h.to_numpy())
                 and np.array_equal(fused.rec_end.to_numpy(), eng.rec_end.to_numpy()))
     per_band = threads / (replicas * bands)          # wall seconds -> seconds per band-thread
     phases = {p: max(spent[p] / bands - launch, 0.0) * threads / replicas for p in eng.PHASES}
@@ -230,8 +230,8 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
         "launch": launch,
         "same_as_fused": same,
         "nodes_settled": float(settled),
-        "nodes_reset": float(reset),
-        "ns_per_settled": 1e9 * phases["relax"] / settled if settled else None,
+        "nodes_lowered": float(reset),
+        "ns_per_settled": 1e9 * phases["search"] / settled if settled else None,
         "R_over_d": R_over_d, "n_nodes": lat.n_nodes, "replicas": replicas, "threads": threads,
         "bands": bands, "warm_up": warm_up, "maps": maps,
         "lattice": {"H_over_R": LATTICE["H_over_R"], "lam": LATTICE["lam"], "stencil": d.stencil,
@@ -251,6 +251,6 @@ def format_breakdown(out: dict) -> str:
         lines.append(f"  {p:<10} {1e6 * t:9.1f} us  {share}")
     lines.append(f"  {'sum':<10} {1e6 * out['phase_sum']:9.1f} us   (fused advance: "
                  f"{1e6 * out['fused']:.1f} us; launch {1e6 * out['launch']:.1f} us/step subtracted)")
-    lines.append(f"  settled {out['nodes_settled']:.0f}, reset {out['nodes_reset']:.0f} nodes per "
-                 f"band; relax {out['ns_per_settled']:.0f} ns per settled node")
+    lines.append(f"  expanded {out['nodes_settled']:.0f}, lowered {out['nodes_lowered']:.0f} nodes "
+                 f"per band; search {out['ns_per_settled']:.0f} ns per expanded node")
     return "\n".join(lines)

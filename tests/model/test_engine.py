@@ -240,7 +240,7 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
     for name in BandEngine.STATE_ARRAYS:
         np.testing.assert_array_equal(sa[name], sb[name], err_msg=name)
     with pytest.raises(RuntimeError):
-        b.advance_phase("relax")
+        b.advance_phase("search")
 
 
 def test_importing_the_engine_prints_nothing_on_stdout():
@@ -254,23 +254,52 @@ def test_importing_the_engine_prints_nothing_on_stdout():
     assert out.stdout == ""
 
 
-@pytest.mark.parametrize("stencil", [8, 48])
-def test_children_masks_are_the_successor_tree(stencil):
-    """The kernels keep each node's children mask equal to what its successors say (bit m
-    of child[v] set iff v - move m has successor m; 48 moves need the 64-bit mask), band
-    after band, and a resumed engine rebuilds the same masks from the successors alone."""
-    from taichi_shear.model.engine import BandEngine, children_masks
+@pytest.mark.parametrize("stencil, move_cost", [(8, "grains"), (32, "grains"),
+                                                (48, "endpoints")])
+def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, move_cost):
+    """What the search relies on (search.py), checked against scipy band after band: h is
+    below the exact cost-to-go everywhere, 0 on the targets, consistent on every move
+    (h(u) <= cost + h(v), up to rounding), and exact on the band's own move ends after the
+    update; and a resumed engine continues with the same h."""
+    from scipy.sparse.csgraph import dijkstra
 
-    lattice = Lattice(0.6, 24, stencil, 1.0)
-    eng = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 30, 0, 1.3, 9)
-    for _ in range(3):
-        eng.advance(10)
-        succ = eng.succ.to_numpy()
-        assert (succ >= 0).mean() > 0.5          # a tree worth checking
-        np.testing.assert_array_equal(eng.child.to_numpy(), children_masks(succ, lattice.moves))
-    other = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 30, 0, 1.3, 10)
+    from taichi_shear.model.engine import BandEngine
+
+    lattice = Lattice(0.6, 20, stencil, 1.0, move_cost=move_cost)
+    ref = ReferenceGraph(lattice)
+    eng = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 40, 0, 1.3, 9)
+
+    def exact_and_h(b):
+        ref.set_node_weight(eng.c.to_numpy()[b])
+        exact = dijkstra(ref.graph.T.tocsr(), directed=True, indices=ref.targets,
+                         min_only=True).reshape(lattice.n_r, lattice.n_h)
+        return exact, eng.h.to_numpy()[b]
+
+    for _ in range(4):
+        for phase in ("search", "trace", "record", "update"):
+            eng.advance_phase(phase)
+        for b in range(2):
+            exact, h = exact_and_h(b)
+            assert (h <= exact * (1 + 1e-12)).all()
+            n = int(eng.nmoves.to_numpy()[b])
+            ends = eng.chain.to_numpy()[b, :n]            # the band's move ends, target first
+            np.testing.assert_allclose(h[ends[:, 0], ends[:, 1]], exact[ends[:, 0], ends[:, 1]],
+                                       rtol=1e-12)
+        for phase in ("refresh", "repair"):
+            eng.advance_phase(phase)
+        for b in range(2):
+            exact, h = exact_and_h(b)
+            assert (h <= exact * (1 + 1e-12)).all()
+            assert (h[lattice.target_mask()] == 0).all()
+            hu, hv = h.ravel()[ref.src], h.ravel()[ref.dst]
+            assert (hu <= ref.graph.data + hv + 1e-12 * np.abs(hu)).all()
+        eng.advance(8)
+    other = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 40, 0, 1.3, 9)
     other.set_state(eng.get_state())
-    np.testing.assert_array_equal(other.child.to_numpy(), eng.child.to_numpy())
+    eng.advance(5)
+    other.advance(5)
+    np.testing.assert_array_equal(eng.h.to_numpy(), other.h.to_numpy())
+    np.testing.assert_array_equal(eng.export()["records_cost"], other.export()["records_cost"])
 
 
 @pytest.mark.parametrize("stencil", [4, 16, 32, 48])

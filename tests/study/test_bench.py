@@ -39,9 +39,9 @@ def test_breakdown_steps_add_up_and_report_the_work():
     assert all(t >= 0 for t in out["phases"].values())
     assert out["phase_sum"] == pytest.approx(sum(out["phases"].values()))
     assert out["fused"] > 0 and out["same_as_fused"] is True
-    assert out["nodes_settled"] > 0 and out["nodes_reset"] > 0
+    assert out["nodes_settled"] > 0 and out["nodes_lowered"] > 0
     text = format_breakdown(out)
-    assert "relax" in text and "settled" in text
+    assert "search" in text and "expanded" in text
 
 
 def test_bench_engine_reports_the_scaling_table():
@@ -65,7 +65,7 @@ def test_breakdown_text_when_every_step_is_below_the_launch_cost():
     from taichi_shear.study.bench import format_breakdown
 
     out = {"R_over_d": 100, "n_nodes": 7881, "replicas": 8, "threads": 2, "bands": 30,
-           "phases": {"relax": 0.0, "trace": 0.0}, "phase_sum": 0.0, "fused": 1e-3,
-           "launch": 1e-3, "nodes_settled": 620, "nodes_reset": 559, "ns_per_settled": 0.0}
+           "phases": {"search": 0.0, "trace": 0.0}, "phase_sum": 0.0, "fused": 1e-3,
+           "launch": 1e-3, "nodes_settled": 350, "nodes_lowered": 360, "ns_per_settled": 0.0}
     text = format_breakdown(out)
-    assert "relax" in text and "- %" in text
+    assert "search" in text and "- %" in text
