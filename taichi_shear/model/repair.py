@@ -67,9 +67,9 @@ def repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                mlb: ti.template(), G: ti.template(), xm: ti.template(), xcell: ti.template(),
                hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
                hsize: ti.template(), n_r, n_h, j_top):
-        """6. Test every move that pays for a grain whose weight went down (flag 2; bit 16:
-        done, for a grain within xi of the band twice), then propagate (`lower_from`).
-        Leaves flag all zero; returns the number of nodes lowered."""
+        """6. Test every move that pays for a grain whose weight went down (flag 2; bits 16
+        and 32: done, for a grain within xi of the band twice), then propagate
+        (`lower_from`). Leaves flag all zero; returns the number of nodes lowered."""
         for q in range(path_len[b]):
             for o in range(offsets.shape[0]):
                 ni = path[b, q, 0] + offsets[o, 0]
@@ -77,17 +77,11 @@ def repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                 if 0 <= ni < n_r and 0 <= nj < n_h:
                     if (flag[b, ni, nj] & 3) == 2 and (flag[b, ni, nj] & 16) == 0:
                         flag[b, ni, nj] |= ti.i8(16)
-                        for m in range(mstep.shape[0]):
-                            # the grain's own moves, and the moves that end on it
+                        for m in range(mstep.shape[0]):         # the grain's own moves
                             vi = ni + mstep[m, 0]
                             vj = nj + mstep[m, 1]
                             if 0 <= vi < n_r and 0 <= vj < n_h:
                                 lower(b, ni, nj, m, vi, vj, c, h, mcell, mcw, mnc, mlb, G,
-                                      hkey, hnode, hpos, hsize, n_h, j_top)
-                            ui = ni - mstep[m, 0]
-                            uj = nj - mstep[m, 1]
-                            if 0 <= ui < n_r and 0 <= uj < n_h:
-                                lower(b, ui, uj, m, ni, nj, c, h, mcell, mcw, mnc, mlb, G,
                                       hkey, hnode, hpos, hsize, n_h, j_top)
                         for k in range(xm.shape[0] - 1):        # the crossers
                             m = xm[k]
@@ -98,6 +92,22 @@ def repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                             if 0 <= ui < n_r and 0 <= uj < n_h and 0 <= vi < n_r \
                                     and 0 <= vj < n_h:
                                 lower(b, ui, uj, m, vi, vj, c, h, mcell, mcw, mnc, mlb, G,
+                                      hkey, hnode, hpos, hsize, n_h, j_top)
+        # the moves that end on a lowered grain: a grain whose own h fell is queued, and
+        # `lower_from` tests every move into it when it is taken out, with its final h; only
+        # the moves into the others are tested here
+        for q in range(path_len[b]):
+            for o in range(offsets.shape[0]):
+                ni = path[b, q, 0] + offsets[o, 0]
+                nj = path[b, q, 1] + offsets[o, 1]
+                if 0 <= ni < n_r and 0 <= nj < n_h:
+                    if (flag[b, ni, nj] & 48) == 16 and hpos[b, ni * n_h + nj] < 0:
+                        flag[b, ni, nj] |= ti.i8(32)
+                        for m in range(mstep.shape[0]):
+                            ui = ni - mstep[m, 0]
+                            uj = nj - mstep[m, 1]
+                            if 0 <= ui < n_r and 0 <= uj < n_h:
+                                lower(b, ui, uj, m, ni, nj, c, h, mcell, mcw, mnc, mlb, G,
                                       hkey, hnode, hpos, hsize, n_h, j_top)
         n_lowered = lower_from(b, c, h, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode, hpos,
                                hsize, n_r, n_h, j_top)
