@@ -5,7 +5,7 @@
 
 The first form is the same as `taichi-shear bench engine --json` (ratios at R/d 50-400,
 scipy measured at each, and the scaling exponent); the second prints bench_breakdown: each
-step of a band timed on its own, and the nodes settled and reset per band. Kept here so every
+step of a band timed on its own, and the nodes expanded and lowered per band. Kept here so every
 benchmark lives in benchmarks/; results and commands are in benchmarks/engine.md.
 """
 import json

@@ -17,6 +17,14 @@ H/R 0.7, lam 1, one replica, f64, the engine's own phases (`BandEngine.advance_p
 
     python benchmarks/reset_region.py            # R/d 100, 8 bands (~1 min)
     python benchmarks/reset_region.py --R 400 --bands 3
+
+It measures the *former* engine (kept the exact cost-to-go and reset it after each refresh),
+so it runs against a checkout of that engine, e.g.
+
+    git worktree add /tmp/former c9a9ed6
+    PYTHONPATH=/tmp/former python benchmarks/reset_region.py ...
+
+(results and the commit in repair_leads.json; benchmarks/engine.md, "Session 7").
 """
 from __future__ import annotations
 
@@ -110,6 +118,12 @@ def measure(R_over_d: int, bands: int, warm_up: int = 30, seed: int = 3) -> dict
 
 
 def main(argv=None) -> int:
+    from taichi_shear.model.engine import BandEngine
+
+    if "invalidate" not in BandEngine.PHASES:
+        print(f"{__file__}: measures the former engine; run it with PYTHONPATH set to a "
+              "checkout of c9a9ed6 (see its docstring)", file=sys.stderr)
+        return 2
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--R", type=int, default=100, help="R/d (default 100)")
     p.add_argument("--bands", type=int, default=8)

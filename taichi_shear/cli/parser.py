@@ -147,6 +147,6 @@ def _add_bench(sub):
     p.add_argument("--replicas", type=_positive_int("--replicas"), default=None)
     p.add_argument("--threads", type=_positive_int("--threads"), default=None)
     p.add_argument("--breakdown", action="store_true",
-                   help="time each step of a band (relax, invalidate, trace, record, refresh, "
-                        "reseed) at R/d 100 and 400 instead")
+                   help="time each step of a band (search, trace, record, update, refresh, "
+                        "repair) at R/d 100 and 400 instead")
     p.set_defaults(func=commands.cmd_bench)
