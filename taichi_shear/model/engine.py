@@ -139,10 +139,8 @@ class BandEngine:
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
         # the moves' cost bounds and the flat table of interior crossers (stencil.py)
         mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
-        self.mlb = ti.ndarray(self.fp, mlb.shape)
-        self.mlb.from_numpy(mlb.astype(self.np_fp))
-        self.G = ti.ndarray(self.fp, G.shape)
-        self.G.from_numpy(G.astype(self.np_fp))
+        self.mlb = self._upload(mlb)
+        self.G = self._upload(G)
         self.xm = ti.ndarray(ti.i32, xm.shape)
         self.xm.from_numpy(xm)
         self.xcell = ti.ndarray(ti.i32, xcell.shape)
@@ -165,8 +163,10 @@ class BandEngine:
         return arr
 
     def _upload(self, values):
-        arr = ti.ndarray(self.fp, len(values))
-        arr.from_numpy(np.ascontiguousarray(values, dtype=self.np_fp))
+        """A float table (any shape) as an ndarray in the engine's precision."""
+        values = np.ascontiguousarray(values, dtype=self.np_fp)
+        arr = ti.ndarray(self.fp, values.shape)
+        arr.from_numpy(values)
         return arr
 
     @property

@@ -92,9 +92,9 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     # an indexed binary min-heap per replica (key: f = g + h in the search, h in the repair)
     heap_set, heap_pop = heap_funcs(fp)
     is_target, edge_cost, end_bound = stencil_funcs(fp)
-    search, update = search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound)
-    lower_from, repair, chain_cost = repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost,
-                                                  end_bound)
+    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, is_target, edge_cost,
+                                              end_bound)
+    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound)
 
     @ti.func
     def trace(b, goal, pred: ti.template(), c: ti.template(), mstep: ti.template(),
@@ -219,9 +219,10 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 offsets: ti.template(), qtab: ti.template(), w_r: ti.template(),
                 p_row: ti.template(), mu: ti.template(), c: ti.template(), flag: ti.template(),
                 n_r, n_h):
-        """4. Redraw mu within xi of the band (the draw is keyed on the step, so a grain
-        reached twice gets the same value twice) and classify each weight change in flag:
-        1 increased (values through it are too low), 2 decreased (upper bounds stay valid)."""
+        """5. Redraw mu within xi of the band (the draw is keyed on the step, so a grain
+        reached twice gets the same value twice) and mark each weight that went down with
+        flag 2, for the repair (repair.py); a weight that went up leaves h a lower bound and
+        needs nothing."""
         for q in range(path_len[b]):
             for o in range(offsets.shape[0]):
                 ni = path[b, q, 0] + offsets[o, 0]
@@ -229,9 +230,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 if 0 <= ni < n_r and 0 <= nj < n_h:
                     new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
                     new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
-                    if new_c > c[b, ni, nj]:
-                        flag[b, ni, nj] = ti.i8(1)
-                    elif new_c < c[b, ni, nj]:
+                    if new_c < c[b, ni, nj]:
                         flag[b, ni, nj] = ti.i8(2)
                     mu[b, ni, nj] = new_mu
                     c[b, ni, nj] = new_c
@@ -265,6 +264,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
     # (bench.bench_breakdown). One kernel serves both, so the timed steps are the same code.
+    # In the order of BandEngine.PHASES.
     PH_SEARCH, PH_TRACE, PH_RECORD, PH_UPDATE, PH_REFRESH, PH_REPAIR = range(6)
 
     @ti.kernel
@@ -310,7 +310,6 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     ub[b] = chain_cost(b, nmoves[b], chain, pred, c, mstep, mcell, mcw, mnc)
                     steps_done[b] = step + 1
 
-    kernels = {"init": init_replicas, "advance": advance,
-               "phases": ("search", "trace", "record", "update", "refresh", "repair")}
+    kernels = {"init": init_replicas, "advance": advance}
     _KERNELS[key] = kernels
     return kernels

@@ -18,7 +18,7 @@ __all__ = ["repair_funcs"]
 
 
 def repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
-    """(lower_from, repair, chain_cost) as ti.funcs for precision fp."""
+    """(lower_from, repair) as ti.funcs for precision fp."""
 
     @ti.func
     def lower(b, ui, uj, m, vi, vj, c: ti.template(), h: ti.template(),
@@ -119,18 +119,4 @@ def repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                     flag[b, ni, nj] = ti.i8(0)
         return n_lowered
 
-    @ti.func
-    def chain_cost(b, n_moves, chain: ti.template(), pred: ti.template(), c: ti.template(),
-                   mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
-                   mnc: ti.template()):
-        """The cost of the band's chain of moves under the current weights, summed from the
-        split as the search sums g: the next search's limit (search.py)."""
-        total = ti.cast(0.0, fp)
-        for t in range(n_moves):
-            k = n_moves - 1 - t                   # the chain is stored target first
-            vi, vj = chain[b, k, 0], chain[b, k, 1]
-            m = ti.cast(pred[b, vi, vj], ti.i32)
-            total += edge_cost(b, vi - mstep[m, 0], vj - mstep[m, 1], m, c, mcell, mcw, mnc)
-        return total
-
-    return lower_from, repair, chain_cost
+    return lower_from, repair

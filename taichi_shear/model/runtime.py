@@ -66,9 +66,8 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
 
 def import_taichi():
     """`import taichi` with the environment this package relies on: no version check (no
-    network here) and no banner on stdout (stdout belongs to --json output)."""
-    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")
+    network here) and no banner on stdout (stdout belongs to --json output). The package's
+    __init__ (model/__init__.py) sets both before any module here can import Taichi."""
     import taichi as ti
 
     return ti

@@ -1,4 +1,4 @@
-"""Step 1 and 4 of a band (kernels.py): find the band by A*, then sharpen the lower bound.
+"""Steps 1 and 4 of a band (kernels.py): find the band by A*, then sharpen the lower bound;
 
 Each replica keeps h, a *consistent lower bound* of the cost-to-go (the cost from a node to
 the nearest target): h(target) = 0 and h(u) <= cost(u, m) + h(u + m) for every move. With
@@ -32,7 +32,7 @@ LIMIT_SLACK = 1e-4
 
 
 def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
-    """(search, update) as ti.funcs for precision fp."""
+    """(search, update, chain_cost) as ti.funcs for precision fp."""
     INF = float("inf")
 
     @ti.func
@@ -126,4 +126,18 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
             xi, xj = stack[b, k, 0], stack[b, k, 1]
             h[b, xi, xj] = ti.max(h[b, xi, xj], c_star - g[b, xi, xj])
 
-    return search, update
+    @ti.func
+    def chain_cost(b, n_moves, chain: ti.template(), pred: ti.template(), c: ti.template(),
+                   mstep: ti.template(), mcell: ti.template(), mcw: ti.template(),
+                   mnc: ti.template()):
+        """The cost of the band's chain of moves under the current (refreshed) weights, summed
+        from the split as the search sums g: the next search's limit (module docstring)."""
+        total = ti.cast(0.0, fp)
+        for t in range(n_moves):
+            k = n_moves - 1 - t                   # the chain is stored target first
+            vi, vj = chain[b, k, 0], chain[b, k, 1]
+            m = ti.cast(pred[b, vi, vj], ti.i32)
+            total += edge_cost(b, vi - mstep[m, 0], vj - mstep[m, 1], m, c, mcell, mcw, mnc)
+        return total
+
+    return search, update, chain_cost

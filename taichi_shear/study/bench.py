@@ -222,7 +222,7 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
     per_band = threads / (replicas * bands)          # wall seconds -> seconds per band-thread
     phases = {p: max(spent[p] / bands - launch, 0.0) * threads / replicas for p in eng.PHASES}
     settled = (w1[0] - w0[0]) / (replicas * bands)
-    reset = (w1[1] - w0[1]) / (replicas * bands)
+    lowered = (w1[1] - w0[1]) / (replicas * bands)
     return {
         "phases": phases,
         "phase_sum": sum(phases.values()),
@@ -230,7 +230,7 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
         "launch": launch,
         "same_as_fused": same,
         "nodes_settled": float(settled),
-        "nodes_lowered": float(reset),
+        "nodes_lowered": float(lowered),
         "ns_per_settled": 1e9 * phases["search"] / settled if settled else None,
         "R_over_d": R_over_d, "n_nodes": lat.n_nodes, "replicas": replicas, "threads": threads,
         "bands": bands, "warm_up": warm_up, "maps": maps,
