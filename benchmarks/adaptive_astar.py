@@ -38,42 +38,26 @@ from __future__ import annotations
 import argparse
 import heapq
 import json
-import os
 import sys
 
 import numpy as np
 
-os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+from former_engine import inside as on_lattice, is_former_engine, move_cost, warmed_engine
 
 
 def measure(R_over_d: int, bands: int, warm_up: int = 30, seed: int = 3) -> dict:
     from scipy.sparse.csgraph import dijkstra
 
-    from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import BandEngine
-    from taichi_shear.model.lattice import Lattice
     from taichi_shear.model.reference import ReferenceGraph
-    from taichi_shear.model.runtime import init_taichi
-    from taichi_shear.model.strengths import Strengths
 
-    init_taichi("cpu", 1)
-    d = Case(H_over_R=0.7, lam=1.0)
-    lat = Lattice(0.7, R_over_d, d.stencil, 1.0, move_cost=d.move_cost)
+    lat, eng = warmed_engine(R_over_d, bands, warm_up, seed)
     n_r, n_h, j_top = lat.n_r, lat.n_h, lat.j_top
     moves = [(a, b) for a, b, _ in lat.moves]
     cells = lat.cells
-    eng = BandEngine(lat, Strengths(d.distribution, d.width), 1, warm_up + bands, 0, d.radius,
-                     seed, "f64", want_occurrence=False, want_omega=False)
-    eng.advance(warm_up)
+    cost, inside = move_cost(lat), on_lattice(lat)
 
     def is_target(i, j):
         return i == 0 or j == j_top
-
-    def inside(i, j):
-        return 0 <= i < n_r and 0 <= j < n_h
-
-    def cost(c, i, j, m):
-        return sum(w * c[i + di, j + dj] for di, dj, w in cells[m])
 
     # h starts exact: the cost-to-go under the current weights, from every target
     ref = ReferenceGraph(lat)
@@ -164,11 +148,7 @@ def measure(R_over_d: int, bands: int, warm_up: int = 30, seed: int = 3) -> dict
 
 
 def main(argv=None) -> int:
-    from taichi_shear.model.engine import BandEngine
-
-    if "invalidate" not in BandEngine.PHASES:
-        print(f"{__file__}: measures the former engine; run it with PYTHONPATH set to a "
-              "checkout of c9a9ed6 (see its docstring)", file=sys.stderr)
+    if not is_former_engine(__file__):
         return 2
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--R", type=int, default=100, help="R/d (default 100)")
