@@ -16,6 +16,7 @@ import taichi as ti
 
 from .kernels import kernels
 from .lattice import Lattice
+from .layout import Layout
 from .stencil import host_tables
 
 __all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
@@ -37,23 +38,25 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
 
     The one table both the allocation and the memory estimate read, so they cannot drift
     apart. Accumulators a case did not ask for get a 1-element stand-in, never filled.
+    The arrays the inner loops read per node are flat and padded (layout.py: "padded").
     """
     B, n_r, n_h = n_replicas, lattice.n_r, lattice.n_h
     n = n_r * n_h
     fp = precision
     grid = (B, n_r, n_h)
+    padded = (B * Layout(lattice).size,)
     n_rec = max(n_bands, 1)
     return {
-        "mu": (fp, grid), "c": (fp, grid),
-        "h": (fp, grid),                      # the lower bound of the cost-to-go
+        "mu": (fp, grid), "c": (fp, padded),
+        "h": (fp, padded),                    # the lower bound of the cost-to-go
         # the search: cost from the split, stamp (search.py), the move into each node
-        "g": (fp, grid), "seen": ("i32", grid), "pred": ("i8", grid),
+        "g": (fp, padded), "seen": ("i32", padded), "pred": ("i8", padded),
         "flag": ("i8", grid),
-        "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", (B, n)),
+        "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", padded),
         "hsize": ("i32", (B,)),
-        "stack": ("i32", (B, n, 2)),          # the nodes the search expanded
+        "stack": ("i32", (B, n)),             # the nodes the search expanded (padded index)
         "ntop": ("i32", (B,)),                # how many, between two steps of a band
-        "chain": ("i32", (B, n, 2)),          # the band's move ends, target first
+        "chain": ("i32", (B, n)),             # the band's move ends, target first (padded)
         "nmoves": ("i32", (B,)), "goal": ("i32", (B,)),
         "bcost": (fp, (B,)),                  # the band's cost
         "ub": (fp, (B,)),                     # the next search's limit (search.py)
@@ -113,6 +116,7 @@ class BandEngine:
         self.fp = {"f32": ti.f32, "f64": ti.f64}[precision]
         self.np_fp = {"f32": np.float32, "f64": np.float64}[precision]
         self.want_span = lattice.geometry == "linear"
+        self.layout = Layout(lattice)
         self._k = kernels(self.fp, want_occurrence, want_omega, self.want_span)
         for name, (dtype, shp) in array_specs(lattice, n_replicas, n_bands, precision,
                                               want_occurrence, want_omega).items():
@@ -131,35 +135,36 @@ class BandEngine:
         for m, cells in enumerate(lattice.cells):
             cell[m, :len(cells)] = [(di, dj) for di, dj, _ in cells]
             weight[m, :len(cells)] = [w for _, _, w in cells]
-        self.mcell = ti.ndarray(ti.i32, cell.shape)
+        self.mcell = ti.ndarray(ti.i32, cell.shape)      # as (di, dj): the band's grains
         self.mcell.from_numpy(cell)
         self.mcw = ti.ndarray(self.fp, weight.shape)
         self.mcw.from_numpy(weight)
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
-        # the moves' cost bounds and the flat table of interior crossers (stencil.py)
+        # the moves' cost bounds and the flat table of interior crossers (stencil.py), the
+        # moves and grains as offsets in the padded layout, G padded (layout.py)
         mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
+        G, moff, mcoff, xoff = self.layout.tables(lattice, G, xcell)
         self.mlb = self._upload(mlb)
         self.G = self._upload(G)
-        self.xm = ti.ndarray(ti.i32, xm.shape)
-        self.xm.from_numpy(xm)
-        self.xcell = ti.ndarray(ti.i32, xcell.shape)
-        self.xcell.from_numpy(xcell)
+        self.moff, self.mcoff, self.xm, self.xoff = (self._upload_ints(a)
+                                                     for a in (moff, mcoff, xm, xoff))
         for arr in (self.occurrence, self.omega, self.steps_done, self.err, self.work):
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
-        self.mstep = self._upload_int([(a, b) for a, b, _ in lattice.moves])
-        self.offsets = self._upload_int(refresh_offsets(xi))
+        self.offsets = self._upload_ints(np.array(refresh_offsets(xi)).reshape(-1, 2))
         self._k["init"](self.mu, self.c, self.h, self.flag, self.seen, self.ub, self.hkey,
                         self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
-                        self.mstep, self.mcell, self.mcw, self.mnc, self.mlb, self.G,
-                        self.seed, lattice.j_top)
+                        self.moff, self.mcoff, self.mcw, self.mnc, self.mlb, self.G,
+                        self.seed, lattice.j_top, self.layout.pad)
         self.steps = 0
 
     @staticmethod
-    def _upload_int(pairs):
-        arr = ti.ndarray(ti.i32, (len(pairs), 2))
-        arr.from_numpy(np.array(pairs, dtype=np.int32).reshape(len(pairs), 2))
+    def _upload_ints(values):
+        """An int table (any shape) as an int32 ndarray."""
+        values = np.ascontiguousarray(values, dtype=np.int32)
+        arr = ti.ndarray(ti.i32, values.shape)
+        arr.from_numpy(values)
         return arr
 
     def _upload(self, values):
@@ -203,13 +208,13 @@ class BandEngine:
         self._k["advance"](self.mu, self.c, self.h, self.g, self.seen, self.pred, self.flag,
                            self.hkey, self.hnode, self.hpos, self.hsize, self.stack, self.chain,
                            self.ntop, self.goal, self.nmoves, self.ub, self.bcost, self.w_r,
-                           self.p_row, self.qtab, self.mstep, self.mcell, self.mcw, self.mnc,
-                           self.mlb, self.G, self.xm, self.xcell, self.offsets,
+                           self.p_row, self.qtab, self.moff, self.mcoff, self.mcell, self.mcw,
+                           self.mnc, self.mlb, self.G, self.xm, self.xoff, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.rec_span, self.steps_done, self.err, self.work,
                            self.seed, n_steps,
-                           self.burn_in, lat.i_split, lat.j_top, phase)
+                           self.burn_in, lat.i_split, lat.j_top, self.layout.pad, phase)
 
     def export(self) -> dict:
         """The one way out to NumPy: accumulators and records recorded so far.
@@ -250,15 +255,24 @@ class BandEngine:
     STATE_ARRAYS = ("mu", "c", "h", "ub", "steps_done", "err", "work", "occurrence", "omega",
                     "rec_kind", "rec_end", "rec_cost", "path", "path_len")
 
+    #: The state arrays the device keeps padded (layout.py), with what their pad holds: a
+    #: checkpoint holds their (B, n_r, n_h) grids, so it does not depend on the layout.
+    PADDED_STATE = {"c": 0.0, "h": np.inf}
+
     @property
     def state_arrays(self) -> tuple:
         """STATE_ARRAYS, plus the band spans where they are recorded (the linear cell)."""
         return self.STATE_ARRAYS + (("rec_span",) if self.want_span else ())
 
+    def _grid(self, name):
+        """A padded per-node array (c, h) as its (B, n_r, n_h) grids."""
+        return self.layout.interior(getattr(self, name).to_numpy().reshape(self.n_replicas, -1))
+
     def get_state(self) -> dict:
         """The engine's state as NumPy arrays (plus "steps"); `set_state` on an engine built
         with the same arguments continues exactly where this one stopped."""
-        state = {name: getattr(self, name).to_numpy() for name in self.state_arrays}
+        state = {name: (self._grid(name) if name in self.PADDED_STATE
+                        else getattr(self, name).to_numpy()) for name in self.state_arrays}
         state["steps"] = np.array(self.steps, dtype=np.int64)
         return state
 
@@ -268,21 +282,35 @@ class BandEngine:
         Raises:
             ValueError: an array is missing or has another shape or dtype (another case).
         """
+        grid = (self.n_replicas, self.lattice.n_r, self.lattice.n_h)
         for name in self.state_arrays:
             arr = getattr(self, name)
             want = np.dtype(arr.to_numpy().dtype)
+            shape = grid if name in self.PADDED_STATE else tuple(arr.shape)
             got = state.get(name)
-            if got is None or tuple(got.shape) != tuple(arr.shape) or got.dtype != want:
+            if got is None or tuple(got.shape) != shape or got.dtype != want:
                 raise ValueError(f"checkpoint does not match this case: array {name!r}")
         for name in self.state_arrays:
-            getattr(self, name).from_numpy(np.ascontiguousarray(state[name]))
+            values = state[name]
+            if name in self.PADDED_STATE:
+                values = self.layout.embed(values, self.PADDED_STATE[name]).reshape(-1)
+            getattr(self, name).from_numpy(np.ascontiguousarray(values))
         self.steps = int(state["steps"])
 
     # Introspection used by tests and the benchmark (not needed for runs).
     def fields(self) -> dict:
-        return {"mu": self.mu.to_numpy(), "h": self.h.to_numpy(), "c": self.c.to_numpy()}
+        """mu, h and c of every replica as (B, n_r, n_h) grids."""
+        return {"mu": self.mu.to_numpy(), "h": self._grid("h"), "c": self._grid("c")}
 
     def last_band(self, b: int):
         """Nodes (i, j) of replica b's most recent band, split node first."""
         n = int(self.path_len.to_numpy()[b])
         return self.path.to_numpy()[b, :n].copy()
+
+    def last_move_ends(self, b: int):
+        """The move ends (i, j) of replica b's most recent band, target first (the split
+        node, where the chain starts, is not listed)."""
+        n = int(self.nmoves.to_numpy()[b])
+        x = self.chain.to_numpy()[b, :n]
+        lay = self.layout
+        return np.stack([x // lay.row - lay.pad, x % lay.row - lay.pad], axis=1)

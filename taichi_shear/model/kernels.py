@@ -94,42 +94,42 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     is_target, edge_cost, end_bound = stencil_funcs(fp)
     search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, is_target, edge_cost,
                                               end_bound)
-    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound)
+    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
 
     @ti.func
-    def trace(b, goal, pred: ti.template(), c: ti.template(), mstep: ti.template(),
-              mcell: ti.template(), mcw: ti.template(), mnc: ti.template(),
-              chain: ti.template(), path: ti.template(), path_len: ti.template(),
-              bcost: ti.template(), err: ti.template(), n_nodes, n_h, i_split):
+    def trace(b, o, goal, pred: ti.template(), c: ti.template(), moff: ti.template(),
+              mcoff: ti.template(), mcell: ti.template(), mcw: ti.template(),
+              mnc: ti.template(), chain: ti.template(), path: ti.template(),
+              path_len: ti.template(), bcost: ti.template(), err: ti.template(), n_nodes,
+              row, pad, i_split, x_split):
         """2. The band from the goal back to the split node along the predecessors (into
         `chain`, target first), then written out from the split: every grain its moves pay
-        for, in order (a move's first grain is the previous move's last, listed once). The
-        last entry of the path is the target the band ends on. Returns the chain's moves.
-        Its cost is summed from the target, T(u) = T(v) + cost(u, m), as a cost-to-go field
-        sums it, so the recorded cost is the one the former engine's field gave."""
+        for, in order (a move's first grain is the previous move's last, listed once), as
+        lattice coordinates (i, j). The last entry of the path is the target the band ends
+        on. Returns the chain's moves. Its cost is summed from the target, T(u) = T(v) +
+        cost(u, m), as a cost-to-go field sums it, so the recorded cost is the one the
+        former engine's field gave."""
         n_moves = 0
         if goal < 0:
             err[b] = 1              # no path to a target: cannot happen on a valid lattice
         else:
-            vi, vj = goal // n_h, goal % n_h
+            v = goal
             total = ti.cast(0.0, fp)
-            while not (vi == i_split and vj == 0) and n_moves < n_nodes:
-                m = ti.cast(pred[b, vi, vj], ti.i32)
-                chain[b, n_moves, 0] = vi
-                chain[b, n_moves, 1] = vj
+            while v != x_split and n_moves < n_nodes:
+                m = ti.cast(pred[o + v], ti.i32)
+                chain[b, n_moves] = v
                 n_moves += 1
-                vi -= mstep[m, 0]
-                vj -= mstep[m, 1]
-                total = total + edge_cost(b, vi, vj, m, c, mcell, mcw, mnc)
+                v -= moff[m]
+                total = total + edge_cost(o, v, m, c, mcoff, mcw, mnc)
             bcost[b] = total
         path[b, 0, 0] = i_split
         path[b, 0, 1] = 0
         n_path = 1
         for t in range(n_moves):
-            k = n_moves - 1 - t
-            vi, vj = chain[b, k, 0], chain[b, k, 1]
-            m = ti.cast(pred[b, vi, vj], ti.i32)
-            i, j = vi - mstep[m, 0], vj - mstep[m, 1]
+            v = chain[b, n_moves - 1 - t]
+            m = ti.cast(pred[o + v], ti.i32)
+            u = v - moff[m]
+            i, j = u // row - pad, u % row - pad
             for kc in range(1, mnc[m]):
                 path[b, n_path, 0] = i + mcell[m, kc, 0]
                 path[b, n_path, 1] = j + mcell[m, kc, 1]
@@ -215,51 +215,59 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             count_omega(b, path, n_path, i, j, scratch, omega, n_r, n_h, j_top)
 
     @ti.func
-    def refresh(b, new_step, seed, path: ti.template(), path_len: ti.template(),
+    def refresh(b, o, new_step, seed, path: ti.template(), path_len: ti.template(),
                 offsets: ti.template(), qtab: ti.template(), w_r: ti.template(),
                 p_row: ti.template(), mu: ti.template(), c: ti.template(), flag: ti.template(),
-                n_r, n_h):
+                n_r, n_h, row, pad):
         """5. Redraw mu within xi of the band (the draw is keyed on the step, so a grain
         reached twice gets the same value twice) and mark each weight that went down with
         flag 2, for the repair (repair.py); a weight that went up leaves h a lower bound and
         needs nothing."""
         for q in range(path_len[b]):
-            for o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[o, 0]
-                nj = path[b, q, 1] + offsets[o, 1]
+            for k_o in range(offsets.shape[0]):
+                ni = path[b, q, 0] + offsets[k_o, 0]
+                nj = path[b, q, 1] + offsets[k_o, 1]
                 if 0 <= ni < n_r and 0 <= nj < n_h:
+                    n = o + (ni + pad) * row + nj + pad
                     new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
                     new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
-                    if new_c < c[b, ni, nj]:
+                    if new_c < c[n]:
                         flag[b, ni, nj] = ti.i8(2)
                     mu[b, ni, nj] = new_mu
-                    c[b, ni, nj] = new_c
+                    c[n] = new_c
 
     @ti.kernel
     def init_replicas(mu: nd(), c: nd(), h: nd(), flag: nd(), seen: nd(), ub: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
-                      w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(),
-                      mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32):
+                      w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcw: nd(),
+                      mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32,
+                      pad: ti.i32):
         """Draw mu (step 0), build c, and solve h exactly: a Dijkstra from every target
-        (repair.lower_from from h = infinity, the targets at 0) over the whole lattice."""
+        (repair.lower_from from h = infinity, the targets at 0) over the whole lattice. The
+        pad (layout.py) gets c = 0 and h = infinity, and keeps them."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
+        size = G.shape[0]
+        row = n_h + 2 * pad
         ti.loop_config(block_dim=1)
         for b in range(B):
+            o = b * size
             hsize[b] = 0
             ub[b] = ti.cast(INF, fp)         # no previous band: the first search is unlimited
+            for x in range(size):
+                c[o + x] = ti.cast(0.0, fp)
+                h[o + x] = ti.cast(INF, fp)
+                seen[o + x] = 0
+                hpos[o + x] = -1
             for i, j in ti.ndrange(n_r, n_h):
                 mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
-                c[b, i, j] = w_r[i] * p_row[j] * mu[b, i, j]
+                c[o + (i + pad) * row + j + pad] = w_r[i] * p_row[j] * mu[b, i, j]
                 flag[b, i, j] = ti.i8(0)
-                seen[b, i, j] = 0
-                hpos[b, i * n_h + j] = -1
-                h[b, i, j] = ti.cast(INF, fp)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
-                    h[b, i, j] = ti.cast(0.0, fp)
-                    heap_set(b, i * n_h + j, h[b, i, j], hkey, hnode, hpos, hsize)
-            lower_from(b, c, h, mstep, mcell, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize, n_r,
-                       n_h, j_top)
+                    x = (i + pad) * row + j + pad
+                    h[o + x] = ti.cast(0.0, fp)
+                    heap_set(b, o, x, h[o + x], hkey, hnode, hpos, hsize)
+            lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize)
 
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
@@ -271,43 +279,48 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     def advance(mu: nd(), c: nd(), h: nd(), g: nd(), seen: nd(), pred: nd(), flag: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), chain: nd(),
                 ntop: nd(), goal: nd(), nmoves: nd(), ub: nd(), bcost: nd(),
-                w_r: nd(), p_row: nd(), qtab: nd(), mstep: nd(), mcell: nd(), mcw: nd(), mnc: nd(),
-                mlb: nd(), G: nd(), xm: nd(), xcell: nd(), offsets: nd(),
+                w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcell: nd(),
+                mcw: nd(), mnc: nd(), mlb: nd(), G: nd(), xm: nd(), xoff: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), rec_span: nd(), steps_done: nd(),
                 err: nd(), work: nd(), seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32,
-                i_split: ti.i32, j_top: ti.i32, phase: ti.i32):
+                i_split: ti.i32, j_top: ti.i32, pad: ti.i32, phase: ti.i32):
         """n_steps bands for every replica (phase < 0); bands past the burn-in are recorded.
         phase >= 0: only that step of the current band (n_steps ignored)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
         n_nodes = n_r * n_h
+        size = G.shape[0]
+        row = n_h + 2 * pad
+        x_split = (i_split + pad) * row + pad
         ti.loop_config(block_dim=1)
         for b in range(B):
+            o = b * size
             n_loop = n_steps if phase < 0 else 1
             for _s in range(n_loop):
                 step = steps_done[b]
                 if phase < 0 or phase == PH_SEARCH:
-                    goal[b], ntop[b] = search(b, step, ub, c, h, g, seen, pred, stack, mstep,
-                                              mcell, mcw, mnc, mlb, G, hkey, hnode, hpos,
-                                              hsize, n_r, n_h, i_split, j_top)
+                    goal[b], ntop[b] = search(b, o, step, ub, c, h, g, seen, pred, stack, moff,
+                                              mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
+                                              hsize, row, pad, x_split, j_top)
                     work[b, 0] += ntop[b]
                 if phase < 0 or phase == PH_TRACE:
-                    nmoves[b] = trace(b, goal[b], pred, c, mstep, mcell, mcw, mnc, chain, path,
-                                      path_len, bcost, err, n_nodes, n_h, i_split)
+                    nmoves[b] = trace(b, o, goal[b], pred, c, moff, mcoff, mcell, mcw, mnc,
+                                      chain, path, path_len, bcost, err, n_nodes, row, pad,
+                                      i_split, x_split)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
                     record(b, step - burn_in, bcost, path, path_len, flag, occurrence, omega,
                            scratch, rec_kind, rec_end, rec_cost, rec_span, n_r, n_h, i_split,
                            j_top)
                 if (phase < 0 or phase == PH_UPDATE) and goal[b] >= 0:
-                    update(b, goal[b], ntop[b], h, g, stack, n_h)
+                    update(b, o, goal[b], ntop[b], h, g, stack)
                 if phase < 0 or phase == PH_REFRESH:
-                    refresh(b, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu, c,
-                            flag, n_r, n_h)
+                    refresh(b, o, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu,
+                            c, flag, n_r, n_h, row, pad)
                 if phase < 0 or phase == PH_REPAIR:
-                    work[b, 1] += repair(b, path, path_len, offsets, flag, c, h, mstep, mcell,
-                                         mcw, mnc, mlb, G, xm, xcell, hkey, hnode, hpos, hsize,
-                                         n_r, n_h, j_top)
-                    ub[b] = chain_cost(b, nmoves[b], chain, pred, c, mstep, mcell, mcw, mnc)
+                    work[b, 1] += repair(b, o, path, path_len, offsets, flag, c, h, moff, mcoff,
+                                         mcw, mnc, mlb, G, xm, xoff, hkey, hnode, hpos, hsize,
+                                         n_r, n_h, row, pad)
+                    ub[b] = chain_cost(b, o, nmoves[b], chain, pred, c, moff, mcoff, mcw, mnc)
                     steps_done[b] = step + 1
 
     kernels = {"init": init_replicas, "advance": advance}

@@ -1,7 +1,7 @@
 """The stencil's moves as Taichi functions: a move's cost and its lower bounds.
 
-A move m from node u pays sum_k w[m, k] * c(u + cell[m, k]) (`mcell`, `mcw`, `mnc`: the
-grains it pays for, padded). Two tables make the loops over moves cheaper without changing
+A move m from node u pays sum_k w[m, k] * c(u + cell[m, k]) (`mcoff`, `mcw`, `mnc`: the
+grains it pays for as flat offsets (layout.py), their weights, and how many). Two tables make the loops over moves cheaper without changing
 any result:
 
 * two lower bounds of every move's cost, tried in turn before its grains are summed:
@@ -62,14 +62,14 @@ def stencil_funcs(fp):
         return i == 0 or j == j_top
 
     @ti.func
-    def edge_cost(b, i, j, m, c: ti.template(), mcell: ti.template(), mcw: ti.template(),
+    def edge_cost(o, u, m, c: ti.template(), mcoff: ti.template(), mcw: ti.template(),
                   mnc: ti.template()):
-        """Cost of move m from node (i, j): sum over the grains it pays for of weight * c.
-        Every such grain lies in the box spanned by the move's ends, so it is in the lattice
-        whenever both ends are."""
+        """Cost of move m from node u of the replica at offset o (layout.py): sum over the
+        grains it pays for of weight * c. Every such grain lies in the box spanned by the
+        move's ends, so it is in the lattice whenever both ends are."""
         cost = ti.cast(0.0, fp)
         for kc in range(mnc[m]):
-            cost += mcw[m, kc] * c[b, i + mcell[m, kc, 0], j + mcell[m, kc, 1]]
+            cost += mcw[m, kc] * c[o + u + mcoff[m, kc]]
         return cost
 
     @ti.func

@@ -270,10 +270,11 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
     eng = BandEngine(lattice, Strengths("lognormal", 0.25), 2, 40, 0, 1.3, 9)
 
     def exact_and_h(b):
-        ref.set_node_weight(eng.c.to_numpy()[b])
+        fields = eng.fields()
+        ref.set_node_weight(fields["c"][b])
         exact = dijkstra(ref.graph.T.tocsr(), directed=True, indices=ref.targets,
                          min_only=True).reshape(lattice.n_r, lattice.n_h)
-        return exact, eng.h.to_numpy()[b]
+        return exact, fields["h"][b]
 
     for _ in range(4):
         for phase in ("search", "trace", "record", "update"):
@@ -281,8 +282,7 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
         for b in range(2):
             exact, h = exact_and_h(b)
             assert (h <= exact * (1 + 1e-12)).all()
-            n = int(eng.nmoves.to_numpy()[b])
-            ends = eng.chain.to_numpy()[b, :n]            # the band's move ends, target first
+            ends = eng.last_move_ends(b)                  # the band's move ends, target first
             np.testing.assert_allclose(h[ends[:, 0], ends[:, 1]], exact[ends[:, 0], ends[:, 1]],
                                        rtol=1e-12)
         for phase in ("refresh", "repair"):
@@ -298,7 +298,7 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
     other.set_state(eng.get_state())
     eng.advance(5)
     other.advance(5)
-    np.testing.assert_array_equal(eng.h.to_numpy(), other.h.to_numpy())
+    np.testing.assert_array_equal(eng.fields()["h"], other.fields()["h"])
     np.testing.assert_array_equal(eng.export()["records_cost"], other.export()["records_cost"])
 
 
