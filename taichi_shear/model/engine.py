@@ -17,7 +17,7 @@ import taichi as ti
 from .kernels import kernels
 from .lattice import Lattice
 from .layout import Layout
-from .stencil import host_tables
+from .stencil import MAX_CELLS, host_tables
 
 __all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
 
@@ -52,11 +52,11 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         # the search: cost from the split, stamp (search.py), the move into each node
         "g": (fp, padded), "seen": ("i32", padded), "pred": ("i8", padded),
         "flag": ("i8", grid),
-        "hkey": (fp, (B, n)), "hnode": ("i32", (B, n)), "hpos": ("i32", padded),
+        "hkey": (fp, padded), "hnode": ("i32", padded), "hpos": ("i32", padded),
         "hsize": ("i32", (B,)),
-        "stack": ("i32", (B, n)),             # the nodes the search expanded (padded index)
+        "stack": ("i32", padded),             # the nodes the search expanded
         "ntop": ("i32", (B,)),                # how many, between two steps of a band
-        "chain": ("i32", (B, n)),             # the band's move ends, target first (padded)
+        "chain": ("i32", padded),             # the band's move ends, target first
         "nmoves": ("i32", (B,)), "goal": ("i32", (B,)),
         "bcost": (fp, (B,)),                  # the band's cost
         "ub": (fp, (B,)),                     # the next search's limit (search.py)
@@ -128,8 +128,9 @@ class BandEngine:
         self.qtab = self._upload(qtab)
         # The grains each move pays for, and their weights, as data, not literals (a Python
         # float literal would be rounded to Taichi's default_fp before any cast); padded to
-        # the longest move, mnc[m] of them used.
-        n_moves, width = len(lattice.moves), lattice.max_cells
+        # MAX_CELLS (stencil.py), mnc[m] of them used.
+        n_moves, width = len(lattice.moves), MAX_CELLS
+        assert lattice.max_cells <= MAX_CELLS
         cell = np.zeros((n_moves, width, 2), dtype=np.int32)
         weight = np.zeros((n_moves, width), dtype=self.np_fp)
         for m, cells in enumerate(lattice.cells):
@@ -137,15 +138,14 @@ class BandEngine:
             weight[m, :len(cells)] = [w for _, _, w in cells]
         self.mcell = ti.ndarray(ti.i32, cell.shape)      # as (di, dj): the band's grains
         self.mcell.from_numpy(cell)
-        self.mcw = ti.ndarray(self.fp, weight.shape)
-        self.mcw.from_numpy(weight)
+        self.mcw = self._upload(weight.reshape(-1))
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
         # the moves' cost bounds and the flat table of interior crossers (stencil.py), the
         # moves and grains as offsets in the padded layout, G padded (layout.py)
         mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
         G, moff, mcoff, xoff = self.layout.tables(lattice, G, xcell)
-        self.mlb = self._upload(mlb)
+        self.mlb = self._upload(mlb.reshape(-1))
         self.G = self._upload(G)
         self.moff, self.mcoff, self.xm, self.xoff = (self._upload_ints(a)
                                                      for a in (moff, mcoff, xm, xoff))
@@ -311,6 +311,6 @@ class BandEngine:
         """The move ends (i, j) of replica b's most recent band, target first (the split
         node, where the chain starts, is not listed)."""
         n = int(self.nmoves.to_numpy()[b])
-        x = self.chain.to_numpy()[b, :n]
+        x = self.chain.to_numpy().reshape(self.n_replicas, -1)[b, :n]
         lay = self.layout
         return np.stack([x // lay.row - lay.pad, x % lay.row - lay.pad], axis=1)

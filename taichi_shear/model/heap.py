@@ -1,8 +1,8 @@
 """An indexed binary min-heap per replica, as Taichi functions (the relaxation's queue).
 
-Each replica b owns row b of hkey (keys) and hnode (the node at each heap slot), its
-stretch of the flat hpos (each node's slot, -1 outside the heap; o = the replica's offset,
-layout.py), and hsize[b], its size. The key is f = g + h in the search, h in the
+Replica b owns its stretch of the flat arrays hkey (keys), hnode (the node at each heap
+slot) and hpos (each node's slot, -1 outside the heap), from its offset o in the padded
+layout (layout.py), and hsize[b], its size. The key is f = g + h in the search, h in the
 repair. Built per precision `fp` by `heap_funcs`, like the kernels that use it.
 """
 import taichi as ti
@@ -16,12 +16,12 @@ def heap_funcs(fp):
 
     @ti.func
     def heap_swap(b, o, k1, k2, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
-        key1, node1 = hkey[b, k1], hnode[b, k1]
-        hkey[b, k1] = hkey[b, k2]
-        hnode[b, k1] = hnode[b, k2]
-        hpos[o + hnode[b, k1]] = k1
-        hkey[b, k2] = key1
-        hnode[b, k2] = node1
+        key1, node1 = hkey[o + k1], hnode[o + k1]
+        hkey[o + k1] = hkey[o + k2]
+        hnode[o + k1] = hnode[o + k2]
+        hpos[o + hnode[o + k1]] = k1
+        hkey[o + k2] = key1
+        hnode[o + k2] = node1
         hpos[o + node1] = k2
 
     @ti.func
@@ -29,7 +29,7 @@ def heap_funcs(fp):
         k = k0
         while k > 0:
             parent = (k - 1) // 2
-            if hkey[b, k] < hkey[b, parent]:
+            if hkey[o + k] < hkey[o + parent]:
                 heap_swap(b, o, k, parent, hkey, hnode, hpos)
                 k = parent
             else:
@@ -40,9 +40,9 @@ def heap_funcs(fp):
         k = k0
         while 2 * k + 1 < size:
             child = 2 * k + 1
-            if child + 1 < size and hkey[b, child + 1] < hkey[b, child]:
+            if child + 1 < size and hkey[o + child + 1] < hkey[o + child]:
                 child += 1
-            if hkey[b, child] < hkey[b, k]:
+            if hkey[o + child] < hkey[o + k]:
                 heap_swap(b, o, k, child, hkey, hnode, hpos)
                 k = child
             else:
@@ -57,13 +57,13 @@ def heap_funcs(fp):
             if key < ti.cast(INF, fp):      # an unknown node waits outside the heap
                 k = hsize[b]
                 hsize[b] += 1
-                hkey[b, k] = key
-                hnode[b, k] = node
+                hkey[o + k] = key
+                hnode[o + k] = node
                 hpos[o + node] = k
                 sift_up(b, o, k, hkey, hnode, hpos)
         else:
-            old = hkey[b, k]
-            hkey[b, k] = key
+            old = hkey[o + k]
+            hkey[o + k] = key
             if key < old:
                 sift_up(b, o, k, hkey, hnode, hpos)
             else:
@@ -72,14 +72,14 @@ def heap_funcs(fp):
     @ti.func
     def heap_pop(b, o, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
                  hsize: ti.template()):
-        node = hnode[b, 0]
+        node = hnode[o]
         hpos[o + node] = -1
         last = hsize[b] - 1
         hsize[b] = last
         if last > 0:
-            hkey[b, 0] = hkey[b, last]
-            hnode[b, 0] = hnode[b, last]
-            hpos[o + hnode[b, 0]] = 0
+            hkey[o] = hkey[o + last]
+            hnode[o] = hnode[o + last]
+            hpos[o + hnode[o]] = 0
             sift_down(b, o, 0, last, hkey, hnode, hpos)
         return node
 

@@ -92,8 +92,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     # an indexed binary min-heap per replica (key: f = g + h in the search, h in the repair)
     heap_set, heap_pop = heap_funcs(fp)
     is_target, edge_cost, end_bound = stencil_funcs(fp)
-    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, is_target, edge_cost,
-                                              end_bound)
+    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
     lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
 
     @ti.func
@@ -117,7 +116,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             total = ti.cast(0.0, fp)
             while v != x_split and n_moves < n_nodes:
                 m = ti.cast(pred[o + v], ti.i32)
-                chain[b, n_moves] = v
+                chain[o + n_moves] = v
                 n_moves += 1
                 v -= moff[m]
                 total = total + edge_cost(o, v, m, c, mcoff, mcw, mnc)
@@ -126,7 +125,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         path[b, 0, 1] = 0
         n_path = 1
         for t in range(n_moves):
-            v = chain[b, n_moves - 1 - t]
+            v = chain[o + n_moves - 1 - t]
             m = ti.cast(pred[o + v], ti.i32)
             u = v - moff[m]
             i, j = u // row - pad, u % row - pad

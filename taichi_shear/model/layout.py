@@ -6,7 +6,7 @@ is the stencil's reach (the longest move's largest |di| or |dj|). Node (i, j) of
 b * size + (i + pad) * row + (j + pad), and a move or a grain of it is a constant offset
 di * row + dj. Why: a move from an inside node then always lands in the array, so the
 kernels' inner loops need no bounds test and no two-index arithmetic per neighbour; the
-pad itself is made to fail every test instead (stencil.py, `tables`):
+pad itself is made to fail every test instead (`tables`):
   * h is infinite there, so no move into the pad can ever win;
   * the cost bound G is infinite there and on the targets, so no move *from* them is ever
     tested (a band ends on a target; the pad is not the lattice);
@@ -18,6 +18,8 @@ Everything outside the kernels (the checkpoint, `BandEngine.fields`, the tests) 
 plain (n_r, n_h) grids: `interior` and `embed` convert.
 """
 import numpy as np
+
+from .stencil import MAX_CELLS
 
 __all__ = ["Layout"]
 
@@ -57,13 +59,14 @@ class Layout:
     def tables(self, lattice, G, xcell):
         """The stencil's tables in flat offsets, and the cost bound G padded (module
         docstring): (G (size,) float64, infinite on the pad and the targets; moff
-        (n_moves,) each move's offset; mcoff (n_moves, max_cells) each grain's offset, 0
-        past mnc; xoff (n_x + 1,) each interior crosser's offset, int32)."""
+        (n_moves,) each move's offset; mcoff (n_moves * MAX_CELLS,) each grain's offset, a
+        row per move, 0 past mnc (stencil.py); xoff (n_x + 1,) each interior crosser's
+        offset, int32)."""
         G = np.array(G, dtype=np.float64)
         G[lattice.target_mask()] = np.inf
-        mcoff = np.zeros((len(lattice.moves), lattice.max_cells), dtype=np.int32)
+        mcoff = np.zeros((len(lattice.moves), MAX_CELLS), dtype=np.int32)
         for m, cells in enumerate(lattice.cells):
             mcoff[m, :len(cells)] = [self.offset(di, dj) for di, dj, _ in cells]
         moff = np.array([self.offset(a, b) for a, b, _ in lattice.moves], dtype=np.int32)
         xoff = np.array([self.offset(di, dj) for di, dj in xcell], dtype=np.int32)
-        return self.embed(G, np.inf), moff, mcoff, xoff
+        return self.embed(G, np.inf), moff, mcoff.reshape(-1), xoff

@@ -35,7 +35,7 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         hv = h[o + v]
         hu = h[o + u]
         gb = G[u]
-        if hv + mlb[m, 0] * gb < hu:
+        if hv + mlb[4 * m] * gb < hu:
             if hv + end_bound(m, c[o + u], c[o + v], gb, mlb) < hu:
                 w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
                 if w < hu:

@@ -33,7 +33,7 @@ __all__ = ["search_funcs", "LIMIT_SLACK"]
 LIMIT_SLACK = 1e-4
 
 
-def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
+def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
     """(search, update, chain_cost) as ti.funcs for precision fp."""
     INF = float("inf")
     # the retry's limit: above every real path, below the pad's infinite h
@@ -60,20 +60,20 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
         # exactly tied target (the free surface and the axis weigh nothing, so a band can end
         # on either side of the corner for the same cost) is then found, and the one with
         # the smallest node index is the band's end, as the scipy reference picks it
-        while hsize[b] > 0 and hkey[b, 0] <= c_star:
+        while hsize[b] > 0 and hkey[o] <= c_star:
             x = heap_pop(b, o, hkey, hnode, hpos, hsize)
-            if is_target(x // row - pad, x % row - pad, j_top):
-                gx = g[o + x]
+            gb = G[x]
+            if gb == INF:             # a target: G is infinite only there and on the pad,
+                gx = g[o + x]         # and no node of the pad is ever queued (layout.py)
                 if goal < 0 or gx < c_star or (gx == c_star and x < goal):
                     goal = x
                     c_star = gx
                 continue
             seen[o + x] = s_closed
-            stack[b, n_closed] = x
+            stack[o + n_closed] = x
             n_closed += 1
             gx = g[o + x]
             cx = c[o + x]
-            gb = G[x]
             for m in range(moff.shape[0]):
                 v = x + moff[m]
                 sv = seen[o + v]
@@ -84,7 +84,7 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                     hv = h[o + v]
                     # the tests are nested so that each load is made only when the cheaper
                     # test before it passed (Taichi's `and` evaluates both sides)
-                    lb = gx + mlb[m, 0] * gb
+                    lb = gx + mlb[4 * m] * gb
                     if lb < gv_old:
                         if lb + hv <= limit:
                             lb2 = gx + end_bound(m, cx, c[o + v], gb, mlb)
@@ -99,7 +99,7 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
                                             heap_set(b, o, v, gv + hv, hkey, hnode, hpos,
                                                      hsize)
         for k in range(hsize[b]):          # what is left open is not needed
-            hpos[o + hnode[b, k]] = -1
+            hpos[o + hnode[o + k]] = -1
         hsize[b] = 0
         return goal, n_closed
 
@@ -127,7 +127,7 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
         """4. h(x) = C* - g(x) for every expanded node (never lower than it was)."""
         c_star = g[o + goal]
         for k in range(n_closed):
-            x = stack[b, k]
+            x = stack[o + k]
             h[o + x] = ti.max(h[o + x], c_star - g[o + x])
 
     @ti.func
@@ -138,7 +138,7 @@ def search_funcs(fp, heap_set, heap_pop, is_target, edge_cost, end_bound):
         from the split as the search sums g: the next search's limit (module docstring)."""
         total = ti.cast(0.0, fp)
         for t in range(n_moves):
-            v = chain[b, n_moves - 1 - t]         # the chain is stored target first
+            v = chain[o + n_moves - 1 - t]         # the chain is stored target first
             m = ti.cast(pred[o + v], ti.i32)
             total += edge_cost(o, v - moff[m], m, c, mcoff, mcw, mnc)
         return total

@@ -24,10 +24,15 @@ import math
 import numpy as np
 import taichi as ti
 
-__all__ = ["stencil_funcs", "host_tables"]
+__all__ = ["stencil_funcs", "host_tables", "MAX_CELLS"]
 
 #: Relative margin of the cost lower bound: rounding in f32 is ~1e-7, in f64 ~1e-16.
 LOWER_BOUND_MARGIN = 1e-4
+
+#: The most grains one move of any stencil pays for (48 neighbours: 8). The device's move
+#: tables are flat, a row of MAX_CELLS per move (`mcoff`, `mcw`) and of 4 bound weights
+#: (`mlb`), so a row starts at a compile-time multiple of m: no stride is loaded per move.
+MAX_CELLS = 8
 
 
 def host_tables(lattice, qmin: float):
@@ -69,12 +74,12 @@ def stencil_funcs(fp):
         move's ends, so it is in the lattice whenever both ends are."""
         cost = ti.cast(0.0, fp)
         for kc in range(mnc[m]):
-            cost += mcw[m, kc] * c[o + u + mcoff[m, kc]]
+            cost += mcw[MAX_CELLS * m + kc] * c[o + u + mcoff[MAX_CELLS * m + kc]]
         return cost
 
     @ti.func
     def end_bound(m, c_start, c_end, g, mlb: ti.template()):
         """The second lower bound of move m's cost (module docstring)."""
-        return mlb[m, 1] * c_start + mlb[m, 2] * c_end + mlb[m, 3] * g
+        return mlb[4 * m + 1] * c_start + mlb[4 * m + 2] * c_end + mlb[4 * m + 3] * g
 
     return is_target, edge_cost, end_bound
