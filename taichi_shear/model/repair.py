@@ -25,22 +25,58 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
     """(lower_from, repair) as ti.funcs for precision fp."""
 
     @ti.func
-    def lower(b, o, u, m, v, c: ti.template(), h: ti.template(), mcoff: ti.template(),
+    def lower(b, o, u, m, hv, cv, c: ti.template(), h: ti.template(), mcoff: ti.template(),
               mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
               hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
               hsize: ti.template()):
-        """h(u) = min(h(u), cost(u, m) + h(v)) for the move m from u to v, queueing u if it
-        fell; the cost's grains are summed only if its bounds do not already show the move
-        cannot lower h(u) (nested tests: Taichi's `and` evaluates both sides)."""
-        hv = h[o + v]
+        """h(u) = min(h(u), cost(u, m) + h(v)) for the move m from u to a node v with h hv
+        and c cv (the callers pass them: in their loops they do not change), queueing u if
+        it fell; the cost's grains are summed only if its bounds do not already show the
+        move cannot lower h(u) (nested tests: Taichi's `and` evaluates both sides)."""
         hu = h[o + u]
         gb = G[u]
         if hv + mlb[4 * m] * gb < hu:
-            if hv + end_bound(m, c[o + u], c[o + v], gb, mlb) < hu:
+            if hv + end_bound(m, c[o + u], cv, gb, mlb) < hu:
                 w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
                 if w < hu:
                     h[o + u] = w
                     heap_set(b, o, u, w, hkey, hnode, hpos, hsize)
+
+    @ti.func
+    def lower_own(b, o, u, c: ti.template(), h: ti.template(), moff: ti.template(),
+                  mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(),
+                  mlb: ti.template(), G: ti.template(), hkey: ti.template(),
+                  hnode: ti.template(), hpos: ti.template(), hsize: ti.template()):
+        """`lower` over every move from u at once: h(u) takes the least of them, and u is
+        queued once, with it (the repair's outcome does not depend on the order in which
+        its moves are tested: module docstring)."""
+        hu = h[o + u]
+        h_old = hu
+        gb = G[u]
+        cu = c[o + u]
+        for m in range(moff.shape[0]):
+            v = u + moff[m]
+            hv = h[o + v]
+            if hv + mlb[4 * m] * gb < hu:
+                if hv + end_bound(m, cu, c[o + v], gb, mlb) < hu:
+                    w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
+                    if w < hu:
+                        hu = w
+        if hu < h_old:
+            h[o + u] = hu
+            heap_set(b, o, u, hu, hkey, hnode, hpos, hsize)
+
+    @ti.func
+    def lower_into(b, o, v, c: ti.template(), h: ti.template(), moff: ti.template(),
+                   mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(),
+                   mlb: ti.template(), G: ti.template(), hkey: ti.template(),
+                   hnode: ti.template(), hpos: ti.template(), hsize: ti.template()):
+        """`lower` for every move into v."""
+        hv = h[o + v]
+        cv = c[o + v]
+        for m in range(moff.shape[0]):
+            lower(b, o, v - moff[m], m, hv, cv, c, h, mcoff, mcw, mnc, mlb, G, hkey, hnode,
+                  hpos, hsize)
 
     @ti.func
     def lower_from(b, o, c: ti.template(), h: ti.template(), moff: ti.template(),
@@ -53,9 +89,7 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         while hsize[b] > 0:
             x = heap_pop(b, o, hkey, hnode, hpos, hsize)
             n_popped += 1
-            for m in range(moff.shape[0]):
-                lower(b, o, x - moff[m], m, x, c, h, mcoff, mcw, mnc, mlb, G, hkey, hnode,
-                      hpos, hsize)
+            lower_into(b, o, x, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize)
         return n_popped
 
     @ti.func
@@ -76,14 +110,14 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                     if (flag[b, ni, nj] & 3) == 2 and (flag[b, ni, nj] & 16) == 0:
                         flag[b, ni, nj] |= ti.i8(16)
                         n = (ni + pad) * row + nj + pad
-                        for m in range(moff.shape[0]):          # the grain's own moves
-                            lower(b, o, n, m, n + moff[m], c, h, mcoff, mcw, mnc, mlb, G,
-                                  hkey, hnode, hpos, hsize)
+                        lower_own(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
+                                  hpos, hsize)                  # the grain's own moves
                         for k in range(xm.shape[0] - 1):        # the crossers
                             m = xm[k]
                             u = n - xoff[k]
-                            lower(b, o, u, m, u + moff[m], c, h, mcoff, mcw, mnc, mlb, G,
-                                  hkey, hnode, hpos, hsize)
+                            v = u + moff[m]
+                            lower(b, o, u, m, h[o + v], c[o + v], c, h, mcoff, mcw, mnc, mlb,
+                                  G, hkey, hnode, hpos, hsize)
         # the moves that end on a lowered grain: a grain whose own h fell is queued, and
         # `lower_from` tests every move into it when it is taken out, with its final h; only
         # the moves into the others are tested here
@@ -95,9 +129,8 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                     n = (ni + pad) * row + nj + pad
                     if (flag[b, ni, nj] & 48) == 16 and hpos[o + n] < 0:
                         flag[b, ni, nj] |= ti.i8(32)
-                        for m in range(moff.shape[0]):
-                            lower(b, o, n - moff[m], m, n, c, h, mcoff, mcw, mnc, mlb, G,
-                                  hkey, hnode, hpos, hsize)
+                        lower_into(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
+                                   hpos, hsize)
         n_lowered = lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
                                hsize)
         for q in range(path_len[b]):
