@@ -342,3 +342,44 @@ def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
     assert list(zip(xm[:-1], xcell[:-1, 0], xcell[:-1, 1])) == pairs and xm[-1] == -1
     if move_cost == "endpoints":
         assert len(pairs) == 0
+
+
+@pytest.mark.parametrize("stencil", [4, 32, 48])
+def test_padded_layout_keeps_the_node_order_and_checkpoints_hold_the_plain_grids(stencil):
+    """The kernels' flat padded layout (model/layout.py): padded indices run in the order of
+    (i, j), which the search's tie rule relies on; the pad is as wide as the longest move and
+    holds what makes every test fail (h infinite, c zero, G infinite, as on the targets); and
+    the checkpoint holds (B, n_r, n_h) grids, which load back into an engine unchanged."""
+    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.layout import Layout
+
+    lattice = Lattice(0.5, 16, stencil, 1.0)
+    lay = Layout(lattice)
+    assert lay.pad == max(max(abs(a), abs(b)) for a, b, _ in lattice.moves)
+    order = [lay.node(i, j) for i in range(lattice.n_r) for j in range(lattice.n_h)]
+    assert order == sorted(order) and len(set(order)) == lattice.n_nodes
+    grid = np.arange(2 * lattice.n_nodes, dtype=float).reshape(2, lattice.n_r, lattice.n_h)
+    flat = lay.embed(grid, -1.0)
+    np.testing.assert_array_equal(lay.interior(flat), grid)
+    assert (flat == -1.0).sum() == 2 * (lay.size - lattice.n_nodes)
+
+    eng = BandEngine(lattice, Strengths("uniform", 0.3), 2, 10, 0, 1.0, 5)
+    eng.advance(4)
+    inside = lay.embed(np.ones((2, lattice.n_r, lattice.n_h), dtype=bool), False)
+    h, c = eng.h.to_numpy().reshape(2, -1), eng.c.to_numpy().reshape(2, -1)
+    assert np.isinf(h[~inside]).all() and (c[~inside] == 0).all()
+    assert np.isfinite(h[inside]).all() and (c[inside] > 0).any()
+    G = lay.interior(eng.G.to_numpy())
+    assert np.isinf(eng.G.to_numpy()[~inside[0]]).all()
+    assert (np.isinf(G) == lattice.target_mask()).all()
+    state = eng.get_state()
+    for name in ("h", "c", "mu"):
+        assert state[name].shape == (2, lattice.n_r, lattice.n_h)
+        np.testing.assert_array_equal(state[name], eng.fields()[name])
+    other = BandEngine(lattice, Strengths("uniform", 0.3), 2, 10, 0, 1.0, 5)
+    other.set_state(state)
+    np.testing.assert_array_equal(other.h.to_numpy(), eng.h.to_numpy())
+    np.testing.assert_array_equal(other.c.to_numpy(), eng.c.to_numpy())
+    eng.advance(6)
+    other.advance(6)
+    np.testing.assert_array_equal(eng.export()["records_cost"], other.export()["records_cost"])
