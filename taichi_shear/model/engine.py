@@ -51,11 +51,13 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         "h": (fp, padded),                    # the lower bound of the cost-to-go
         # the search: cost from the split, stamp (search.py), the move into each node
         "g": (fp, padded), "seen": ("i32", padded), "pred": ("i8", padded),
-        "flag": ("i8", grid),
+        "counted": ("i8", grid if want_occurrence else (1, 1, 1)),   # kernels.py
         "hkey": (fp, padded), "hnode": ("i32", padded), "hpos": ("i32", padded),
         "hsize": ("i32", (B,)),
-        "stack": ("i32", padded),             # the nodes the search expanded
-        "ntop": ("i32", (B,)),                # how many, between two steps of a band
+        "expanded": ("i32", padded),          # the nodes the search expanded
+        "n_expanded": ("i32", (B,)),          # how many, between two steps of a band
+        # the grains whose weight the refresh lowered, for the repair, and how many
+        "decreased": ("i32", padded), "n_decreased": ("i32", (B,)),
         "chain": ("i32", padded),             # the band's move ends, target first
         "nmoves": ("i32", (B,)), "goal": ("i32", (B,)),
         "bcost": (fp, (B,)),                  # the band's cost
@@ -153,7 +155,7 @@ class BandEngine:
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.offsets = self._upload_ints(np.array(refresh_offsets(xi)).reshape(-1, 2))
-        self._k["init"](self.mu, self.c, self.h, self.flag, self.seen, self.ub, self.hkey,
+        self._k["init"](self.mu, self.c, self.h, self.counted, self.seen, self.ub, self.hkey,
                         self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
                         self.moff, self.mcoff, self.mcw, self.mnc, self.mlb, self.G,
                         self.seed, lattice.j_top, self.layout.pad)
@@ -205,9 +207,11 @@ class BandEngine:
 
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
-        self._k["advance"](self.mu, self.c, self.h, self.g, self.seen, self.pred, self.flag,
-                           self.hkey, self.hnode, self.hpos, self.hsize, self.stack, self.chain,
-                           self.ntop, self.goal, self.nmoves, self.ub, self.bcost, self.w_r,
+        self._k["advance"](self.mu, self.c, self.h, self.g, self.seen, self.pred, self.counted,
+                           self.hkey, self.hnode, self.hpos, self.hsize, self.expanded,
+                           self.chain, self.n_expanded, self.decreased, self.n_decreased,
+                           self.goal, self.nmoves, self.ub,
+                           self.bcost, self.w_r,
                            self.p_row, self.qtab, self.moff, self.mcoff, self.mcell, self.mcw,
                            self.mnc, self.mlb, self.G, self.xm, self.xoff, self.offsets,
                            self.path, self.path_len,
@@ -249,9 +253,9 @@ class BandEngine:
         return out
 
     # --- checkpoint / resume: the whole state of a case between two chunks ---
-    #: Every array a later band reads. The per-band scratch (g, seen, pred, flag, scratch,
-    #: the heap, stack, chain and their lengths) is empty, zero or stamped with an older
-    #: step between bands and is not part of the state.
+    #: Every array a later band reads. The per-band scratch (g, seen, pred, counted,
+    #: scratch, the heap, expanded, decreased, chain and their lengths) is empty, zero or
+    #: stamped with an older step between bands and is not part of the state.
     STATE_ARRAYS = ("mu", "c", "h", "ub", "steps_done", "err", "work", "occurrence", "omega",
                     "rec_kind", "rec_end", "rec_cost", "path", "path_len")
 

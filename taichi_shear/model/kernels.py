@@ -17,7 +17,9 @@ only that table. One step (band) of one replica, one `ti.func` each, in this ord
   5. refresh: redraw mu within the refresh radius xi of the band's grains;
   6. repair: where a weight went down, lower h until it is consistent again (repair.py);
      the chain's cost under the new weights is the next search's limit.
-Move costs and their bounds are in stencil.py, the queue in heap.py. `advance` runs them
+Move costs and their bounds are in stencil.py, the queue in heap.py, and how the per-node
+arrays lie in memory (flat, each replica's lattice padded so that no move needs a bounds
+test; `o` is a replica's offset) in layout.py. `advance` runs them
 all, band after band; with `phase` >= 0 it runs one step of one band, which is how the
 benchmark times each step (bench.bench_breakdown) with the same code.
 
@@ -137,17 +139,17 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         return n_moves
 
     @ti.func
-    def count_occurrence(b, path: ti.template(), n_path, flag: ti.template(),
+    def count_occurrence(b, path: ti.template(), n_path, counted: ti.template(),
                          occurrence: ti.template()):
-        """A grain the band crosses twice (two moves touching it) counts once: bit 4 of flag
+        """A grain the band crosses twice (two moves touching it) counts once: `counted`
         marks it while counting."""
         for q in range(n_path):
             pi, pj = path[b, q, 0], path[b, q, 1]
-            if (flag[b, pi, pj] & 4) == 0:
-                flag[b, pi, pj] |= ti.i8(4)
+            if counted[b, pi, pj] == 0:
+                counted[b, pi, pj] = ti.i8(1)
                 occurrence[b, pi, pj] += 1
         for q in range(n_path):
-            flag[b, path[b, q, 0], path[b, q, 1]] = ti.i8(0)
+            counted[b, path[b, q, 0], path[b, q, 1]] = ti.i8(0)
 
     @ti.func
     def count_omega(b, path: ti.template(), n_path, i_end, j_end, scratch: ti.template(),
@@ -185,7 +187,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
 
     @ti.func
     def record(b, k, bcost: ti.template(), path: ti.template(), path_len: ti.template(),
-               flag: ti.template(), occurrence: ti.template(), omega: ti.template(),
+               counted: ti.template(), occurrence: ti.template(), omega: ti.template(),
                scratch: ti.template(), rec_kind: ti.template(), rec_end: ti.template(),
                rec_cost: ti.template(), rec_span: ti.template(), n_r, n_h, i_split, j_top):
         """3. Record band k (k >= 0: past the burn-in): its kind, end and cost, its span of
@@ -209,19 +211,20 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             rec_span[b, k, 0] = lo
             rec_span[b, k, 1] = hi
         if ti.static(want_occurrence):
-            count_occurrence(b, path, n_path, flag, occurrence)
+            count_occurrence(b, path, n_path, counted, occurrence)
         if ti.static(want_omega):
             count_omega(b, path, n_path, i, j, scratch, omega, n_r, n_h, j_top)
 
     @ti.func
     def refresh(b, o, new_step, seed, path: ti.template(), path_len: ti.template(),
                 offsets: ti.template(), qtab: ti.template(), w_r: ti.template(),
-                p_row: ti.template(), mu: ti.template(), c: ti.template(), flag: ti.template(),
-                n_r, n_h, row, pad):
+                p_row: ti.template(), mu: ti.template(), c: ti.template(),
+                decreased: ti.template(), n_decreased: ti.template(), n_r, n_h, row, pad):
         """5. Redraw mu within xi of the band (the draw is keyed on the step, so a grain
-        reached twice gets the same value twice) and mark each weight that went down with
-        flag 2, for the repair (repair.py); a weight that went up leaves h a lower bound and
+        reached twice gets the same value twice) and list each grain whose weight went down,
+        once, for the repair (repair.py); a weight that went up leaves h a lower bound and
         needs nothing."""
+        n_dec = 0
         for q in range(path_len[b]):
             for k_o in range(offsets.shape[0]):
                 ni = path[b, q, 0] + offsets[k_o, 0]
@@ -231,12 +234,14 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
                     new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
                     if new_c < c[n]:
-                        flag[b, ni, nj] = ti.i8(2)
+                        decreased[o + n_dec] = n - o
+                        n_dec += 1
                     mu[b, ni, nj] = new_mu
                     c[n] = new_c
+        n_decreased[b] = n_dec
 
     @ti.kernel
-    def init_replicas(mu: nd(), c: nd(), h: nd(), flag: nd(), seen: nd(), ub: nd(),
+    def init_replicas(mu: nd(), c: nd(), h: nd(), counted: nd(), seen: nd(), ub: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcw: nd(),
                       mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32,
@@ -260,7 +265,8 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             for i, j in ti.ndrange(n_r, n_h):
                 mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
                 c[o + (i + pad) * row + j + pad] = w_r[i] * p_row[j] * mu[b, i, j]
-                flag[b, i, j] = ti.i8(0)
+                if ti.static(want_occurrence):
+                    counted[b, i, j] = ti.i8(0)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
                     x = (i + pad) * row + j + pad
@@ -275,9 +281,10 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     PH_SEARCH, PH_TRACE, PH_RECORD, PH_UPDATE, PH_REFRESH, PH_REPAIR = range(6)
 
     @ti.kernel
-    def advance(mu: nd(), c: nd(), h: nd(), g: nd(), seen: nd(), pred: nd(), flag: nd(),
-                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), stack: nd(), chain: nd(),
-                ntop: nd(), goal: nd(), nmoves: nd(), ub: nd(), bcost: nd(),
+    def advance(mu: nd(), c: nd(), h: nd(), g: nd(), seen: nd(), pred: nd(), counted: nd(),
+                hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), expanded: nd(), chain: nd(),
+                n_expanded: nd(), decreased: nd(), n_decreased: nd(), goal: nd(), nmoves: nd(),
+                ub: nd(), bcost: nd(),
                 w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcell: nd(),
                 mcw: nd(), mnc: nd(), mlb: nd(), G: nd(), xm: nd(), xoff: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
@@ -298,27 +305,27 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             for _s in range(n_loop):
                 step = steps_done[b]
                 if phase < 0 or phase == PH_SEARCH:
-                    goal[b], ntop[b] = search(b, o, step, ub, c, h, g, seen, pred, stack, moff,
-                                              mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
-                                              hsize, row, pad, x_split, j_top)
-                    work[b, 0] += ntop[b]
+                    goal[b], n_expanded[b] = search(b, o, step, ub, c, h, g, seen, pred,
+                                                    expanded, moff, mcoff, mcw, mnc, mlb, G,
+                                                    hkey, hnode, hpos, hsize, row, pad,
+                                                    x_split, j_top)
+                    work[b, 0] += n_expanded[b]
                 if phase < 0 or phase == PH_TRACE:
                     nmoves[b] = trace(b, o, goal[b], pred, c, moff, mcoff, mcell, mcw, mnc,
                                       chain, path, path_len, bcost, err, n_nodes, row, pad,
                                       i_split, x_split)
                 if (phase < 0 or phase == PH_RECORD) and step >= burn_in:
-                    record(b, step - burn_in, bcost, path, path_len, flag, occurrence, omega,
+                    record(b, step - burn_in, bcost, path, path_len, counted, occurrence, omega,
                            scratch, rec_kind, rec_end, rec_cost, rec_span, n_r, n_h, i_split,
                            j_top)
                 if (phase < 0 or phase == PH_UPDATE) and goal[b] >= 0:
-                    update(b, o, goal[b], ntop[b], h, g, stack)
+                    update(b, o, goal[b], n_expanded[b], h, g, expanded)
                 if phase < 0 or phase == PH_REFRESH:
                     refresh(b, o, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu,
-                            c, flag, n_r, n_h, row, pad)
+                            c, decreased, n_decreased, n_r, n_h, row, pad)
                 if phase < 0 or phase == PH_REPAIR:
-                    work[b, 1] += repair(b, o, path, path_len, offsets, flag, c, h, moff, mcoff,
-                                         mcw, mnc, mlb, G, xm, xoff, hkey, hnode, hpos, hsize,
-                                         n_r, n_h, row, pad)
+                    work[b, 1] += repair(b, o, decreased, n_decreased, c, h, moff, mcoff, mcw,
+                                         mnc, mlb, G, xm, xoff, hkey, hnode, hpos, hsize)
                     ub[b] = chain_cost(b, o, nmoves[b], chain, pred, c, moff, mcoff, mcw, mnc)
                     steps_done[b] = step + 1
 

@@ -93,52 +93,32 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         return n_popped
 
     @ti.func
-    def repair(b, o, path: ti.template(), path_len: ti.template(), offsets: ti.template(),
-               flag: ti.template(), c: ti.template(), h: ti.template(), moff: ti.template(),
-               mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(),
-               mlb: ti.template(), G: ti.template(), xm: ti.template(), xoff: ti.template(),
-               hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
-               hsize: ti.template(), n_r, n_h, row, pad):
-        """6. Test every move that pays for a grain whose weight went down (flag 2; bits 16
-        and 32: done, for a grain within xi of the band twice), then propagate
-        (`lower_from`). Leaves flag all zero; returns the number of nodes lowered."""
-        for q in range(path_len[b]):
-            for k_o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[k_o, 0]
-                nj = path[b, q, 1] + offsets[k_o, 1]
-                if 0 <= ni < n_r and 0 <= nj < n_h:
-                    if (flag[b, ni, nj] & 3) == 2 and (flag[b, ni, nj] & 16) == 0:
-                        flag[b, ni, nj] |= ti.i8(16)
-                        n = (ni + pad) * row + nj + pad
-                        lower_own(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
-                                  hpos, hsize)                  # the grain's own moves
-                        for k in range(xm.shape[0] - 1):        # the crossers
-                            m = xm[k]
-                            u = n - xoff[k]
-                            v = u + moff[m]
-                            lower(b, o, u, m, h[o + v], c[o + v], c, h, mcoff, mcw, mnc, mlb,
-                                  G, hkey, hnode, hpos, hsize)
+    def repair(b, o, decreased: ti.template(), n_decreased: ti.template(), c: ti.template(),
+               h: ti.template(), moff: ti.template(), mcoff: ti.template(), mcw: ti.template(),
+               mnc: ti.template(), mlb: ti.template(), G: ti.template(), xm: ti.template(),
+               xoff: ti.template(), hkey: ti.template(), hnode: ti.template(),
+               hpos: ti.template(), hsize: ti.template()):
+        """6. Test every move that pays for a grain whose weight went down (the refresh
+        listed them in `decreased`, each once), then propagate (`lower_from`). Returns the
+        number of nodes lowered."""
+        for k_d in range(n_decreased[b]):
+            n = decreased[o + k_d]
+            lower_own(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
+                      hsize)                                    # the grain's own moves
+            for k in range(xm.shape[0] - 1):                    # the crossers
+                m = xm[k]
+                u = n - xoff[k]
+                v = u + moff[m]
+                lower(b, o, u, m, h[o + v], c[o + v], c, h, mcoff, mcw, mnc, mlb, G, hkey,
+                      hnode, hpos, hsize)
         # the moves that end on a lowered grain: a grain whose own h fell is queued, and
         # `lower_from` tests every move into it when it is taken out, with its final h; only
         # the moves into the others are tested here
-        for q in range(path_len[b]):
-            for k_o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[k_o, 0]
-                nj = path[b, q, 1] + offsets[k_o, 1]
-                if 0 <= ni < n_r and 0 <= nj < n_h:
-                    n = (ni + pad) * row + nj + pad
-                    if (flag[b, ni, nj] & 48) == 16 and hpos[o + n] < 0:
-                        flag[b, ni, nj] |= ti.i8(32)
-                        lower_into(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
-                                   hpos, hsize)
-        n_lowered = lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
-                               hsize)
-        for q in range(path_len[b]):
-            for k_o in range(offsets.shape[0]):
-                ni = path[b, q, 0] + offsets[k_o, 0]
-                nj = path[b, q, 1] + offsets[k_o, 1]
-                if 0 <= ni < n_r and 0 <= nj < n_h:
-                    flag[b, ni, nj] = ti.i8(0)
-        return n_lowered
+        for k_d in range(n_decreased[b]):
+            n = decreased[o + k_d]
+            if hpos[o + n] < 0:
+                lower_into(b, o, n, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos,
+                           hsize)
+        return lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize)
 
     return lower_from, repair

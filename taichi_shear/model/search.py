@@ -41,13 +41,13 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
 
     @ti.func
     def astar(b, o, s_open, limit, c: ti.template(), h: ti.template(), g: ti.template(),
-              seen: ti.template(), pred: ti.template(), stack: ti.template(),
+              seen: ti.template(), pred: ti.template(), expanded: ti.template(),
               moff: ti.template(), mcoff: ti.template(), mcw: ti.template(),
               mnc: ti.template(), mlb: ti.template(), G: ti.template(), hkey: ti.template(),
               hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
               row, pad, x_split, j_top):
         """One A* search from the split node; returns (goal node or -1, nodes expanded).
-        Expanded nodes are listed in `stack`; the heap is left empty."""
+        Expanded nodes are listed in `expanded`; the heap is left empty."""
         s_closed = s_open + 1
         g[o + x_split] = ti.cast(0.0, fp)
         seen[o + x_split] = s_open
@@ -70,7 +70,7 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                     c_star = gx
                 continue
             seen[o + x] = s_closed
-            stack[o + n_closed] = x
+            expanded[o + n_closed] = x
             n_closed += 1
             gx = g[o + x]
             cx = c[o + x]
@@ -106,28 +106,28 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
     @ti.func
     def search(b, o, step, ub: ti.template(), c: ti.template(), h: ti.template(),
                g: ti.template(), seen: ti.template(), pred: ti.template(),
-               stack: ti.template(), moff: ti.template(), mcoff: ti.template(),
+               expanded: ti.template(), moff: ti.template(), mcoff: ti.template(),
                mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
                hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
                hsize: ti.template(), row, pad, x_split, j_top):
         """1. The band's A* search (module docstring); returns (goal, nodes expanded)."""
         limit = ub[b] * (1.0 + LIMIT_SLACK)
-        goal, n_closed = astar(b, o, 4 * step + 1, limit, c, h, g, seen, pred, stack, moff,
-                               mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize, row, pad,
-                               x_split, j_top)
+        goal, n_closed = astar(b, o, 4 * step + 1, limit, c, h, g, seen, pred, expanded,
+                               moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize, row,
+                               pad, x_split, j_top)
         if goal < 0:        # never expected: the limit is a real path's cost, with slack
             goal, n_closed = astar(b, o, 4 * step + 3, ti.cast(NO_LIMIT, fp), c, h, g, seen,
-                                   pred, stack, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
+                                   pred, expanded, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
                                    hpos, hsize, row, pad, x_split, j_top)
         return goal, n_closed
 
     @ti.func
     def update(b, o, goal, n_closed, h: ti.template(), g: ti.template(),
-               stack: ti.template()):
+               expanded: ti.template()):
         """4. h(x) = C* - g(x) for every expanded node (never lower than it was)."""
         c_star = g[o + goal]
         for k in range(n_closed):
-            x = stack[o + k]
+            x = expanded[o + k]
             h[o + x] = ti.max(h[o + x], c_star - g[o + x])
 
     @ti.func

@@ -7,7 +7,8 @@ any result:
 * two lower bounds of every move's cost, tried in turn before its grains are summed:
   - `mlb[m, 0] * G[u]`: `mlb[m, 0]` is the move's total weight (its length) and G[u] the
     smallest c any grain of any move from or to u can have (the smallest strength times the
-    smallest (r/R)^2 p(h) s(h) within the stencil's reach);
+    smallest (r/R)^2 p(h) s(h) within the stencil's reach; on the device G is infinite on the
+    targets and the pad, layout.py);
   - `mlb[m, 1] * c(start) + mlb[m, 2] * c(end) + mlb[m, 3] * G[u]`: the move's two end grains
     exactly, its interior grains at the bound (`end_bound`). The ends are the whole move for
     the eight nearest moves and for the "endpoints" convention, and both of their c are at
