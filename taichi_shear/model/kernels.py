@@ -19,9 +19,9 @@ only that table. One step (band) of one replica, one `ti.func` each, in this ord
      the chain's cost under the new weights is the next search's limit.
 Move costs and their bounds are in stencil.py, the queue in heap.py, and how the per-node
 arrays lie in memory (flat, each replica's lattice padded so that no move needs a bounds
-test; `o` is a replica's offset) in layout.py. `advance` runs them
-all, band after band; with `phase` >= 0 it runs one step of one band, which is how the
-benchmark times each step (bench.bench_breakdown) with the same code.
+test; `o` is a replica's offset) in layout.py. `advance` runs the steps, band after band;
+with `phase` >= 0 it runs one step of one band, which is how the benchmark times each step
+(bench.bench_breakdown) with the same code.
 
 Why this is cheap: a weight that goes up never breaks a lower bound, so the only repair is
 where weights went down, and the search expands only the nodes whose f = g + h is below the
