@@ -15,7 +15,7 @@ def heap_funcs(fp):
     INF = float("inf")
 
     @ti.func
-    def heap_swap(b, o, k1, k2, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+    def heap_swap(o, k1, k2, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
         key1, node1 = hkey[o + k1], hnode[o + k1]
         hkey[o + k1] = hkey[o + k2]
         hnode[o + k1] = hnode[o + k2]
@@ -25,25 +25,25 @@ def heap_funcs(fp):
         hpos[o + node1] = k2
 
     @ti.func
-    def sift_up(b, o, k0, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+    def sift_up(o, k0, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
         k = k0
         while k > 0:
             parent = (k - 1) // 2
             if hkey[o + k] < hkey[o + parent]:
-                heap_swap(b, o, k, parent, hkey, hnode, hpos)
+                heap_swap(o, k, parent, hkey, hnode, hpos)
                 k = parent
             else:
                 break
 
     @ti.func
-    def sift_down(b, o, k0, size, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+    def sift_down(o, k0, size, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
         k = k0
         while 2 * k + 1 < size:
             child = 2 * k + 1
             if child + 1 < size and hkey[o + child + 1] < hkey[o + child]:
                 child += 1
             if hkey[o + child] < hkey[o + k]:
-                heap_swap(b, o, k, child, hkey, hnode, hpos)
+                heap_swap(o, k, child, hkey, hnode, hpos)
                 k = child
             else:
                 break
@@ -60,14 +60,14 @@ def heap_funcs(fp):
                 hkey[o + k] = key
                 hnode[o + k] = node
                 hpos[o + node] = k
-                sift_up(b, o, k, hkey, hnode, hpos)
+                sift_up(o, k, hkey, hnode, hpos)
         else:
             old = hkey[o + k]
             hkey[o + k] = key
             if key < old:
-                sift_up(b, o, k, hkey, hnode, hpos)
+                sift_up(o, k, hkey, hnode, hpos)
             else:
-                sift_down(b, o, k, hsize[b], hkey, hnode, hpos)
+                sift_down(o, k, hsize[b], hkey, hnode, hpos)
 
     @ti.func
     def heap_pop(b, o, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
@@ -80,7 +80,7 @@ def heap_funcs(fp):
             hkey[o] = hkey[o + last]
             hnode[o] = hnode[o + last]
             hpos[o + hnode[o]] = 0
-            sift_down(b, o, 0, last, hkey, hnode, hpos)
+            sift_down(o, 0, last, hkey, hnode, hpos)
         return node
 
     return heap_set, heap_pop

@@ -98,6 +98,11 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
 
     @ti.func
+    def padded_node(i, j, row, pad):
+        """Lattice node (i, j) as a replica's padded flat index (layout.Layout.node)."""
+        return (i + pad) * row + j + pad
+
+    @ti.func
     def trace(b, o, goal, pred: ti.template(), c: ti.template(), moff: ti.template(),
               mcoff: ti.template(), mcell: ti.template(), mcw: ti.template(),
               mnc: ti.template(), chain: ti.template(), path: ti.template(),
@@ -230,14 +235,14 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 ni = path[b, q, 0] + offsets[k_o, 0]
                 nj = path[b, q, 1] + offsets[k_o, 1]
                 if 0 <= ni < n_r and 0 <= nj < n_h:
-                    n = o + (ni + pad) * row + nj + pad
+                    x = padded_node(ni, nj, row, pad)
                     new_mu = draw_mu(qtab, seed, b, new_step, ni * n_h + nj)
                     new_c = ti.cast(w_r[ni] * p_row[nj] * new_mu, fp)
-                    if new_c < c[n]:
-                        decreased[o + n_dec] = n - o
+                    if new_c < c[o + x]:
+                        decreased[o + n_dec] = x
                         n_dec += 1
                     mu[b, ni, nj] = new_mu
-                    c[n] = new_c
+                    c[o + x] = new_c
         n_decreased[b] = n_dec
 
     @ti.kernel
@@ -264,12 +269,12 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 hpos[o + x] = -1
             for i, j in ti.ndrange(n_r, n_h):
                 mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
-                c[o + (i + pad) * row + j + pad] = w_r[i] * p_row[j] * mu[b, i, j]
+                c[o + padded_node(i, j, row, pad)] = w_r[i] * p_row[j] * mu[b, i, j]
                 if ti.static(want_occurrence):
                     counted[b, i, j] = ti.i8(0)
             for i, j in ti.ndrange(n_r, n_h):
                 if is_target(i, j, j_top):
-                    x = (i + pad) * row + j + pad
+                    x = padded_node(i, j, row, pad)
                     h[o + x] = ti.cast(0.0, fp)
                     heap_set(b, o, x, h[o + x], hkey, hnode, hpos, hsize)
             lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize)
@@ -297,7 +302,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         n_nodes = n_r * n_h
         size = G.shape[0]
         row = n_h + 2 * pad
-        x_split = (i_split + pad) * row + pad
+        x_split = padded_node(i_split, 0, row, pad)
         ti.loop_config(block_dim=1)
         for b in range(B):
             o = b * size
@@ -307,8 +312,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 if phase < 0 or phase == PH_SEARCH:
                     goal[b], n_expanded[b] = search(b, o, step, ub, c, h, g, seen, pred,
                                                     expanded, moff, mcoff, mcw, mnc, mlb, G,
-                                                    hkey, hnode, hpos, hsize, row, pad,
-                                                    x_split, j_top)
+                                                    hkey, hnode, hpos, hsize, x_split)
                     work[b, 0] += n_expanded[b]
                 if phase < 0 or phase == PH_TRACE:
                     nmoves[b] = trace(b, o, goal[b], pred, c, moff, mcoff, mcell, mcw, mnc,

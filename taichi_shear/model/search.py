@@ -44,8 +44,7 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
               seen: ti.template(), pred: ti.template(), expanded: ti.template(),
               moff: ti.template(), mcoff: ti.template(), mcw: ti.template(),
               mnc: ti.template(), mlb: ti.template(), G: ti.template(), hkey: ti.template(),
-              hnode: ti.template(), hpos: ti.template(), hsize: ti.template(),
-              row, pad, x_split, j_top):
+              hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), x_split):
         """One A* search from the split node; returns (goal node or -1, nodes expanded).
         Expanded nodes are listed in `expanded`; the heap is left empty."""
         s_closed = s_open + 1
@@ -109,16 +108,16 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                expanded: ti.template(), moff: ti.template(), mcoff: ti.template(),
                mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
                hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
-               hsize: ti.template(), row, pad, x_split, j_top):
+               hsize: ti.template(), x_split):
         """1. The band's A* search (module docstring); returns (goal, nodes expanded)."""
         limit = ub[b] * (1.0 + LIMIT_SLACK)
         goal, n_closed = astar(b, o, 4 * step + 1, limit, c, h, g, seen, pred, expanded,
-                               moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize, row,
-                               pad, x_split, j_top)
+                               moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize,
+                               x_split)
         if goal < 0:        # never expected: the limit is a real path's cost, with slack
             goal, n_closed = astar(b, o, 4 * step + 3, ti.cast(NO_LIMIT, fp), c, h, g, seen,
                                    pred, expanded, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
-                                   hpos, hsize, row, pad, x_split, j_top)
+                                   hpos, hsize, x_split)
         return goal, n_closed
 
     @ti.func
