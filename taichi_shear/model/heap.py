@@ -14,39 +14,53 @@ def heap_funcs(fp):
     """(heap_set, heap_pop) as ti.funcs for keys of precision fp."""
     INF = float("inf")
 
+    # The sifts move a hole instead of swapping: the moving entry is written once, where it
+    # stops, and each entry it passes once; the comparisons are a swapping sift's, so every
+    # entry ends where a swapping sift puts it (the heap, and the order of ties, unchanged).
     @ti.func
-    def heap_swap(o, k1, k2, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
-        key1, node1 = hkey[o + k1], hnode[o + k1]
-        hkey[o + k1] = hkey[o + k2]
-        hnode[o + k1] = hnode[o + k2]
-        hpos[o + hnode[o + k1]] = k1
-        hkey[o + k2] = key1
-        hnode[o + k2] = node1
-        hpos[o + node1] = k2
-
-    @ti.func
-    def sift_up(o, k0, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+    def sift_up(o, k0, key, node, hkey: ti.template(), hnode: ti.template(),
+                hpos: ti.template()):
+        """Place (key, node) at slot k0 or above it."""
         k = k0
         while k > 0:
             parent = (k - 1) // 2
-            if hkey[o + k] < hkey[o + parent]:
-                heap_swap(o, k, parent, hkey, hnode, hpos)
+            kp = hkey[o + parent]
+            if key < kp:
+                np_ = hnode[o + parent]
+                hkey[o + k] = kp
+                hnode[o + k] = np_
+                hpos[o + np_] = k
                 k = parent
             else:
                 break
+        hkey[o + k] = key
+        hnode[o + k] = node
+        hpos[o + node] = k
 
     @ti.func
-    def sift_down(o, k0, size, hkey: ti.template(), hnode: ti.template(), hpos: ti.template()):
+    def sift_down(o, k0, size, key, node, hkey: ti.template(), hnode: ti.template(),
+                  hpos: ti.template()):
+        """Place (key, node) at slot k0 or below it, in a heap of `size` entries."""
         k = k0
         while 2 * k + 1 < size:
             child = 2 * k + 1
-            if child + 1 < size and hkey[o + child + 1] < hkey[o + child]:
-                child += 1
-            if hkey[o + child] < hkey[o + k]:
-                heap_swap(o, k, child, hkey, hnode, hpos)
+            kc = hkey[o + child]
+            if child + 1 < size:
+                kc2 = hkey[o + child + 1]
+                if kc2 < kc:
+                    child += 1
+                    kc = kc2
+            if kc < key:
+                nc = hnode[o + child]
+                hkey[o + k] = kc
+                hnode[o + k] = nc
+                hpos[o + nc] = k
                 k = child
             else:
                 break
+        hkey[o + k] = key
+        hnode[o + k] = node
+        hpos[o + node] = k
 
     @ti.func
     def heap_set(b, o, node, key, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
@@ -57,17 +71,12 @@ def heap_funcs(fp):
             if key < ti.cast(INF, fp):      # an unknown node waits outside the heap
                 k = hsize[b]
                 hsize[b] += 1
-                hkey[o + k] = key
-                hnode[o + k] = node
-                hpos[o + node] = k
-                sift_up(o, k, hkey, hnode, hpos)
+                sift_up(o, k, key, node, hkey, hnode, hpos)
         else:
-            old = hkey[o + k]
-            hkey[o + k] = key
-            if key < old:
-                sift_up(o, k, hkey, hnode, hpos)
+            if key < hkey[o + k]:
+                sift_up(o, k, key, node, hkey, hnode, hpos)
             else:
-                sift_down(o, k, hsize[b], hkey, hnode, hpos)
+                sift_down(o, k, hsize[b], key, node, hkey, hnode, hpos)
 
     @ti.func
     def heap_pop(b, o, hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
@@ -77,10 +86,7 @@ def heap_funcs(fp):
         last = hsize[b] - 1
         hsize[b] = last
         if last > 0:
-            hkey[o] = hkey[o + last]
-            hnode[o] = hnode[o + last]
-            hpos[o + hnode[o]] = 0
-            sift_down(o, 0, last, hkey, hnode, hpos)
+            sift_down(o, 0, last, hkey[o + last], hnode[o + last], hkey, hnode, hpos)
         return node
 
     return heap_set, heap_pop

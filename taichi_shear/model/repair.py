@@ -23,6 +23,7 @@ __all__ = ["repair_funcs"]
 
 def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
     """(lower_from, repair) as ti.funcs for precision fp."""
+    INF = float("inf")
 
     @ti.func
     def lower(b, o, u, m, hv, cv, c: ti.template(), h: ti.template(), mcoff: ti.template(),
@@ -34,13 +35,11 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         it fell; the cost's grains are summed only if its bounds do not already show the
         move cannot lower h(u) (nested tests: Taichi's `and` evaluates both sides)."""
         hu = h[o + u]
-        gb = G[u]
-        if hv + mlb[4 * m] * gb < hu:
-            if hv + end_bound(m, c[o + u], cv, gb, mlb) < hu:
-                w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
-                if w < hu:
-                    h[o + u] = w
-                    heap_set(b, o, u, w, hkey, hnode, hpos, hsize)
+        w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
+        if w < hu:
+            if G[u] < INF:
+                h[o + u] = w
+                heap_set(b, o, u, w, hkey, hnode, hpos, hsize)
 
     @ti.func
     def lower_own(b, o, u, c: ti.template(), h: ti.template(), moff: ti.template(),
@@ -56,12 +55,9 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         cu = c[o + u]
         for m in range(moff.shape[0]):
             v = u + moff[m]
-            hv = h[o + v]
-            if hv + mlb[4 * m] * gb < hu:
-                if hv + end_bound(m, cu, c[o + v], gb, mlb) < hu:
-                    w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
-                    if w < hu:
-                        hu = w
+            w = h[o + v] + edge_cost(o, u, m, c, mcoff, mcw, mnc)
+            if w < hu:
+                hu = w
         if hu < h_old:
             h[o + u] = hu
             heap_set(b, o, u, hu, hkey, hnode, hpos, hsize)

@@ -81,22 +81,13 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                     if sv == s_open:
                         gv_old = g[o + v]
                     hv = h[o + v]
-                    # the tests are nested so that each load is made only when the cheaper
-                    # test before it passed (Taichi's `and` evaluates both sides)
-                    lb = gx + mlb[4 * m] * gb
-                    if lb < gv_old:
-                        if lb + hv <= limit:
-                            lb2 = gx + end_bound(m, cx, c[o + v], gb, mlb)
-                            if lb2 < gv_old:
-                                if lb2 + hv <= limit:
-                                    gv = gx + edge_cost(o, x, m, c, mcoff, mcw, mnc)
-                                    if gv < gv_old:
-                                        if gv + hv <= limit:
-                                            g[o + v] = gv
-                                            seen[o + v] = s_open
-                                            pred[o + v] = ti.i8(m)
-                                            heap_set(b, o, v, gv + hv, hkey, hnode, hpos,
-                                                     hsize)
+                    gv = gx + edge_cost(o, x, m, c, mcoff, mcw, mnc)
+                    if gv < gv_old:
+                        if gv + hv <= limit:
+                            g[o + v] = gv
+                            seen[o + v] = s_open
+                            pred[o + v] = ti.i8(m)
+                            heap_set(b, o, v, gv + hv, hkey, hnode, hpos, hsize)
         for k in range(hsize[b]):          # what is left open is not needed
             hpos[o + hnode[o + k]] = -1
         hsize[b] = 0
