@@ -93,9 +93,9 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
 
     # an indexed binary min-heap per replica (key: f = g + h in the search, h in the repair)
     heap_set, heap_pop = heap_funcs(fp)
-    is_target, edge_cost, end_bound = stencil_funcs(fp)
-    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
-    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound)
+    is_target, edge_cost, move_cost = stencil_funcs(fp)
+    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost)
+    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, move_cost)
 
     @ti.func
     def padded_node(i, j, row, pad):

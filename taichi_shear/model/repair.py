@@ -21,7 +21,7 @@ import taichi as ti
 __all__ = ["repair_funcs"]
 
 
-def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
+def repair_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
     """(lower_from, repair) as ti.funcs for precision fp."""
     INF = float("inf")
 
@@ -35,7 +35,7 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         it fell; the cost's grains are summed only if its bounds do not already show the
         move cannot lower h(u) (nested tests: Taichi's `and` evaluates both sides)."""
         hu = h[o + u]
-        w = hv + edge_cost(o, u, m, c, mcoff, mcw, mnc)
+        w = hv + move_cost(o, u, m, c[o + u], cv, c, mcoff, mcw, mnc)
         if w < hu:
             if G[u] < INF:
                 h[o + u] = w
@@ -55,7 +55,7 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
         cu = c[o + u]
         for m in range(moff.shape[0]):
             v = u + moff[m]
-            w = h[o + v] + edge_cost(o, u, m, c, mcoff, mcw, mnc)
+            w = h[o + v] + move_cost(o, u, m, cu, c[o + v], c, mcoff, mcw, mnc)
             if w < hu:
                 hu = w
         if hu < h_old:

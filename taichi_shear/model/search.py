@@ -33,7 +33,7 @@ __all__ = ["search_funcs", "LIMIT_SLACK"]
 LIMIT_SLACK = 1e-4
 
 
-def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
+def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
     """(search, update, chain_cost) as ti.funcs for precision fp."""
     INF = float("inf")
     # the retry's limit: above every real path, below the pad's infinite h
@@ -81,7 +81,7 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, end_bound):
                     if sv == s_open:
                         gv_old = g[o + v]
                     hv = h[o + v]
-                    gv = gx + edge_cost(o, x, m, c, mcoff, mcw, mnc)
+                    gv = gx + move_cost(o, x, m, cx, c[o + v], c, mcoff, mcw, mnc)
                     if gv < gv_old:
                         if gv + hv <= limit:
                             g[o + v] = gv

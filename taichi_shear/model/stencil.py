@@ -79,8 +79,19 @@ def stencil_funcs(fp):
         return cost
 
     @ti.func
-    def end_bound(m, c_start, c_end, g, mlb: ti.template()):
-        """The second lower bound of move m's cost (module docstring)."""
-        return mlb[4 * m + 1] * c_start + mlb[4 * m + 2] * c_end + mlb[4 * m + 3] * g
+    def move_cost(o, u, m, c_start, c_end, c: ti.template(), mcoff: ti.template(),
+                  mcw: ti.template(), mnc: ti.template()):
+        """`edge_cost` with the c of the move's two ends given (the callers have them at
+        hand): a move's first grain is its start, its last its end (`Lattice.cells`), so only
+        its interior grains are loaded, each under its own test (a fixed pattern per move,
+        where a loop of varying length mispredicts its exit). The terms are added in the
+        table's order, as `edge_cost` adds them: the same cost, bit for bit."""
+        n = mnc[m]
+        r = MAX_CELLS * m
+        cost = mcw[r] * c_start
+        for k in ti.static(range(1, MAX_CELLS - 1)):
+            if k < n - 1:
+                cost += mcw[r + k] * c[o + u + mcoff[r + k]]
+        return cost + mcw[r + n - 1] * c_end
 
-    return is_target, edge_cost, end_bound
+    return is_target, edge_cost, move_cost
