@@ -35,11 +35,12 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
         it fell; the cost's grains are summed only if its bounds do not already show the
         move cannot lower h(u) (nested tests: Taichi's `and` evaluates both sides)."""
         hu = h[o + u]
-        w = hv + move_cost(o, u, m, c[o + u], cv, c, mcoff, mcw, mnc)
-        if w < hu:
-            if G[u] < INF:
-                h[o + u] = w
-                heap_set(b, o, u, w, hkey, hnode, hpos, hsize)
+        if hv < hu:                 # a cost is >= 0: else the move cannot lower h(u)
+            w = hv + move_cost(o, u, m, c[o + u], cv, c, mcoff, mcw, mnc)
+            if w < hu:
+                if G[u] < INF:
+                    h[o + u] = w
+                    heap_set(b, o, u, w, hkey, hnode, hpos, hsize)
 
     @ti.func
     def lower_own(b, o, u, c: ti.template(), h: ti.template(), moff: ti.template(),
@@ -55,9 +56,11 @@ def repair_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
         cu = c[o + u]
         for m in range(moff.shape[0]):
             v = u + moff[m]
-            w = h[o + v] + move_cost(o, u, m, cu, c[o + v], c, mcoff, mcw, mnc)
-            if w < hu:
-                hu = w
+            hv = h[o + v]
+            if hv < hu:
+                w = hv + move_cost(o, u, m, cu, c[o + v], c, mcoff, mcw, mnc)
+                if w < hu:
+                    hu = w
         if hu < h_old:
             h[o + u] = hu
             heap_set(b, o, u, hu, hkey, hnode, hpos, hsize)
