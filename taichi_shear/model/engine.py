@@ -50,11 +50,12 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
         "mu": (fp, grid), "c": (fp, padded),
         "h": (fp, padded),                    # the lower bound of the cost-to-go
         # the search: cost from the split, stamp (search.py), the move into each node
-        "g": (fp, padded), "seen": ("i32", padded), "pred": ("i8", padded),
+        "g": (fp, padded), "pred": ("i8", padded),
         "counted": ("i8", grid if want_occurrence else (1, 1, 1)),   # kernels.py
         "hkey": (fp, padded), "hnode": ("i32", padded), "hpos": ("i32", padded),
         "hsize": ("i32", (B,)),
         "expanded": ("i32", padded),          # the nodes the search expanded
+        "g_expanded": (fp, padded),           # and their g (the update's C* - g)
         "n_expanded": ("i32", (B,)),          # how many, between two steps of a band
         # the grains whose weight the refresh lowered, for the repair, and how many
         "decreased": ("i32", padded), "n_decreased": ("i32", (B,)),
@@ -155,7 +156,7 @@ class BandEngine:
             arr.fill(0)
         self.scratch.from_numpy(np.zeros(self.scratch.shape, dtype=np.int8))
         self.offsets = self._upload_ints(np.array(refresh_offsets(xi)).reshape(-1, 2))
-        self._k["init"](self.mu, self.c, self.h, self.counted, self.seen, self.ub, self.hkey,
+        self._k["init"](self.mu, self.c, self.h, self.g, self.counted, self.ub, self.hkey,
                         self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
                         self.moff, self.mcoff, self.mcw, self.mnc, self.mlb, self.G,
                         self.seed, lattice.j_top, self.layout.pad)
@@ -207,7 +208,7 @@ class BandEngine:
 
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
-        self._k["advance"](self.mu, self.c, self.h, self.g, self.seen, self.pred, self.counted,
+        self._k["advance"](self.mu, self.c, self.h, self.g, self.g_expanded, self.pred, self.counted,
                            self.hkey, self.hnode, self.hpos, self.hsize, self.expanded,
                            self.chain, self.n_expanded, self.decreased, self.n_decreased,
                            self.goal, self.nmoves, self.ub,
@@ -253,9 +254,9 @@ class BandEngine:
         return out
 
     # --- checkpoint / resume: the whole state of a case between two chunks ---
-    #: Every array a later band reads. The per-band scratch (g, seen, pred, counted,
+    #: Every array a later band reads. The per-band scratch (g, g_expanded, pred, counted,
     #: scratch, the heap, expanded, decreased, chain and their lengths) is empty, zero or
-    #: stamped with an older step between bands and is not part of the state.
+    #: infinite (g) between bands, as a new engine has it, and is not part of the state.
     STATE_ARRAYS = ("mu", "c", "h", "ub", "steps_done", "err", "work", "occurrence", "omega",
                     "rec_kind", "rec_end", "rec_cost", "path", "path_len")
 

@@ -246,7 +246,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         n_decreased[b] = n_dec
 
     @ti.kernel
-    def init_replicas(mu: nd(), c: nd(), h: nd(), counted: nd(), seen: nd(), ub: nd(),
+    def init_replicas(mu: nd(), c: nd(), h: nd(), g: nd(), counted: nd(), ub: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcw: nd(),
                       mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32,
@@ -265,7 +265,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             for x in range(size):
                 c[o + x] = ti.cast(0.0, fp)
                 h[o + x] = ti.cast(INF, fp)
-                seen[o + x] = 0
+                g[o + x] = ti.cast(INF, fp)      # what every search starts from (search.py)
                 hpos[o + x] = -1
             for i, j in ti.ndrange(n_r, n_h):
                 mu[b, i, j] = draw_mu(qtab, seed, b, 0, i * n_h + j)
@@ -286,7 +286,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     PH_SEARCH, PH_TRACE, PH_RECORD, PH_UPDATE, PH_REFRESH, PH_REPAIR = range(6)
 
     @ti.kernel
-    def advance(mu: nd(), c: nd(), h: nd(), g: nd(), seen: nd(), pred: nd(), counted: nd(),
+    def advance(mu: nd(), c: nd(), h: nd(), g: nd(), g_expanded: nd(), pred: nd(), counted: nd(),
                 hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(), expanded: nd(), chain: nd(),
                 n_expanded: nd(), decreased: nd(), n_decreased: nd(), goal: nd(), nmoves: nd(),
                 ub: nd(), bcost: nd(),
@@ -310,9 +310,11 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
             for _s in range(n_loop):
                 step = steps_done[b]
                 if phase < 0 or phase == PH_SEARCH:
-                    goal[b], n_expanded[b] = search(b, o, step, ub, c, h, g, seen, pred,
-                                                    expanded, moff, mcoff, mcw, mnc, mlb, G,
-                                                    hkey, hnode, hpos, hsize, x_split)
+                    # the refresh's list of decreased grains is free until the refresh: the
+                    # search lists the targets it pops there
+                    goal[b], n_expanded[b] = search(b, o, ub, c, h, g, g_expanded, pred,
+                                                    expanded, decreased, moff, mcoff, mcw, mnc,
+                                                    G, hkey, hnode, hpos, hsize, x_split)
                     work[b, 0] += n_expanded[b]
                 if phase < 0 or phase == PH_TRACE:
                     nmoves[b] = trace(b, o, goal[b], pred, c, moff, mcoff, mcell, mcw, mnc,
@@ -323,7 +325,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                            scratch, rec_kind, rec_end, rec_cost, rec_span, n_r, n_h, i_split,
                            j_top)
                 if (phase < 0 or phase == PH_UPDATE) and goal[b] >= 0:
-                    update(b, o, goal[b], n_expanded[b], h, g, expanded)
+                    update(b, o, goal[b], n_expanded[b], h, g, g_expanded, expanded)
                 if phase < 0 or phase == PH_REFRESH:
                     refresh(b, o, step + 1, seed, path, path_len, offsets, qtab, w_r, p_row, mu,
                             c, decreased, n_decreased, n_r, n_h, row, pad)

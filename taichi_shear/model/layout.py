@@ -1,6 +1,6 @@
 """How a replica's nodes lie in memory: the lattice padded by the stencil's reach, flat.
 
-The engine's per-node arrays (c, h, g, seen, pred, hpos) hold every replica's lattice one
+The engine's per-node arrays (c, h, g, pred, hpos) hold every replica's lattice one
 after the other, each as (n_r + 2 pad) x (n_h + 2 pad) nodes in row-major order, where pad
 is the stencil's reach (the longest move's largest |di| or |dj|). Node (i, j) of replica b is
 b * size + (i + pad) * row + (j + pad), and a move or a grain of it is a constant offset

@@ -17,10 +17,13 @@ it against scipy band after band). The better h, the fewer nodes the search expa
   raising h to it keeps h consistent. The nodes near the band learn their cost-to-go.
 
 Weights that go up keep h a consistent lower bound; weights that go down are repaired in
-repair.py. Nodes a search reaches are stamped (`seen` = 4 step + 1 open, + 2 closed; a retry
-uses + 3, + 4), so nothing is cleared between searches. Nodes are flat indices of the padded
-lattice (layout.py): a move is `x + moff[m]`, and a move into the pad loses on its infinite
-h, so no bounds are tested.
+repair.py. g holds a node's state as well as its cost: infinite if the search has not reached
+it, its cost while it is open, -infinity once it is expanded (its cost is kept in
+`g_expanded`). One load and one comparison, `gx < g(v)`, then rule out every move that cannot
+win, a move into an expanded node included (a cost is >= 0). Each search leaves g infinite
+again on what it touched (`update` does the expanded nodes and the goal). Nodes are flat
+indices of the padded lattice (layout.py): a move is `x + moff[m]`, and a move into the pad
+loses on its infinite h, so no bounds are tested.
 
 Built per precision by `search_funcs`, from the heap's and the stencil's functions.
 """
@@ -40,85 +43,94 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
     NO_LIMIT = 1.0e38 if fp == ti.f32 else 1.0e300
 
     @ti.func
-    def astar(b, o, s_open, limit, c: ti.template(), h: ti.template(), g: ti.template(),
-              seen: ti.template(), pred: ti.template(), expanded: ti.template(),
-              moff: ti.template(), mcoff: ti.template(), mcw: ti.template(),
-              mnc: ti.template(), mlb: ti.template(), G: ti.template(), hkey: ti.template(),
+    def astar(b, o, limit, c: ti.template(), h: ti.template(), g: ti.template(),
+              g_expanded: ti.template(), pred: ti.template(), expanded: ti.template(),
+              targets: ti.template(), moff: ti.template(), mcoff: ti.template(),
+              mcw: ti.template(), mnc: ti.template(), G: ti.template(), hkey: ti.template(),
               hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), x_split):
         """One A* search from the split node; returns (goal node or -1, nodes expanded).
-        Expanded nodes are listed in `expanded`; the heap is left empty."""
-        s_closed = s_open + 1
+        Expanded nodes are listed in `expanded`, their g in `g_expanded`; the heap is left
+        empty, and g infinite everywhere but on the expanded nodes (-infinity) and the goal
+        (its cost), which `update` resets."""
         g[o + x_split] = ti.cast(0.0, fp)
-        seen[o + x_split] = s_open
         pred[o + x_split] = ti.i8(-1)
         heap_set(b, o, x_split, h[o + x_split], hkey, hnode, hpos, hsize)
         goal = -1
         c_star = ti.cast(INF, fp)
         n_closed = 0
+        n_targets = 0
         # after the first target, the nodes whose f equals its cost are expanded too: an
         # exactly tied target (the free surface and the axis weigh nothing, so a band can end
         # on either side of the corner for the same cost) is then found, and the one with
         # the smallest node index is the band's end, as the scipy reference picks it
         while hsize[b] > 0 and hkey[o] <= c_star:
             x = heap_pop(b, o, hkey, hnode, hpos, hsize)
-            gb = G[x]
-            if gb == INF:             # a target: G is infinite only there and on the pad,
-                gx = g[o + x]         # and no node of the pad is ever queued (layout.py)
+            gx = g[o + x]
+            if G[x] == INF:           # a target: G is infinite only there and on the pad,
+                targets[o + n_targets] = x    # and no node of the pad is ever queued
+                n_targets += 1                # (layout.py)
                 if goal < 0 or gx < c_star or (gx == c_star and x < goal):
                     goal = x
                     c_star = gx
                 continue
-            seen[o + x] = s_closed
+            g[o + x] = -ti.cast(INF, fp)      # closed: no move into it can win any more
             expanded[o + n_closed] = x
+            g_expanded[o + n_closed] = gx
             n_closed += 1
-            gx = g[o + x]
             cx = c[o + x]
             for m in range(moff.shape[0]):
                 v = x + moff[m]
-                sv = seen[o + v]
-                if sv != s_closed:
-                    gv_old = ti.cast(INF, fp)
-                    if sv == s_open:
-                        gv_old = g[o + v]
-                    hv = h[o + v]
+                gv_old = g[o + v]             # infinite if not reached yet
+                # a cost is >= 0, so a move cannot win where g is already <= gx (a closed
+                # node included)
+                if gx < gv_old:
                     gv = gx + move_cost(o, x, m, cx, c[o + v], c, mcoff, mcw, mnc)
                     if gv < gv_old:
+                        hv = h[o + v]
                         if gv + hv <= limit:
                             g[o + v] = gv
-                            seen[o + v] = s_open
                             pred[o + v] = ti.i8(m)
                             heap_set(b, o, v, gv + hv, hkey, hnode, hpos, hsize)
         for k in range(hsize[b]):          # what is left open is not needed
-            hpos[o + hnode[o + k]] = -1
+            v = hnode[o + k]
+            hpos[o + v] = -1
+            g[o + v] = ti.cast(INF, fp)
         hsize[b] = 0
+        for k in range(n_targets):         # nor are the targets popped, but the goal
+            if targets[o + k] != goal:
+                g[o + targets[o + k]] = ti.cast(INF, fp)
         return goal, n_closed
 
     @ti.func
-    def search(b, o, step, ub: ti.template(), c: ti.template(), h: ti.template(),
-               g: ti.template(), seen: ti.template(), pred: ti.template(),
-               expanded: ti.template(), moff: ti.template(), mcoff: ti.template(),
-               mcw: ti.template(), mnc: ti.template(), mlb: ti.template(), G: ti.template(),
+    def search(b, o, ub: ti.template(), c: ti.template(), h: ti.template(),
+               g: ti.template(), g_expanded: ti.template(), pred: ti.template(),
+               expanded: ti.template(), targets: ti.template(), moff: ti.template(),
+               mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(), G: ti.template(),
                hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
                hsize: ti.template(), x_split):
         """1. The band's A* search (module docstring); returns (goal, nodes expanded)."""
         limit = ub[b] * (1.0 + LIMIT_SLACK)
-        goal, n_closed = astar(b, o, 4 * step + 1, limit, c, h, g, seen, pred, expanded,
-                               moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize,
-                               x_split)
+        goal, n_closed = astar(b, o, limit, c, h, g, g_expanded, pred, expanded, targets,
+                               moff, mcoff, mcw, mnc, G, hkey, hnode, hpos, hsize, x_split)
         if goal < 0:        # never expected: the limit is a real path's cost, with slack
-            goal, n_closed = astar(b, o, 4 * step + 3, ti.cast(NO_LIMIT, fp), c, h, g, seen,
-                                   pred, expanded, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode,
+            for k in range(n_closed):              # start afresh: g infinite everywhere
+                g[o + expanded[o + k]] = ti.cast(INF, fp)
+            goal, n_closed = astar(b, o, ti.cast(NO_LIMIT, fp), c, h, g, g_expanded, pred,
+                                   expanded, targets, moff, mcoff, mcw, mnc, G, hkey, hnode,
                                    hpos, hsize, x_split)
         return goal, n_closed
 
     @ti.func
     def update(b, o, goal, n_closed, h: ti.template(), g: ti.template(),
-               expanded: ti.template()):
-        """4. h(x) = C* - g(x) for every expanded node (never lower than it was)."""
+               g_expanded: ti.template(), expanded: ti.template()):
+        """4. h(x) = C* - g(x) for every expanded node (never lower than it was); g is reset
+        to infinity on them and on the goal, so the next search starts from g = infinity."""
         c_star = g[o + goal]
         for k in range(n_closed):
             x = expanded[o + k]
-            h[o + x] = ti.max(h[o + x], c_star - g[o + x])
+            h[o + x] = ti.max(h[o + x], c_star - g_expanded[o + k])
+            g[o + x] = ti.cast(INF, fp)
+        g[o + goal] = ti.cast(INF, fp)
 
     @ti.func
     def chain_cost(b, o, n_moves, chain: ti.template(), pred: ti.template(), c: ti.template(),
