@@ -17,7 +17,7 @@ import taichi as ti
 from .kernels import kernels
 from .lattice import Lattice
 from .layout import Layout
-from .stencil import MAX_CELLS, host_tables
+from .stencil import MAX_CELLS, crossers
 
 __all__ = ["BandEngine", "array_specs", "memory_estimate", "refresh_offsets"]
 
@@ -134,6 +134,9 @@ class BandEngine:
         # MAX_CELLS (stencil.py), mnc[m] of them used.
         n_moves, width = len(lattice.moves), MAX_CELLS
         assert lattice.max_cells <= MAX_CELLS
+        # move_cost (stencil.py) takes a move's first grain as its start, its last as its end
+        assert all(tuple(cells[0][:2]) == (0, 0) and tuple(cells[-1][:2]) == tuple(mv[:2])
+                   and len(cells) >= 2 for cells, mv in zip(lattice.cells, lattice.moves))
         cell = np.zeros((n_moves, width, 2), dtype=np.int32)
         weight = np.zeros((n_moves, width), dtype=self.np_fp)
         for m, cells in enumerate(lattice.cells):
@@ -144,12 +147,12 @@ class BandEngine:
         self.mcw = self._upload(weight.reshape(-1))
         self.mnc = ti.ndarray(ti.i32, n_moves)
         self.mnc.from_numpy(np.array([len(c) for c in lattice.cells], dtype=np.int32))
-        # the moves' cost bounds and the flat table of interior crossers (stencil.py), the
-        # moves and grains as offsets in the padded layout, G padded (layout.py)
-        mlb, G, xm, xcell = host_tables(lattice, float(np.min(qtab)))
-        G, moff, mcoff, xoff = self.layout.tables(lattice, G, xcell)
-        self.mlb = self._upload(mlb.reshape(-1))
-        self.G = self._upload(G)
+        # the flat table of interior crossers (stencil.py); the moves and grains as offsets
+        # in the padded layout, and where no move is followed from (layout.py)
+        xm, xcell = crossers(lattice)
+        stop, moff, mcoff, xoff = self.layout.tables(lattice, xcell)
+        self.stop = ti.ndarray(ti.i8, stop.shape)
+        self.stop.from_numpy(stop)
         self.moff, self.mcoff, self.xm, self.xoff = (self._upload_ints(a)
                                                      for a in (moff, mcoff, xm, xoff))
         for arr in (self.occurrence, self.omega, self.steps_done, self.err, self.work):
@@ -158,7 +161,7 @@ class BandEngine:
         self.offsets = self._upload_ints(np.array(refresh_offsets(xi)).reshape(-1, 2))
         self._k["init"](self.mu, self.c, self.h, self.g, self.counted, self.ub, self.hkey,
                         self.hnode, self.hpos, self.hsize, self.w_r, self.p_row, self.qtab,
-                        self.moff, self.mcoff, self.mcw, self.mnc, self.mlb, self.G,
+                        self.moff, self.mcoff, self.mcw, self.mnc, self.stop,
                         self.seed, lattice.j_top, self.layout.pad)
         self.steps = 0
 
@@ -214,7 +217,7 @@ class BandEngine:
                            self.goal, self.nmoves, self.ub,
                            self.bcost, self.w_r,
                            self.p_row, self.qtab, self.moff, self.mcoff, self.mcell, self.mcw,
-                           self.mnc, self.mlb, self.G, self.xm, self.xoff, self.offsets,
+                           self.mnc, self.stop, self.xm, self.xoff, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.rec_span, self.steps_done, self.err, self.work,

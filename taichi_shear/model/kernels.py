@@ -17,7 +17,7 @@ only that table. One step (band) of one replica, one `ti.func` each, in this ord
   5. refresh: redraw mu within the refresh radius xi of the band's grains;
   6. repair: where a weight went down, lower h until it is consistent again (repair.py);
      the chain's cost under the new weights is the next search's limit.
-Move costs and their bounds are in stencil.py, the queue in heap.py, and how the per-node
+Move costs are in stencil.py, the queue in heap.py, and how the per-node
 arrays lie in memory (flat, each replica's lattice padded so that no move needs a bounds
 test; `o` is a replica's offset) in layout.py. `advance` runs the steps, band after band;
 with `phase` >= 0 it runs one step of one band, which is how the benchmark times each step
@@ -93,9 +93,9 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
 
     # an indexed binary min-heap per replica (key: f = g + h in the search, h in the repair)
     heap_set, heap_pop = heap_funcs(fp)
-    is_target, edge_cost, move_cost = stencil_funcs(fp)
-    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost)
-    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, edge_cost, move_cost)
+    is_target, move_cost = stencil_funcs(fp)
+    search, update, chain_cost = search_funcs(fp, heap_set, heap_pop, move_cost)
+    lower_from, repair = repair_funcs(fp, heap_set, heap_pop, move_cost)
 
     @ti.func
     def padded_node(i, j, row, pad):
@@ -125,8 +125,9 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 m = ti.cast(pred[o + v], ti.i32)
                 chain[o + n_moves] = v
                 n_moves += 1
-                v -= moff[m]
-                total = total + edge_cost(o, v, m, c, mcoff, mcw, mnc)
+                u = v - moff[m]
+                total = total + move_cost(o, u, m, c[o + u], c[o + v], c, mcoff, mcw, mnc)
+                v = u
             bcost[b] = total
         path[b, 0, 0] = i_split
         path[b, 0, 1] = 0
@@ -249,13 +250,13 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
     def init_replicas(mu: nd(), c: nd(), h: nd(), g: nd(), counted: nd(), ub: nd(),
                       hkey: nd(), hnode: nd(), hpos: nd(), hsize: nd(),
                       w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcw: nd(),
-                      mnc: nd(), mlb: nd(), G: nd(), seed: ti.u32, j_top: ti.i32,
+                      mnc: nd(), stop: nd(), seed: ti.u32, j_top: ti.i32,
                       pad: ti.i32):
         """Draw mu (step 0), build c, and solve h exactly: a Dijkstra from every target
         (repair.lower_from from h = infinity, the targets at 0) over the whole lattice. The
         pad (layout.py) gets c = 0 and h = infinity, and keeps them."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
-        size = G.shape[0]
+        size = stop.shape[0]
         row = n_h + 2 * pad
         ti.loop_config(block_dim=1)
         for b in range(B):
@@ -277,7 +278,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     x = padded_node(i, j, row, pad)
                     h[o + x] = ti.cast(0.0, fp)
                     heap_set(b, o, x, h[o + x], hkey, hnode, hpos, hsize)
-            lower_from(b, o, c, h, moff, mcoff, mcw, mnc, mlb, G, hkey, hnode, hpos, hsize)
+            lower_from(b, o, c, h, moff, mcoff, mcw, mnc, stop, hkey, hnode, hpos, hsize)
 
     # The step kernel. `phase` < 0 runs a whole band (every step above, in order); phase
     # p >= 0 runs only step p of one band, so the benchmark can time the steps one by one
@@ -291,7 +292,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                 n_expanded: nd(), decreased: nd(), n_decreased: nd(), goal: nd(), nmoves: nd(),
                 ub: nd(), bcost: nd(),
                 w_r: nd(), p_row: nd(), qtab: nd(), moff: nd(), mcoff: nd(), mcell: nd(),
-                mcw: nd(), mnc: nd(), mlb: nd(), G: nd(), xm: nd(), xoff: nd(), offsets: nd(),
+                mcw: nd(), mnc: nd(), stop: nd(), xm: nd(), xoff: nd(), offsets: nd(),
                 path: nd(), path_len: nd(), occurrence: nd(), omega: nd(), scratch: nd(),
                 rec_kind: nd(), rec_end: nd(), rec_cost: nd(), rec_span: nd(), steps_done: nd(),
                 err: nd(), work: nd(), seed: ti.u32, n_steps: ti.i32, burn_in: ti.i32,
@@ -300,7 +301,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
         phase >= 0: only that step of the current band (n_steps ignored)."""
         B, n_r, n_h = mu.shape[0], mu.shape[1], mu.shape[2]
         n_nodes = n_r * n_h
-        size = G.shape[0]
+        size = stop.shape[0]
         row = n_h + 2 * pad
         x_split = padded_node(i_split, 0, row, pad)
         ti.loop_config(block_dim=1)
@@ -314,7 +315,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                     # search lists the targets it pops there
                     goal[b], n_expanded[b] = search(b, o, ub, c, h, g, g_expanded, pred,
                                                     expanded, decreased, moff, mcoff, mcw, mnc,
-                                                    G, hkey, hnode, hpos, hsize, x_split)
+                                                    stop, hkey, hnode, hpos, hsize, x_split)
                     work[b, 0] += n_expanded[b]
                 if phase < 0 or phase == PH_TRACE:
                     nmoves[b] = trace(b, o, goal[b], pred, c, moff, mcoff, mcell, mcw, mnc,
@@ -331,7 +332,7 @@ def kernels(fp, want_occurrence, want_omega, want_span=False):
                             c, decreased, n_decreased, n_r, n_h, row, pad)
                 if phase < 0 or phase == PH_REPAIR:
                     work[b, 1] += repair(b, o, decreased, n_decreased, c, h, moff, mcoff, mcw,
-                                         mnc, mlb, G, xm, xoff, hkey, hnode, hpos, hsize)
+                                         mnc, stop, xm, xoff, hkey, hnode, hpos, hsize)
                     ub[b] = chain_cost(b, o, nmoves[b], chain, pred, c, moff, mcoff, mcw, mnc)
                     steps_done[b] = step + 1
 

@@ -8,9 +8,9 @@ di * row + dj. Why: a move from an inside node then always lands in the array, s
 kernels' inner loops need no bounds test and no two-index arithmetic per neighbour; the
 pad itself is made to fail every test instead (`tables`):
   * h is infinite there, so no move into the pad can ever win;
-  * the cost bound G is infinite there and on the targets, so no move *from* them is ever
-    tested (a band ends on a target; the pad is not the lattice);
-  * c is 0 there; it is never summed (a move into the pad loses before its grains are).
+  * `stop` is 1 there and on the targets, so no move *from* them is ever followed (a band
+    ends on a target; the pad is not the lattice);
+  * c is 0 there, so a move into the pad has a finite cost (and then loses on h).
 Index order is kept: (i, j) < (i', j') lexicographically iff their padded indices are, so
 the search's tie rule (the smallest node) is the same as on the plain lattice.
 
@@ -56,17 +56,16 @@ class Layout:
         grid = flat.reshape(lead + (self.n_r + 2 * p, self.row))
         return np.ascontiguousarray(grid[..., p:p + self.n_r, p:p + self.n_h])
 
-    def tables(self, lattice, G, xcell):
-        """The stencil's tables in flat offsets, and the cost bound G padded (module
-        docstring): (G (size,) float64, infinite on the pad and the targets; moff
+    def tables(self, lattice, xcell):
+        """The stencil's tables in flat offsets, and where no move is followed from (module
+        docstring): (stop (size,) int8, 1 on the pad and the targets, 0 elsewhere; moff
         (n_moves,) each move's offset; mcoff (n_moves * MAX_CELLS,) each grain's offset, a
         row per move, 0 past mnc (stencil.py); xoff (n_x + 1,) each interior crosser's
         offset, int32)."""
-        G = np.array(G, dtype=np.float64)
-        G[lattice.target_mask()] = np.inf
+        stop = self.embed(lattice.target_mask().astype(np.int8), 1)
         mcoff = np.zeros((len(lattice.moves), MAX_CELLS), dtype=np.int32)
         for m, cells in enumerate(lattice.cells):
             mcoff[m, :len(cells)] = [self.offset(di, dj) for di, dj, _ in cells]
         moff = np.array([self.offset(a, b) for a, b, _ in lattice.moves], dtype=np.int32)
         xoff = np.array([self.offset(di, dj) for di, dj in xcell], dtype=np.int32)
-        return self.embed(G, np.inf), moff, mcoff.reshape(-1), xoff
+        return stop, moff, mcoff.reshape(-1), xoff

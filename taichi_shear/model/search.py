@@ -8,8 +8,7 @@ the band a Dijkstra over the whole lattice would give (`tests/model/test_engine.
 it against scipy band after band). The better h, the fewer nodes the search expands.
 
 * `search` expands nodes until a target is popped. A move is followed only if its start's g
-  plus a lower bound of its cost (stencil.py) can still beat its end's g, and its f can still
-  reach `limit`: the cost of the previous band's chain under the refreshed weights, a real
+  plus its cost (stencil.py) beats its end's g, and its f can still reach `limit`: the cost of the previous band's chain under the refreshed weights, a real
   path and hence at least the new band's cost (times 1 + LIMIT_SLACK, far above rounding).
   If rounding ever left no target within the limit, the search runs again without it.
 * `update` (Adaptive A*, Koenig and Likhachev 2005): every expanded node x lies on a path
@@ -36,7 +35,7 @@ __all__ = ["search_funcs", "LIMIT_SLACK"]
 LIMIT_SLACK = 1e-4
 
 
-def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
+def search_funcs(fp, heap_set, heap_pop, move_cost):
     """(search, update, chain_cost) as ti.funcs for precision fp."""
     INF = float("inf")
     # the retry's limit: above every real path, below the pad's infinite h
@@ -46,7 +45,7 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
     def astar(b, o, limit, c: ti.template(), h: ti.template(), g: ti.template(),
               g_expanded: ti.template(), pred: ti.template(), expanded: ti.template(),
               targets: ti.template(), moff: ti.template(), mcoff: ti.template(),
-              mcw: ti.template(), mnc: ti.template(), G: ti.template(), hkey: ti.template(),
+              mcw: ti.template(), mnc: ti.template(), stop: ti.template(), hkey: ti.template(),
               hnode: ti.template(), hpos: ti.template(), hsize: ti.template(), x_split):
         """One A* search from the split node; returns (goal node or -1, nodes expanded).
         Expanded nodes are listed in `expanded`, their g in `g_expanded`; the heap is left
@@ -66,9 +65,9 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
         while hsize[b] > 0 and hkey[o] <= c_star:
             x = heap_pop(b, o, hkey, hnode, hpos, hsize)
             gx = g[o + x]
-            if G[x] == INF:           # a target: G is infinite only there and on the pad,
-                targets[o + n_targets] = x    # and no node of the pad is ever queued
-                n_targets += 1                # (layout.py)
+            if stop[x]:               # a target: no node of the pad is ever queued
+                targets[o + n_targets] = x
+                n_targets += 1
                 if goal < 0 or gx < c_star or (gx == c_star and x < goal):
                     goal = x
                     c_star = gx
@@ -105,18 +104,20 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
     def search(b, o, ub: ti.template(), c: ti.template(), h: ti.template(),
                g: ti.template(), g_expanded: ti.template(), pred: ti.template(),
                expanded: ti.template(), targets: ti.template(), moff: ti.template(),
-               mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(), G: ti.template(),
+               mcoff: ti.template(), mcw: ti.template(), mnc: ti.template(), stop: ti.template(),
                hkey: ti.template(), hnode: ti.template(), hpos: ti.template(),
                hsize: ti.template(), x_split):
         """1. The band's A* search (module docstring); returns (goal, nodes expanded)."""
-        limit = ub[b] * (1.0 + LIMIT_SLACK)
+        # below infinity even for the first band (no previous chain): a node of the pad, h
+        # infinite, is then never reached, and g stays infinite there
+        limit = ti.min(ub[b] * (1.0 + LIMIT_SLACK), ti.cast(NO_LIMIT, fp))
         goal, n_closed = astar(b, o, limit, c, h, g, g_expanded, pred, expanded, targets,
-                               moff, mcoff, mcw, mnc, G, hkey, hnode, hpos, hsize, x_split)
+                               moff, mcoff, mcw, mnc, stop, hkey, hnode, hpos, hsize, x_split)
         if goal < 0:        # never expected: the limit is a real path's cost, with slack
             for k in range(n_closed):              # start afresh: g infinite everywhere
                 g[o + expanded[o + k]] = ti.cast(INF, fp)
             goal, n_closed = astar(b, o, ti.cast(NO_LIMIT, fp), c, h, g, g_expanded, pred,
-                                   expanded, targets, moff, mcoff, mcw, mnc, G, hkey, hnode,
+                                   expanded, targets, moff, mcoff, mcw, mnc, stop, hkey, hnode,
                                    hpos, hsize, x_split)
         return goal, n_closed
 
@@ -142,7 +143,8 @@ def search_funcs(fp, heap_set, heap_pop, edge_cost, move_cost):
         for t in range(n_moves):
             v = chain[o + n_moves - 1 - t]         # the chain is stored target first
             m = ti.cast(pred[o + v], ti.i32)
-            total += edge_cost(o, v - moff[m], m, c, mcoff, mcw, mnc)
+            u = v - moff[m]
+            total += move_cost(o, u, m, c[o + u], c[o + v], c, mcoff, mcw, mnc)
         return total
 
     return search, update, chain_cost

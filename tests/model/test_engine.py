@@ -304,40 +304,13 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
 
 @pytest.mark.parametrize("stencil", [4, 16, 32, 48])
 @pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
-@pytest.mark.parametrize("lam", [1.0, np.inf, 0.0])
-def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
-    """Both pruning bounds are below the cost of every move from every node, for the
-    weakest strengths a draw can give and for random ones, in both precisions (so a pruned
-    move could never have won): mlb[m, 0] * G and the end-grain bound mlb[m, 1] c(start) +
-    mlb[m, 2] c(end) + mlb[m, 3] G. The flat crossers table is the (move, interior grain)
-    pairs in the order of the nested loop it replaces."""
-    from taichi_shear.model.stencil import host_tables
+def test_crossers_table(stencil, move_cost):
+    """The flat crossers table is the (move, interior grain) pairs in the order of the nested
+    loop it replaces, with a -1 sentinel; the endpoints convention has none."""
+    from taichi_shear.model.stencil import crossers
 
-    lattice = Lattice(0.6, 20, stencil, lam, move_cost=move_cost)
-    q = Strengths("uniform", 0.6).quantile_table()
-    mlb, G, xm, xcell = host_tables(lattice, q.min())
-    rng = np.random.default_rng(3)
-    for mu in (np.full((lattice.n_r, lattice.n_h), q.min()),
-               rng.choice(q, (lattice.n_r, lattice.n_h))):
-        for dtype in (np.float64, np.float32):
-            c = lattice.node_weight(mu).astype(dtype)
-            for m, (a, b, _) in enumerate(lattice.moves):
-                # every start (i, j) whose move ends in the lattice, at once
-                i0, i1 = max(0, -a), lattice.n_r - max(0, a)
-                j0, j1 = max(0, -b), lattice.n_h - max(0, b)
-                cost = np.zeros((i1 - i0, j1 - j0), dtype=dtype)
-                for di, dj, w in lattice.cells[m]:
-                    cost += dtype(w) * c[i0 + di:i1 + di, j0 + dj:j1 + dj]
-                start = c[i0:i1, j0:j1]
-                end = c[i0 + a:i1 + a, j0 + b:j1 + b]
-                g = G[i0:i1, j0:j1].astype(dtype)       # G at the move's start, as used
-                w = mlb[m].astype(dtype)
-                assert (cost >= w[0] * g).all()
-                assert (cost >= w[1] * start + w[2] * end + w[3] * g).all()
-                # the end-grain bound is the cost itself, up to the margin, where a move
-                # pays for nothing between its ends
-                if len(lattice.cells[m]) == 2 and dtype == np.float64:
-                    np.testing.assert_allclose(w[1] * start + w[2] * end, cost, rtol=2e-4)
+    lattice = Lattice(0.6, 20, stencil, 1.0, move_cost=move_cost)
+    xm, xcell = crossers(lattice)
     pairs = [(m, di, dj) for m, cells in enumerate(lattice.cells) for di, dj, _ in cells[1:-1]]
     assert list(zip(xm[:-1], xcell[:-1, 0], xcell[:-1, 1])) == pairs and xm[-1] == -1
     if move_cost == "endpoints":
@@ -348,7 +321,7 @@ def test_move_cost_bound_and_crossers_tables(stencil, move_cost, lam):
 def test_padded_layout_keeps_the_node_order_and_checkpoints_hold_the_plain_grids(stencil):
     """The kernels' flat padded layout (model/layout.py): padded indices run in the order of
     (i, j), which the search's tie rule relies on; the pad is as wide as the longest move and
-    holds what makes every test fail (h infinite, c zero, G infinite, as on the targets); and
+    holds what makes every test fail (h infinite, c zero, stop set, as on the targets); and
     the checkpoint holds (B, n_r, n_h) grids, which load back into an engine unchanged."""
     from taichi_shear.model.engine import BandEngine
     from taichi_shear.model.layout import Layout
@@ -369,9 +342,11 @@ def test_padded_layout_keeps_the_node_order_and_checkpoints_hold_the_plain_grids
     h, c = eng.h.to_numpy().reshape(2, -1), eng.c.to_numpy().reshape(2, -1)
     assert np.isinf(h[~inside]).all() and (c[~inside] == 0).all()
     assert np.isfinite(h[inside]).all() and (c[inside] > 0).any()
-    G = lay.interior(eng.G.to_numpy())
-    assert np.isinf(eng.G.to_numpy()[~inside[0]]).all()
-    assert (np.isinf(G) == lattice.target_mask()).all()
+    stop = eng.stop.to_numpy()
+    assert (stop[~inside[0]] == 1).all()
+    assert ((lay.interior(stop) == 1) == lattice.target_mask()).all()
+    # between bands every search's g is back to infinity (search.py), as a new engine has it
+    assert np.isinf(eng.g.to_numpy()).all()
     state = eng.get_state()
     for name in ("h", "c", "mu"):
         assert state[name].shape == (2, lattice.n_r, lattice.n_h)
