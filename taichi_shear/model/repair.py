@@ -12,8 +12,9 @@ exact cost-to-go.
 
 Nodes are flat indices of the padded lattice (layout.py): no move here is bounds-tested; one
 into the pad fails on its infinite h, one from the pad or from a target on `stop` (a target's
-h stays 0). A move is costed only where h at its end is below h at its start: a cost is >= 0,
-so it could not lower h otherwise.
+h stays 0). In `lower` a move is costed only where h at its end is below h at its start (a
+cost is >= 0, so it could not lower h otherwise); `lower_own` takes the least over the grain's
+moves without a branch. Both choices were measured (benchmarks/engine.md, session 9).
 
 Built per precision by `repair_funcs`, from the heap's and the stencil's functions.
 """
@@ -55,11 +56,7 @@ def repair_funcs(fp, heap_set, heap_pop, move_cost):
         cu = c[o + u]
         for m in range(moff.shape[0]):
             v = u + moff[m]
-            hv = h[o + v]
-            if hv < hu:
-                w = hv + move_cost(o, u, m, cu, c[o + v], c, mcoff, mcw, mnc)
-                if w < hu:
-                    hu = w
+            hu = ti.min(hu, h[o + v] + move_cost(o, u, m, cu, c[o + v], c, mcoff, mcw, mnc))
         if hu < h_old:
             h[o + u] = hu
             heap_set(b, o, u, hu, hkey, hnode, hpos, hsize)

@@ -18,9 +18,12 @@ it against scipy band after band). The better h, the fewer nodes the search expa
 Weights that go up keep h a consistent lower bound; weights that go down are repaired in
 repair.py. g holds a node's state as well as its cost: infinite if the search has not reached
 it, its cost while it is open, -infinity once it is expanded (its cost is kept in
-`g_expanded`). One load and one comparison, `gx < g(v)`, then rule out every move that cannot
-win, a move into an expanded node included (a cost is >= 0). Each search leaves g infinite
-again on what it touched (`update` does the expanded nodes and the goal). Nodes are flat
+`g_expanded`), so a move into an expanded node loses its test like any other move that
+cannot win, and no other test of a node's state is needed. Every move is costed and one
+branch decides it: on this flat landscape a test per move that could skip the cost (a lower
+bound of it, or g(v) <= g(x)) mispredicts about as often as it passes, and costs more than
+the sum it would save (benchmarks/engine.md, session 9). Each search leaves g infinite again
+on what it touched (`update` does the expanded nodes and the goal). Nodes are flat
 indices of the padded lattice (layout.py): a move is `x + moff[m]`, and a move into the pad
 loses on its infinite h, so no bounds are tested.
 
@@ -80,16 +83,13 @@ def search_funcs(fp, heap_set, heap_pop, move_cost):
             for m in range(moff.shape[0]):
                 v = x + moff[m]
                 gv_old = g[o + v]             # infinite if not reached yet
-                # a cost is >= 0, so a move cannot win where g is already <= gx (a closed
-                # node included)
-                if gx < gv_old:
-                    gv = gx + move_cost(o, x, m, cx, c[o + v], c, mcoff, mcw, mnc)
-                    if gv < gv_old:
-                        hv = h[o + v]
-                        if gv + hv <= limit:
-                            g[o + v] = gv
-                            pred[o + v] = ti.i8(m)
-                            heap_set(b, o, v, gv + hv, hkey, hnode, hpos, hsize)
+                # every move is costed, and one branch decides it (module docstring)
+                gv = gx + move_cost(o, x, m, cx, c[o + v], c, mcoff, mcw, mnc)
+                hv = h[o + v]
+                if ti.select(gv < gv_old, gv + hv <= limit, False):
+                    g[o + v] = gv
+                    pred[o + v] = ti.i8(m)
+                    heap_set(b, o, v, gv + hv, hkey, hnode, hpos, hsize)
         for k in range(hsize[b]):          # what is left open is not needed
             v = hnode[o + k]
             hpos[o + v] = -1
