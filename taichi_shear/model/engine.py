@@ -211,8 +211,8 @@ class BandEngine:
 
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
-        self._k["advance"](self.mu, self.c, self.h, self.g, self.g_expanded, self.pred, self.counted,
-                           self.hkey, self.hnode, self.hpos, self.hsize, self.expanded,
+        self._k["advance"](self.mu, self.c, self.h, self.g, self.g_expanded, self.pred,
+                           self.counted, self.hkey, self.hnode, self.hpos, self.hsize, self.expanded,
                            self.chain, self.n_expanded, self.decreased, self.n_decreased,
                            self.goal, self.nmoves, self.ub,
                            self.bcost, self.w_r,

@@ -8,9 +8,10 @@ the band a Dijkstra over the whole lattice would give (`tests/model/test_engine.
 it against scipy band after band). The better h, the fewer nodes the search expands.
 
 * `search` expands nodes until a target is popped. A move is followed only if its start's g
-  plus its cost (stencil.py) beats its end's g, and its f can still reach `limit`: the cost of the previous band's chain under the refreshed weights, a real
-  path and hence at least the new band's cost (times 1 + LIMIT_SLACK, far above rounding).
-  If rounding ever left no target within the limit, the search runs again without it.
+  plus its cost (stencil.py) beats its end's g, and its f can still reach `limit`: the cost
+  of the previous band's chain under the refreshed weights, a real path and hence at least
+  the new band's cost (times 1 + LIMIT_SLACK, far above rounding). If rounding ever left no
+  target within the limit, the search runs again without it.
 * `update` (Adaptive A*, Koenig and Likhachev 2005): every expanded node x lies on a path
   split -> x -> target of cost >= C*, so h(x) = C* - g(x) is still a lower bound, and
   raising h to it keeps h consistent. The nodes near the band learn their cost-to-go.
@@ -23,9 +24,9 @@ cannot win, and no other test of a node's state is needed. Every move is costed 
 branch decides it: on this flat landscape a test per move that could skip the cost (a lower
 bound of it, or g(v) <= g(x)) mispredicts about as often as it passes, and costs more than
 the sum it would save (benchmarks/engine.md, session 9). Each search leaves g infinite again
-on what it touched (`update` does the expanded nodes and the goal). Nodes are flat
-indices of the padded lattice (layout.py): a move is `x + moff[m]`, and a move into the pad
-loses on its infinite h, so no bounds are tested.
+on what it touched (`update` does the expanded nodes and the goal). Nodes are flat indices
+of the padded lattice (layout.py): a move is `x + moff[m]`, and a move into the pad loses on
+its infinite h, so no bounds are tested.
 
 Built per precision by `search_funcs`, from the heap's and the stencil's functions.
 """
@@ -41,7 +42,8 @@ LIMIT_SLACK = 1e-4
 def search_funcs(fp, heap_set, heap_pop, move_cost):
     """(search, update, chain_cost) as ti.funcs for precision fp."""
     INF = float("inf")
-    # the retry's limit: above every real path, below the pad's infinite h
+    # the retry's limit, and the first band's: above every real path, below the pad's
+    # infinite h
     NO_LIMIT = 1.0e38 if fp == ti.f32 else 1.0e300
 
     @ti.func
