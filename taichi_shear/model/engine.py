@@ -49,7 +49,8 @@ def array_specs(lattice: Lattice, n_replicas: int, n_bands: int, precision: str 
     return {
         "mu": (fp, grid), "c": (fp, padded),
         "h": (fp, padded),                    # the lower bound of the cost-to-go
-        # the search: cost from the split, stamp (search.py), the move into each node
+        # the search: cost from the split (which also says open or expanded, search.py) and
+        # the move into each node
         "g": (fp, padded), "pred": ("i8", padded),
         "counted": ("i8", grid if want_occurrence else (1, 1, 1)),   # kernels.py
         "hkey": (fp, padded), "hnode": ("i32", padded), "hpos": ("i32", padded),
@@ -212,12 +213,11 @@ class BandEngine:
     def _run(self, n_steps: int, phase: int):
         lat = self.lattice
         self._k["advance"](self.mu, self.c, self.h, self.g, self.g_expanded, self.pred,
-                           self.counted, self.hkey, self.hnode, self.hpos, self.hsize, self.expanded,
-                           self.chain, self.n_expanded, self.decreased, self.n_decreased,
-                           self.goal, self.nmoves, self.ub,
-                           self.bcost, self.w_r,
-                           self.p_row, self.qtab, self.moff, self.mcoff, self.mcell, self.mcw,
-                           self.mnc, self.stop, self.xm, self.xoff, self.offsets,
+                           self.counted, self.hkey, self.hnode, self.hpos, self.hsize,
+                           self.expanded, self.chain, self.n_expanded, self.decreased,
+                           self.n_decreased, self.goal, self.nmoves, self.ub, self.bcost,
+                           self.w_r, self.p_row, self.qtab, self.moff, self.mcoff, self.mcell,
+                           self.mcw, self.mnc, self.stop, self.xm, self.xoff, self.offsets,
                            self.path, self.path_len,
                            self.occurrence, self.omega, self.scratch, self.rec_kind, self.rec_end,
                            self.rec_cost, self.rec_span, self.steps_done, self.err, self.work,
