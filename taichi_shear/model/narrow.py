@@ -18,6 +18,7 @@ limit of the open band. The candidate with the smallest E wins (`narrow_band`), 
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -192,7 +193,14 @@ def open_threshold(lam: float) -> float:
         ValueError: lam negative, NaN or not a number.
     """
     _, lm = _check_args(1.0, lam)
+    return _open_threshold(lm)
 
+
+# A pure function of lam that costs 5-7 s (about 17 band solves, each a few hundred shots):
+# a process asks for the same lam again (the finder's start row, the thresholds' checks, a
+# figure's curve), so each lam is solved once per process. Returns the same float.
+@functools.lru_cache(maxsize=256)
+def _open_threshold(lm: float) -> float:
     def d(H):
         _, E_open, E_other = _solve(H, lm, want_profile=False)
         return E_open - E_other   # +inf where no open band exists

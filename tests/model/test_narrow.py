@@ -268,6 +268,17 @@ def test_open_threshold_grows_and_saturates(thresholds):
     assert t[0.0] < 0.4224
 
 
+def test_open_threshold_is_solved_once_per_lam(thresholds):
+    """A second call for a lam (the finder's start row, then a check of it) is the first
+    call's value, not a second solve; the same lam written as an int is the same key."""
+    from taichi_shear.model import narrow
+
+    before = narrow._open_threshold.cache_info()
+    assert open_threshold(1) == thresholds[1.0] and open_threshold(math.inf) == thresholds[math.inf]
+    after = narrow._open_threshold.cache_info()
+    assert after.hits == before.hits + 2 and after.misses == before.misses
+
+
 def test_open_threshold_separates_kinds(thresholds):
     for lam in (0.01, math.inf):
         H = thresholds[lam]
