@@ -196,9 +196,10 @@ def open_threshold(lam: float) -> float:
     return _open_threshold(lm)
 
 
-# A pure function of lam that costs 5-7 s (about 17 band solves, each a few hundred shots):
-# a process asks for the same lam again (the finder's start row, the thresholds' checks, a
-# figure's curve), so each lam is solved once per process. Returns the same float.
+# A pure function of lam that costs 5-7 s (about 17 band solves of about 90 shots each), and
+# a process may ask for the same lam again (the transition finder's start row, then a check
+# of it, or the finder for another base case): each lam is solved once per process, and a
+# second call returns the first call's float.
 @functools.lru_cache(maxsize=256)
 def _open_threshold(lm: float) -> float:
     def d(H):
