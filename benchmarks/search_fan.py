@@ -48,15 +48,13 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
     eng = BandEngine(lat, case.strengths(), 2, bands, burn_in, case.radius, seed, "f64",
                      want_occurrence=False, want_omega=False)
     eng.advance(burn_in)
-    lay = eng.layout
     per_band = []
     previous = eng.last_band(0)
     for _ in range(bands):
         lowered_before = int(eng.work.to_numpy()[0, 1])
         eng.advance_phase("search")
         n_exp = int(eng.n_expanded.to_numpy()[0])
-        flat = eng.expanded.to_numpy()[:n_exp]            # replica 0 sits at offset 0
-        nodes = np.stack([flat // lay.row - lay.pad, flat % lay.row - lay.pad], axis=1)
+        nodes = eng.layout.ij(eng.expanded.to_numpy()[:n_exp])   # replica 0: offset 0
         eng.advance_phase("trace")
         band = eng.last_band(0)                           # every grain of the new band
         for phase in ("record", "update", "refresh", "repair"):
@@ -64,8 +62,7 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
         lowered = int(eng.work.to_numpy()[0, 1]) - lowered_before     # by this band's repair
         dist, _ = cKDTree(band).query(nodes)
         # the search starts from the previous band's h: its distance to either band
-        both, _ = cKDTree(np.concatenate([band, previous])).query(nodes) if previous is not None \
-            else (dist, None)
+        both, _ = cKDTree(np.concatenate([band, previous])).query(nodes)
         per_band.append((n_exp, len(band), np.percentile(dist, 50), np.percentile(dist, 90),
                          dist.max(), lowered, np.percentile(both, 90)))
         previous = band

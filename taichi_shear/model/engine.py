@@ -319,6 +319,4 @@ class BandEngine:
         """The move ends (i, j) of replica b's most recent band, target first (the split
         node, where the chain starts, is not listed)."""
         n = int(self.nmoves.to_numpy()[b])
-        x = self.chain.to_numpy().reshape(self.n_replicas, -1)[b, :n]
-        lay = self.layout
-        return np.stack([x // lay.row - lay.pad, x % lay.row - lay.pad], axis=1)
+        return self.layout.ij(self.chain.to_numpy().reshape(self.n_replicas, -1)[b, :n])

@@ -37,6 +37,12 @@ class Layout:
         """The flat index of node (i, j) within a replica."""
         return (i + self.pad) * self.row + (j + self.pad)
 
+    def ij(self, flat):
+        """Flat indices within a replica as their nodes (i, j): an (n, 2) int array, the
+        inverse of `node`."""
+        flat = np.asarray(flat)
+        return np.stack([flat // self.row - self.pad, flat % self.row - self.pad], axis=1)
+
     def offset(self, di, dj):
         """The flat offset of a move or grain (di, dj)."""
         return di * self.row + dj

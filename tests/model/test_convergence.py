@@ -12,7 +12,6 @@ moves are not used: 4 and 8 give the same straight vertical band in shallow laye
 no such guarantee: it is the end of a minimiser, quantised to 1/(R/d), and does go the wrong
 way (H/R = 0.5, lam = inf at R/d = 100: |error| 0.0041 with 8 and 16 neighbours, 0.0059 with 32).
 """
-import importlib.util
 import json
 import math
 import os
@@ -22,13 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import benchmark_module
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("convergence", ROOT / "benchmarks" / "convergence.py")
-cv = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(cv)
+cv = benchmark_module("convergence")
 
 INF = math.inf
 OPEN_CASES = [(0.3, 1.0), (0.5, 1.0), (0.3, INF), (0.4, INF), (0.5, INF), (0.3, 0.0)]

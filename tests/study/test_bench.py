@@ -75,14 +75,9 @@ def test_search_fan_measures_the_expanded_nodes_around_the_band():
     """benchmarks/search_fan.py reads the search's expanded list and the band it found: the
     band's own move ends are among the expanded nodes, so the nearest expanded nodes lie on
     the band, most within a grain or two of it; the work counts are the engine's."""
-    import importlib.util
-    from pathlib import Path
+    from helpers import benchmark_module
 
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "search_fan.py"
-    spec = importlib.util.spec_from_file_location("search_fan", path)
-    fan = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fan)
-    r = fan.measure(R_over_d=20, bands=8, burn_in=20)
+    r = benchmark_module("search_fan").measure(R_over_d=20, bands=8, burn_in=20)
     assert r["expanded"] >= 1 and r["lowered"] >= 0 and r["band_grains"] >= 20
     assert 0.0 <= r["distance_median"] <= r["distance_p90"] <= r["distance_max"]
     # a layout mistake (a node read with the wrong row or pad) would put them grains away

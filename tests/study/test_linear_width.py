@@ -1,7 +1,6 @@
 """The linear cell's width law W_H/d = A (H/d)^beta (study/linear_width.py): it recovers a known
 exponent, its interval holds the truth, bad points are refused by name, and it is the fit that
 benchmarks/linear_width.json was made with."""
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -9,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import benchmark_module
 from taichi_shear.study.linear_width import fit_power_law, fit_summary, law_points
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
@@ -70,9 +70,7 @@ def test_summary_points_group_by_lam_and_leave_other_geometries_out():
 def test_the_benchmark_fits_with_this_function_and_its_stored_numbers_hold():
     """benchmarks/linear_width.py imports the fit; refitted from its JSON rows, every stored
     fit is what the file holds, to the last bit."""
-    spec = importlib.util.spec_from_file_location("linear_width_bench", BENCH / "linear_width.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = benchmark_module("linear_width")
     doc = json.loads((BENCH / "linear_width.json").read_text())
     for lam, stored in doc["fits"].items():
         rows = [r for r in doc["rows"] if str(r["lam"]) == lam]
