@@ -82,3 +82,21 @@ def test_search_fan_measures_the_expanded_nodes_around_the_band():
     assert 0.0 <= r["distance_median"] <= r["distance_p90"] <= r["distance_max"]
     # a layout mistake (a node read with the wrong row or pad) would put them grains away
     assert r["distance_median"] < 1.5 and r["distance_max"] < 20
+
+
+def test_search_floor_counts_what_an_astar_over_each_bound_must_expand():
+    """benchmarks/search_floor.py, on the engine's own landscape band by band: with the new
+    exact cost-to-go only the band's move ends have g + h <= C*; with the engine's own h the
+    set is the one its search expanded; and the repaired exact field of the landscape before
+    the refresh is a lower bound at least as sharp as the engine's (the engine's h is one of
+    the functions below h_old that are consistent for the new weights, and h_rep is the
+    greatest), so its set is no larger. A wrong reversed graph, a stale landscape or a
+    repaired bound that is not the greatest would break one of these."""
+    from helpers import benchmark_module
+
+    r = benchmark_module("search_floor").measure(R_over_d=20, bands=8, burn_in=20)
+    assert r["band_cost_mismatch_max"] < 1e-12        # scipy's band cost is the engine's
+    assert r["exact"] == r["band_move_ends"] > 0
+    assert r["engine_set"] == r["expanded"]
+    assert r["exact"] <= r["floor"] <= r["engine_set"]
+    assert 0 <= r["split_gap_rep"] < 0.5

@@ -1,0 +1,222 @@
+"""The least an exact search over a lower bound must expand after a refresh, against the
+grain size: is the engine's exponent its own, or the landscape's?
+
+An A* search over a consistent lower bound h of the cost-to-go must expand every node x with
+g(x) + h(x) < C* (g the exact cost from the split, C* the new band's cost): none of them can
+be ruled out before it is. So the better h, the fewer nodes, and with the exact cost-to-go
+only the band itself. The engine's h is what the earlier bands left. The best bound that
+knowledge can give is the previous landscape's *exact* cost-to-go h_old, lowered where the
+refresh lowered a weight until it is consistent again (the engine's repair does this to its
+own h): h_rep, the greatest function below h_old that is consistent for the new weights. A
+raise of h where weights went up needs the new landscape, which is what is being searched
+(an incremental exact method such as LPA* or D* Lite, focused by the exact cost from the
+split, processes about the nodes whose stale value falls below C*: the same set).
+
+Band by band, on the engine's own landscape (replica 0 of a BandEngine, the Case default at
+H/R 0.7, lam 1, f64, after `burn_in` bands), with scipy's Dijkstra on the reference graph:
+
+* `floor`: nodes with g + h_rep <= C* (the A* floor over the repaired exact field);
+* `engine_set`: nodes with g + h <= C* for the engine's own h, and `expanded`, what its search
+  did expand (the two agree up to ties: a check that the set is the right one);
+* `exact`: nodes with g + h_new <= C* for the new exact cost-to-go (the band's move ends, and
+  ties);
+* `changed`: nodes whose exact cost-to-go the refresh changed (what keeping the exact field
+  up to date touches, unfocused).
+
+If `floor` grows with the band's length L as fast as `expanded`, no A* over a better kept
+bound can change the engine's exponent: it is set by how many routes nearly as cheap as the
+band the landscape holds.
+
+    python benchmarks/search_floor.py                  # R/d 50 100 200 400, 100 bands, seeds 1 2
+    python benchmarks/search_floor.py --sizes 50 100 --bands 20 --seeds 3 --json out.json
+
+Prints a row per seed and R/d and writes benchmarks/search_floor.json (with the command and
+commit).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+
+HERE = Path(__file__).resolve().parent
+#: Relative tolerance of "<= C*": far above f64 rounding of a sum of ~1e3 terms, far below
+#: the cost differences between routes.
+TOL = 1e-9
+
+
+class Fields:
+    """Exact fields of one lattice's reference graph: cost from the split, cost-to-go, and the
+    repaired bound h_rep (module docstring)."""
+
+    def __init__(self, lattice):
+        from scipy.sparse import csr_matrix
+
+        from taichi_shear.model.reference import ReferenceGraph
+
+        self.ref = ReferenceGraph(lattice)
+        g = self.ref.graph
+        n = lattice.n_nodes
+        # the reversed graph, its weights taken from the forward graph's by a fixed permutation
+        ids = csr_matrix((np.arange(1, g.nnz + 1, dtype=np.float64), g.indices, g.indptr),
+                         shape=g.shape)
+        rev = ids.T.tocsr()
+        rev.sort_indices()
+        self.perm = rev.data.astype(np.int64) - 1
+        self.rev = rev
+        # the reversed graph plus one source node n with an edge to every node: the distance
+        # from n is min over v of (that edge + the path from v), i.e. h_rep once the edge to v
+        # weighs K + h_old(v) (K > 0 keeps every edge a stored positive weight)
+        indptr = np.concatenate([rev.indptr, [rev.nnz + n]])
+        indices = np.concatenate([rev.indices, np.arange(n)])
+        self.rep = csr_matrix((np.ones(rev.nnz + n), indices, indptr), shape=(n + 1, n + 1))
+        self.n = n
+        self.targets = self.ref.targets
+        self.source = self.ref.source
+        self.is_target = np.zeros(n, dtype=bool)
+        self.is_target[self.targets] = True
+
+    def set_weights(self, c: np.ndarray):
+        self.ref.set_node_weight(c)
+        self.rev.data[:] = self.ref.graph.data[self.perm]
+
+    def forward(self) -> np.ndarray:
+        from scipy.sparse.csgraph import dijkstra
+
+        return dijkstra(self.ref.graph, directed=True, indices=self.source)
+
+    def cost_to_go(self) -> np.ndarray:
+        from scipy.sparse.csgraph import dijkstra
+
+        return dijkstra(self.rev, directed=True, indices=self.targets, min_only=True)
+
+    def repaired(self, h_old: np.ndarray) -> np.ndarray:
+        """The greatest function <= h_old that is consistent for the current weights."""
+        from scipy.sparse.csgraph import dijkstra
+
+        K = 1.0
+        nnz = self.rev.nnz
+        self.rep.data[:nnz] = self.rev.data
+        self.rep.data[nnz:] = K + h_old
+        d = dijkstra(self.rep, directed=True, indices=self.n)
+        return np.minimum(d[:self.n] - K, h_old)
+
+
+def below(g, h, c_star, is_target) -> int:
+    """Non-target nodes with g + h <= C* (the ones an A* over h must expand)."""
+    return int(np.count_nonzero((g + h <= c_star * (1 + TOL)) & ~is_target))
+
+
+def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
+    from taichi_shear.model.case import Case
+    from taichi_shear.model.engine import BandEngine
+
+    case = Case(H_over_R=0.7, lam=1.0, R_over_d=R_over_d)
+    lat = case.lattice()
+    eng = BandEngine(lat, case.strengths(), 2, bands, burn_in, case.radius, seed, "f64",
+                     want_occurrence=False, want_omega=False)
+    fields = Fields(lat)
+    eng.advance(burn_in - 1)
+    # the landscape before the last burn-in band's refresh: its exact cost-to-go is h_old
+    c_prev = eng.fields()["c"][0]
+    eng.advance(1)
+    rows = []
+    for _ in range(bands):
+        f = eng.fields()
+        c, h_engine = f["c"][0], f["h"][0].ravel()
+        fields.set_weights(c_prev)
+        h_old = fields.cost_to_go()
+        fields.set_weights(c)
+        g = fields.forward()
+        c_star = float(g[fields.targets].min())
+        h_new = fields.cost_to_go()
+        h_rep = fields.repaired(h_old)
+        eng.advance_phase("search")
+        expanded = int(eng.n_expanded.to_numpy()[0])
+        for phase in ("trace", "record", "update", "refresh", "repair"):
+            eng.advance_phase(phase)
+        band_cost = float(eng.export()["records_cost"][0, -1])
+        t = fields.is_target
+        rows.append((below(g, h_rep, c_star, t), below(g, h_engine, c_star, t), expanded,
+                     below(g, h_new, c_star, t), len(eng.last_move_ends(0)),
+                     int(np.count_nonzero(np.abs(h_new - h_old) > TOL * c_star)),
+                     len(eng.last_band(0)), abs(band_cost - c_star) / c_star,
+                     (c_star - h_rep[fields.source]) / c_star))
+        c_prev = c
+    a = np.array(rows, dtype=float)
+    return {"R_over_d": R_over_d, "n_nodes": lat.n_nodes, "bands": bands, "burn_in": burn_in,
+            "floor": float(a[:, 0].mean()), "engine_set": float(a[:, 1].mean()),
+            "expanded": float(a[:, 2].mean()), "exact": float(a[:, 3].mean()),
+            "band_move_ends": float(a[:, 4].mean()), "changed": float(a[:, 5].mean()),
+            "band_grains": float(a[:, 6].mean()),
+            # the engine's band cost against scipy's on the same weights (relative): 0 if the
+            # landscape read back is the one the engine searched
+            "band_cost_mismatch_max": float(a[:, 7].max()),
+            # how far below the band's cost the repaired exact bound at the split still is
+            "split_gap_rep": float(a[:, 8].mean()),
+            "floor_over_expanded": float((a[:, 0] / a[:, 2]).mean())}
+
+
+KEYS = ("floor", "engine_set", "expanded", "exact", "changed")
+
+
+def _slope(rows, key, against="band_grains"):
+    """Slope of log key against log of `against` (the band's length in grains, or the node
+    count), first row to last."""
+    a, b = rows[0], rows[-1]
+    return float(np.log(b[key] / a[key]) / np.log(b[against] / a[against]))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200, 400])
+    ap.add_argument("--bands", type=int, default=100)
+    ap.add_argument("--burn-in", type=int, default=200)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--json", default=str(HERE / "search_floor.json"))
+    args = ap.parse_args(argv)
+
+    from taichi_shear.model.runtime import init_taichi
+
+    init_taichi("cpu", 1)
+    out = {"command": " ".join(["python benchmarks/search_floor.py", *(argv or sys.argv[1:])]),
+           "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE,
+                                    capture_output=True, text=True).stdout.strip(),
+           "seeds": {}}
+    for seed in args.seeds:
+        rows = []
+        for R in args.sizes:
+            r = measure(R, args.bands, args.burn_in, seed)
+            rows.append(r)
+            print(f"seed {seed}, R/d {R:4d}: band {r['band_grains']:4.0f} grains; floor "
+                  f"{r['floor']:6.0f}, engine's h {r['engine_set']:6.0f}, expanded "
+                  f"{r['expanded']:6.0f}, exact {r['exact']:4.0f} ({r['band_move_ends']:4.0f} "
+                  f"move ends), changed {r['changed']:7.0f}; floor/expanded "
+                  f"{r['floor_over_expanded']:.2f}, split gap {r['split_gap_rep']:.4f}",
+                  flush=True)
+        entry = {"rows": rows}
+        if len(rows) >= 2:
+            entry["exponents_vs_band_length"] = {k: _slope(rows, k) for k in KEYS}
+            print(f"seed {seed}, against the band's length L:",
+                  {k: round(v, 2) for k, v in entry["exponents_vs_band_length"].items()})
+        by = {r["R_over_d"]: r for r in rows}
+        if 100 in by and 400 in by:
+            # the span of issue 18's criterion (time per band ~ N^0.6 from R/d 100 to 400)
+            pair = [by[100], by[400]]
+            entry["exponents_vs_nodes_100_400"] = {k: _slope(pair, k, "n_nodes") for k in KEYS}
+            print(f"seed {seed}, against the node count N from R/d 100 to 400:",
+                  {k: round(v, 2) for k, v in entry["exponents_vs_nodes_100_400"].items()})
+        out["seeds"][str(seed)] = entry
+    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
