@@ -15,9 +15,12 @@ split, processes about the nodes whose stale value falls below C*: the same set)
 Band by band, on the engine's own landscape (replica 0 of a BandEngine, the Case default at
 H/R 0.7, lam 1, f64, after `burn_in` bands), with scipy's Dijkstra on the reference graph:
 
-* `floor`: nodes with g + h_rep <= C* (the A* floor over the repaired exact field);
+* `floor`: nodes with g + h_rep <= C* (the A* floor over the repaired exact field), and
+  `floor_strict`, those with g + h_rep < C*: every exact method that certifies the band with
+  a kept lower bound must raise its bound on them (benchmarks/engine.md, session 11);
 * `engine_set`: nodes with g + h <= C* for the engine's own h, and `expanded`, what its search
-  did expand (the two agree up to ties: a check that the set is the right one);
+  did expand (the two agree up to ties: a check that the set is the right one), and
+  `lowered`, the nodes its repair lowered after the band;
 * `exact`: nodes with g + h_new <= C* for the new exact cost-to-go (the band's move ends, and
   ties);
 * `changed`: nodes whose exact cost-to-go the refresh changed (what keeping the exact field
@@ -109,9 +112,12 @@ class Fields:
         return np.minimum(d[:self.n] - K, h_old)
 
 
-def below(g, h, c_star, is_target) -> int:
-    """Non-target nodes with g + h <= C* (the ones an A* over h must expand)."""
-    return int(np.count_nonzero((g + h <= c_star * (1 + TOL)) & ~is_target))
+def below(g, h, c_star, is_target, strict=False) -> int:
+    """Non-target nodes with g + h <= C* (the ones an A* over h expands, up to ties), or,
+    strict, g + h < C* (the ones whose bound must rise before the band is certified)."""
+    level = c_star * (1 - TOL) if strict else c_star * (1 + TOL)
+    f = g + h
+    return int(np.count_nonzero(((f < level) if strict else (f <= level)) & ~is_target))
 
 
 def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
@@ -140,31 +146,37 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
         h_rep = fields.repaired(h_old)
         eng.advance_phase("search")
         expanded = int(eng.n_expanded.to_numpy()[0])
+        lowered_before = int(eng.work.to_numpy()[0, 1])
         for phase in ("trace", "record", "update", "refresh", "repair"):
             eng.advance_phase(phase)
+        lowered = int(eng.work.to_numpy()[0, 1]) - lowered_before   # by this band's repair
         band_cost = float(eng.export()["records_cost"][0, -1])
         t = fields.is_target
-        rows.append((below(g, h_rep, c_star, t), below(g, h_engine, c_star, t), expanded,
-                     below(g, h_new, c_star, t), len(eng.last_move_ends(0)),
-                     int(np.count_nonzero(np.abs(h_new - h_old) > TOL * c_star)),
-                     len(eng.last_band(0)), abs(band_cost - c_star) / c_star,
-                     (c_star - h_rep[fields.source]) / c_star))
-        c_prev = c
-    a = np.array(rows, dtype=float)
-    return {"R_over_d": R_over_d, "n_nodes": lat.n_nodes, "bands": bands, "burn_in": burn_in,
-            "floor": float(a[:, 0].mean()), "engine_set": float(a[:, 1].mean()),
-            "expanded": float(a[:, 2].mean()), "exact": float(a[:, 3].mean()),
-            "band_move_ends": float(a[:, 4].mean()), "changed": float(a[:, 5].mean()),
-            "band_grains": float(a[:, 6].mean()),
-            # the engine's band cost against scipy's on the same weights (relative): 0 if the
-            # landscape read back is the one the engine searched
-            "band_cost_mismatch_max": float(a[:, 7].max()),
+        rows.append({
+            "floor": below(g, h_rep, c_star, t),
+            "floor_strict": below(g, h_rep, c_star, t, strict=True),
+            "engine_set": below(g, h_engine, c_star, t), "expanded": expanded,
+            "lowered": lowered, "exact": below(g, h_new, c_star, t),
+            "band_move_ends": len(eng.last_move_ends(0)),
+            "changed": int(np.count_nonzero(np.abs(h_new - h_old) > TOL * c_star)),
+            "band_grains": len(eng.last_band(0)),
+            # the engine's band cost against scipy's on the same weights (relative): 0 if
+            # the landscape read back is the one the engine searched
+            "band_cost_mismatch": abs(band_cost - c_star) / c_star,
             # how far below the band's cost the repaired exact bound at the split still is
-            "split_gap_rep": float(a[:, 8].mean()),
-            "floor_over_expanded": float((a[:, 0] / a[:, 2]).mean())}
+            "split_gap_rep": (c_star - h_rep[fields.source]) / c_star})
+        c_prev = c
+    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    out = {"R_over_d": R_over_d, "n_nodes": lat.n_nodes, "bands": bands, "burn_in": burn_in}
+    out.update({k: float(v.mean()) for k, v in col.items() if k != "band_cost_mismatch"})
+    out["band_cost_mismatch_max"] = float(col["band_cost_mismatch"].max())
+    out["floor_over_expanded"] = float((col["floor"] / col["expanded"]).mean())
+    out["engine_set_minus_expanded_max"] = float(np.abs(col["engine_set"] -
+                                                        col["expanded"]).max())
+    return out
 
 
-KEYS = ("floor", "engine_set", "expanded", "exact", "changed")
+KEYS = ("floor", "floor_strict", "engine_set", "expanded", "lowered", "exact", "changed")
 
 
 def _slope(rows, key, against="band_grains"):
@@ -197,7 +209,7 @@ def main(argv=None) -> int:
             rows.append(r)
             print(f"seed {seed}, R/d {R:4d}: band {r['band_grains']:4.0f} grains; floor "
                   f"{r['floor']:6.0f}, engine's h {r['engine_set']:6.0f}, expanded "
-                  f"{r['expanded']:6.0f}, exact {r['exact']:4.0f} ({r['band_move_ends']:4.0f} "
+                  f"{r['expanded']:6.0f} (+ {r['lowered']:5.0f} lowered), exact {r['exact']:4.0f} ({r['band_move_ends']:4.0f} "
                   f"move ends), changed {r['changed']:7.0f}; floor/expanded "
                   f"{r['floor_over_expanded']:.2f}, split gap {r['split_gap_rep']:.4f}",
                   flush=True)

@@ -98,5 +98,5 @@ def test_search_floor_counts_what_an_astar_over_each_bound_must_expand():
     assert r["band_cost_mismatch_max"] < 1e-12        # scipy's band cost is the engine's
     assert r["exact"] == r["band_move_ends"] > 0
     assert r["engine_set"] == r["expanded"]
-    assert r["exact"] <= r["floor"] <= r["engine_set"]
+    assert r["floor_strict"] <= r["floor"] and r["exact"] <= r["floor"] <= r["engine_set"]
     assert 0 <= r["split_gap_rep"] < 0.5
