@@ -74,17 +74,24 @@ class Fields:
         rev.sort_indices()
         self.perm = rev.data.astype(np.int64) - 1
         self.rev = rev
-        # the reversed graph plus one source node n with an edge to every node: the distance
-        # from n is min over v of (that edge + the path from v), i.e. h_rep once the edge to v
-        # weighs K + h_old(v) (K > 0 keeps every edge a stored positive weight)
-        indptr = np.concatenate([rev.indptr, [rev.nnz + n]])
-        indices = np.concatenate([rev.indices, np.arange(n)])
-        self.rep = csr_matrix((np.ones(rev.nnz + n), indices, indptr), shape=(n + 1, n + 1))
+        # each graph plus one source node n with an edge to every node: the distance from n is
+        # min over v of (that edge + the path from v), i.e. the repaired bound once the edge to
+        # v weighs K + the old bound at v (`repaired`)
+        self.rep = {"to targets": self._with_source(rev), "from split": self._with_source(g)}
         self.n = n
         self.targets = self.ref.targets
         self.source = self.ref.source
         self.is_target = np.zeros(n, dtype=bool)
         self.is_target[self.targets] = True
+
+    @staticmethod
+    def _with_source(base):
+        from scipy.sparse import csr_matrix
+
+        n = base.shape[0]
+        indptr = np.concatenate([base.indptr, [base.nnz + n]])
+        indices = np.concatenate([base.indices, np.arange(n)])
+        return csr_matrix((np.ones(base.nnz + n), indices, indptr), shape=(n + 1, n + 1))
 
     def set_weights(self, c: np.ndarray):
         self.ref.set_node_weight(c)
@@ -100,16 +107,19 @@ class Fields:
 
         return dijkstra(self.rev, directed=True, indices=self.targets, min_only=True)
 
-    def repaired(self, h_old: np.ndarray) -> np.ndarray:
-        """The greatest function <= h_old that is consistent for the current weights."""
+    def repaired(self, old: np.ndarray, direction: str = "to targets") -> np.ndarray:
+        """The greatest function <= old that is consistent for the current weights: a bound
+        of the cost to the targets (h(u) <= cost(u, v) + h(v)) or, "from split", of the cost
+        from the split (g(v) <= g(u) + cost(u, v))."""
         from scipy.sparse.csgraph import dijkstra
 
-        K = 1.0
-        nnz = self.rev.nnz
-        self.rep.data[:nnz] = self.rev.data
-        self.rep.data[nnz:] = K + h_old
-        d = dijkstra(self.rep, directed=True, indices=self.n)
-        return np.minimum(d[:self.n] - K, h_old)
+        K = 1.0                       # > 0: every edge from the source a stored positive weight
+        base = self.rev if direction == "to targets" else self.ref.graph
+        rep = self.rep[direction]
+        rep.data[:base.nnz] = base.data
+        rep.data[base.nnz:] = K + np.where(np.isfinite(old), old, 1e300)
+        d = dijkstra(rep, directed=True, indices=self.n)
+        return np.minimum(d[:self.n] - K, old)
 
 
 def below(g, h, c_star, is_target, strict=False) -> int:
@@ -118,6 +128,28 @@ def below(g, h, c_star, is_target, strict=False) -> int:
     level = c_star * (1 - TOL) if strict else c_star * (1 + TOL)
     f = g + h
     return int(np.count_nonzero(((f < level) if strict else (f <= level)) & ~is_target))
+
+
+def bidirectional_floor(g, h_new, h_rep, g_rep, c_star, is_target) -> int:
+    """The least number of nodes a bidirectional search must expand (Eckerle, Chen,
+    Sturtevant, Zilles and Holte 2017): with g and h_new the exact costs from the split and to
+    the targets, and h_rep and g_rep the repaired bounds of each, a forward node u and a
+    backward node v form a pair that must be split (one of them expanded) if g(u) + h_rep(u),
+    h_new(v) + g_rep(v) and g(u) + h_new(v) are all below C*. Any front-to-end bidirectional
+    search over these bounds expands a vertex cover of those pairs; the least cover of a
+    bipartite graph is its largest matching (Koenig). Here a forward node's partners are the
+    backward nodes with h_new below C* - g(u), nested sets, so a greedy matching in order of
+    that threshold is a largest one."""
+    level = c_star * (1 - TOL)
+    fwd = (g + h_rep < level) & ~is_target
+    bwd = h_new + g_rep < level
+    thresholds = np.sort(level - g[fwd])       # u's partners: h_new(v) < threshold
+    partners = np.sort(h_new[bwd])
+    matched = 0
+    for t in thresholds:
+        if matched < len(partners) and partners[matched] < t:
+            matched += 1
+    return matched
 
 
 def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
@@ -139,11 +171,13 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
         c, h_engine = f["c"][0], f["h"][0].ravel()
         fields.set_weights(c_prev)
         h_old = fields.cost_to_go()
+        g_old = fields.forward()
         fields.set_weights(c)
         g = fields.forward()
         c_star = float(g[fields.targets].min())
         h_new = fields.cost_to_go()
         h_rep = fields.repaired(h_old)
+        g_rep = fields.repaired(g_old, "from split")
         eng.advance_phase("search")
         expanded = int(eng.n_expanded.to_numpy()[0])
         lowered_before = int(eng.work.to_numpy()[0, 1])
@@ -155,6 +189,7 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
         rows.append({
             "floor": below(g, h_rep, c_star, t),
             "floor_strict": below(g, h_rep, c_star, t, strict=True),
+            "floor_bidirectional": bidirectional_floor(g, h_new, h_rep, g_rep, c_star, t),
             "engine_set": below(g, h_engine, c_star, t), "expanded": expanded,
             "lowered": lowered, "exact": below(g, h_new, c_star, t),
             "band_move_ends": len(eng.last_move_ends(0)),
@@ -176,7 +211,7 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
     return out
 
 
-KEYS = ("floor", "floor_strict", "engine_set", "expanded", "lowered", "exact", "changed")
+KEYS = ("floor", "floor_strict", "floor_bidirectional", "engine_set", "expanded", "lowered", "exact", "changed")
 
 
 def _slope(rows, key, against="band_grains"):
@@ -208,7 +243,7 @@ def main(argv=None) -> int:
             r = measure(R, args.bands, args.burn_in, seed)
             rows.append(r)
             print(f"seed {seed}, R/d {R:4d}: band {r['band_grains']:4.0f} grains; floor "
-                  f"{r['floor']:6.0f}, engine's h {r['engine_set']:6.0f}, expanded "
+                  f"{r['floor']:6.0f} (bidirectional {r['floor_bidirectional']:5.0f}), engine's h {r['engine_set']:6.0f}, expanded "
                   f"{r['expanded']:6.0f} (+ {r['lowered']:5.0f} lowered), exact {r['exact']:4.0f} ({r['band_move_ends']:4.0f} "
                   f"move ends), changed {r['changed']:7.0f}; floor/expanded "
                   f"{r['floor_over_expanded']:.2f}, split gap {r['split_gap_rep']:.4f}",

@@ -99,4 +99,32 @@ def test_search_floor_counts_what_an_astar_over_each_bound_must_expand():
     assert r["exact"] == r["band_move_ends"] > 0
     assert r["engine_set"] == r["expanded"]
     assert r["floor_strict"] <= r["floor"] and r["exact"] <= r["floor"] <= r["engine_set"]
+    # the forward nodes below C* cover every pair a bidirectional search must split
+    assert 0 < r["floor_bidirectional"] <= r["floor_strict"]
     assert 0 <= r["split_gap_rep"] < 0.5
+
+
+def test_bidirectional_floor_is_the_largest_matching_of_the_pairs():
+    """search_floor.bidirectional_floor's greedy matching equals scipy's largest bipartite
+    matching of the same must-split pairs (the least vertex cover, by Koenig's theorem)."""
+    import numpy as np
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    from helpers import benchmark_module
+
+    floor = benchmark_module("search_floor").bidirectional_floor
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        n = 300
+        g, h_new = rng.random(n), rng.random(n)
+        h_rep, g_rep = h_new * rng.random(n), g * rng.random(n)
+        is_target = rng.random(n) < 0.1
+        c_star = 1.0
+        level = c_star * (1 - 1e-9)
+        fwd = np.flatnonzero((g + h_rep < level) & ~is_target)
+        bwd = np.flatnonzero(h_new + g_rep < level)
+        pairs = g[fwd][:, None] + h_new[bwd][None, :] < level
+        matching = maximum_bipartite_matching(csr_matrix(pairs.astype(np.int8)),
+                                              perm_type="column")
+        assert floor(g, h_new, h_rep, g_rep, c_star, is_target) == int((matching >= 0).sum())
