@@ -270,14 +270,23 @@ def cmd_bench(args):
         print(f"  Taichi engine: {out['bands_per_s']:.0f} bands/s ({out['replicas']} replicas, "
               f"{out['threads']} threads; {out['bands_per_s_with_maps']:.0f} with maps)")
         print(f"  scipy dijkstra: {out['scipy_bands_per_s']:.0f} bands/s")
-        print(f"  ratio: {out['ratio']:.1f}x  (with maps: {out['ratio_with_maps']:.1f}x)")
+        print(f"  ratio: {out['ratio']:.1f}x{_spread(out)}  (with maps: "
+              f"{out['ratio_with_maps']:.1f}x)")
         for row in out.get("scaling", {}).get("sizes", []):
             print(f"  R/d {row['R_over_d']}: {row['bands_per_s']:.0f} vs "
-                  f"{row['scipy_bands_per_s']:.0f} bands/s, ratio {row['ratio']:.1f}x")
+                  f"{row['scipy_bands_per_s']:.0f} bands/s, ratio {row['ratio']:.1f}x"
+                  f"{_spread(row)}")
         if "scaling" in out:
             print(f"  time per band ~ N^{out['scaling']['exponent_100_400']:.2f} from R/d 100 "
                   f"to 400 (scipy N^{out['scaling']['scipy_exponent_100_400']:.2f})")
         for o in out["others"]:
             print(f"{o['name']}: {o['bands_per_s']:.0f} vs {o['scipy_bands_per_s']:.0f} bands/s, "
-                  f"ratio {o['ratio']:.1f}x")
+                  f"ratio {o['ratio']:.1f}x{_spread(o)}")
     return 0
+
+
+def _spread(row) -> str:
+    """' (slices 31.2-34.0x)': the ratio's range over the slices in which scipy and the
+    engine took turns (study/bench.py), its error bar."""
+    r = row.get("slice_ratios") or []
+    return f" (slices {min(r):.1f}-{max(r):.1f}x)" if len(r) > 1 else ""

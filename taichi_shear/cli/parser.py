@@ -143,7 +143,8 @@ def _add_bench(sub):
     p.add_argument("target", choices=["engine"], help="what to benchmark")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--seconds", type=_positive_float("--seconds"), default=5.0,
-                   help="time per measurement (default 5)")
+                   help="time per measurement and side (default 5), in 3 slices: scipy and "
+                        "the engine take turns")
     p.add_argument("--replicas", type=_positive_int("--replicas"), default=None)
     p.add_argument("--threads", type=_positive_int("--threads"), default=None)
     p.add_argument("--breakdown", action="store_true",

@@ -3,7 +3,10 @@
 Both sides do the same steps on the same lattice (R/d = 100, H/R = 0.7, lam = 1) with the same
 move costs: find the minimal band, redraw the strengths within xi of it, repeat. scipy gets a
 prebuilt CSR graph and only rewrites its edge weights per step (one sparse product). Both are
-measured in one process, on this machine, after warm-up (Taichi's compile is excluded).
+measured in one process, on this machine, after warm-up (Taichi's compile is excluded), taking
+turns in SLICES slices each (scipy, engine, scipy, ...; both loops resume where they stopped),
+so that a drift of the machine's speed during a measurement falls on both sides; the ratio of
+each slice is reported with the whole, and their spread is the measurement's error bar.
 
 The headline is what a Case runs by default (32 neighbours, chain-of-grains move costs,
 the default P(mu_eff): lognormal, CV 0.25, refreshed within xi = 1.3); `others` repeats the
@@ -29,56 +32,100 @@ OTHERS = (
 )
 
 
-def _scipy_bands_per_s(lattice, strengths, xi, seconds, seed=0):
-    from ..model.engine import refresh_offsets
-    from ..model.reference import ReferenceGraph
+class _ScipyBands:
+    """The scipy baseline's band loop, resumable: `run(seconds)` does bands until `seconds`
+    have passed (and at least `min_bands`) and returns (bands, seconds)."""
 
-    ref = ReferenceGraph(lattice)
-    rng = np.random.default_rng(seed)
-    # mu = Q(u) by linear interpolation of the quantile table: the engine's own P(mu_eff)
-    qtab = strengths.quantile_table()
-    u_grid = np.linspace(0.0, 1.0, len(qtab))
-    draw = lambda n: np.interp(rng.random(n), u_grid, qtab)  # noqa: E731
-    mu = draw(lattice.n_r * lattice.n_h).reshape(lattice.n_r, lattice.n_h)
-    offsets = np.array(refresh_offsets(xi))
-    n, t0 = 0, time.perf_counter()
-    while True:
-        ref.set_node_weight(lattice.node_weight(mu))
-        _, nodes = ref.band()
-        # the same refresh as the engine: every node within xi of the band, once
-        near = (nodes[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
-        keep = (near[:, 0] >= 0) & (near[:, 0] < lattice.n_r) & (near[:, 1] >= 0) & (near[:, 1] < lattice.n_h)
-        near = np.unique(near[keep], axis=0)
-        mu[near[:, 0], near[:, 1]] = draw(len(near))
-        n += 1
+    def __init__(self, lattice, strengths, xi, seed=0):
+        from ..model.engine import refresh_offsets
+        from ..model.reference import ReferenceGraph
+
+        self.lattice = lattice
+        self.ref = ReferenceGraph(lattice)
+        self.rng = np.random.default_rng(seed)
+        # mu = Q(u) by linear interpolation of the quantile table: the engine's own P(mu_eff)
+        self.qtab = strengths.quantile_table()
+        self.u_grid = np.linspace(0.0, 1.0, len(self.qtab))
+        self.mu = self._draw(lattice.n_r * lattice.n_h).reshape(lattice.n_r, lattice.n_h)
+        self.offsets = np.array(refresh_offsets(xi))
+
+    def _draw(self, n):
+        return np.interp(self.rng.random(n), self.u_grid, self.qtab)
+
+    def run(self, seconds, min_bands=5):
+        lat, mu = self.lattice, self.mu
+        n, t0 = 0, time.perf_counter()
+        while True:
+            self.ref.set_node_weight(lat.node_weight(mu))
+            _, nodes = self.ref.band()
+            # the same refresh as the engine: every node within xi of the band, once
+            near = (nodes[:, None, :] + self.offsets[None, :, :]).reshape(-1, 2)
+            keep = ((near[:, 0] >= 0) & (near[:, 0] < lat.n_r) & (near[:, 1] >= 0)
+                    & (near[:, 1] < lat.n_h))
+            near = np.unique(near[keep], axis=0)
+            mu[near[:, 0], near[:, 1]] = self._draw(len(near))
+            n += 1
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds and n >= min_bands:
+                return n, elapsed
+
+
+class _EngineBands:
+    """The Taichi engine's bands, resumable like _ScipyBands: one engine, warmed up and sized
+    from a probe's rate so that `total_seconds` of bands fit (Taichi's compile excluded)."""
+
+    def __init__(self, lattice, strengths, xi, replicas, total_seconds, maps):
+        from ..model.engine import BandEngine
+
+        def engine(n_bands):
+            return BandEngine(lattice, strengths, replicas, n_bands, 0, xi, 1,
+                              "f64", want_occurrence=maps, want_omega=maps)
+
+        probe = engine(50)
+        probe.advance(10)                      # compile + warm-up
+        t0 = time.perf_counter()
+        probe.advance(40)
+        self.rate = replicas * 40 / (time.perf_counter() - t0)      # bands/s, a first guess
+        self.replicas = replicas
+        # room for twice the guess: a slice that runs short of bands would time less
+        self.eng = engine(max(50, int(2 * self.rate * total_seconds / replicas)))
+
+    def run(self, seconds):
+        steps = max(5, int(self.rate * seconds / self.replicas))
+        t0 = time.perf_counter()
+        done = self.eng.advance(steps)
         elapsed = time.perf_counter() - t0
-        if elapsed >= seconds and n >= 20:
-            return n / elapsed
+        if done:
+            self.rate = self.replicas * done / elapsed
+        return self.replicas * done, elapsed
 
 
 def _taichi_bands_per_s(lattice, strengths, xi, replicas, seconds, maps):
-    from ..model.engine import BandEngine
-
-    def engine(n_bands):
-        return BandEngine(lattice, strengths, replicas, n_bands, 0, xi, 1,
-                          "f64", want_occurrence=maps, want_omega=maps)
-
-    probe = engine(50)
-    probe.advance(10)                      # compile + warm-up
-    t0 = time.perf_counter()
-    probe.advance(40)
-    rate = replicas * 40 / (time.perf_counter() - t0)
-    n_bands = max(50, int(rate * seconds / replicas))
-    eng = engine(n_bands)
-    t0 = time.perf_counter()
-    eng.advance(n_bands)
-    return replicas * n_bands / (time.perf_counter() - t0)
+    eng = _EngineBands(lattice, strengths, xi, replicas, seconds, maps)
+    n, t = eng.run(seconds)
+    return n / t
 
 
-def _pair(lattice, strengths, xi, replicas, seconds, maps=False):
-    scipy_rate = _scipy_bands_per_s(lattice, strengths, xi, seconds)
-    rate = _taichi_bands_per_s(lattice, strengths, xi, replicas, seconds, maps=maps)
-    return rate, scipy_rate
+#: Slices of a measurement: scipy and the engine take turns, so that a change of the
+#: machine's speed during it (this VM's moves by up to 25 % between runs) falls on both.
+SLICES = 3
+
+
+def _pair(lattice, strengths, xi, replicas, seconds, slices=SLICES):
+    """(engine bands/s, scipy bands/s, ratio of each slice): `seconds` of each side in all,
+    in `slices` alternating slices (scipy first); each rate is its bands over its time."""
+    scipy = _ScipyBands(lattice, strengths, xi)
+    eng = _EngineBands(lattice, strengths, xi, replicas, seconds, maps=False)
+    totals = np.zeros(4)              # scipy bands, scipy seconds, engine bands, engine seconds
+    ratios = []
+    for _ in range(slices):
+        n_s, t_s = scipy.run(seconds / slices)
+        n_e, t_e = eng.run(seconds / slices)
+        if n_e == 0:                  # never expected: the engine is sized for twice the guess
+            break
+        totals += (n_s, t_s, n_e, t_e)
+        ratios.append((n_e / t_e) / (n_s / t_s))
+    return totals[2] / totals[3], totals[0] / totals[1], ratios
 
 
 def _exponent(x0, y0, x1, y1):
@@ -97,11 +144,12 @@ def _scaling(d, replicas, seconds, sizes, at_100):
     for R in sizes:
         lat = Lattice(LATTICE["H_over_R"], R, d.stencil, LATTICE["lam"], move_cost=d.move_cost)
         if R == LATTICE["R_over_d"] and at_100 is not None:
-            rate, scipy_rate = at_100          # the headline pair, not measured twice
+            rate, scipy_rate, ratios = at_100          # the headline pair, not measured twice
         else:
-            rate, scipy_rate = _pair(lat, d.strengths(), d.radius, replicas, seconds)
+            rate, scipy_rate, ratios = _pair(lat, d.strengths(), d.radius, replicas, seconds)
         rows.append({"R_over_d": R, "n_nodes": lat.n_nodes, "bands_per_s": rate,
-                     "scipy_bands_per_s": scipy_rate, "ratio": rate / scipy_rate})
+                     "scipy_bands_per_s": scipy_rate, "ratio": rate / scipy_rate,
+                     "slice_ratios": ratios})
     out = {"sizes": rows}
     by = {r["R_over_d"]: r for r in rows}
     if 100 in by and 400 in by:
@@ -135,23 +183,26 @@ def bench_engine(seconds: float = 5.0, replicas: int | None = None, threads: int
     d = Case(H_over_R=LATTICE["H_over_R"], lam=LATTICE["lam"])
     lattice = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], d.stencil, LATTICE["lam"],
                       move_cost=d.move_cost)
-    rate, scipy_rate = _pair(lattice, d.strengths(), d.radius, replicas, seconds)
+    rate, scipy_rate, ratios = _pair(lattice, d.strengths(), d.radius, replicas, seconds)
     rate_maps = _taichi_bands_per_s(lattice, d.strengths(), d.radius, replicas, seconds,
                                     maps=True)
     others = []
     for name, stencil, move_cost, width, xi in OTHERS:
         lat = Lattice(LATTICE["H_over_R"], LATTICE["R_over_d"], stencil, LATTICE["lam"],
                       move_cost=move_cost)
-        r, sr = _pair(lat, Strengths("uniform", width), xi, replicas, seconds)
+        r, sr, rs = _pair(lat, Strengths("uniform", width), xi, replicas, seconds)
         others.append({"name": name, "stencil": stencil, "move_cost": move_cost,
                        "width": width, "xi": xi, "bands_per_s": r, "scipy_bands_per_s": sr,
-                       "ratio": r / sr})
-    scaling = _scaling(d, replicas, seconds, sizes, (rate, scipy_rate))
+                       "ratio": r / sr, "slice_ratios": rs})
+    scaling = _scaling(d, replicas, seconds, sizes, (rate, scipy_rate, ratios))
     return {
         "scaling": scaling,
         "bands_per_s": rate,
         "scipy_bands_per_s": scipy_rate,
         "ratio": rate / scipy_rate,
+        # the ratio in each of the measurement's slices: its spread is the error bar
+        "slice_ratios": ratios,
+        "slices": SLICES,
         "bands_per_s_with_maps": rate_maps,
         "ratio_with_maps": rate_maps / scipy_rate,
         "strengths": {"distribution": d.distribution, "width": d.width, "xi": d.radius},

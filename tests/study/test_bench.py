@@ -19,6 +19,10 @@ def test_bench_engine_json_has_the_contract_keys(capsys):
     assert [o["move_cost"] for o in out["others"]] == ["grains", "endpoints"]
     for o in out["others"]:
         assert o["ratio"] == pytest.approx(o["bands_per_s"] / o["scipy_bands_per_s"])
+    # scipy and the engine took turns: a ratio per slice, each of a real measurement
+    for row in [out, *out["others"], *out["scaling"]["sizes"]]:
+        assert len(row["slice_ratios"]) == out["slices"] >= 2
+        assert all(r > 0 for r in row["slice_ratios"])
 
 
 def test_bench_rejects_bad_arguments(capsys):
@@ -42,6 +46,32 @@ def test_breakdown_steps_add_up_and_report_the_work():
     assert out["nodes_settled"] > 0 and out["nodes_lowered"] > 0
     text = format_breakdown(out)
     assert "search" in text and "expanded" in text
+
+
+def test_a_pair_is_measured_in_alternating_slices(monkeypatch):
+    """_pair gives each side `seconds` in `slices` turns, scipy first, and each rate is the
+    side's bands over its time (the turns are recorded by stand-ins for both loops)."""
+    from taichi_shear.study import bench
+
+    turns = []
+
+    class Side:
+        def __init__(self, name, bands_per_turn, seconds_per_turn):
+            self.name, self.n, self.t = name, bands_per_turn, seconds_per_turn
+
+        def __call__(self, *args, **kwargs):
+            return self
+
+        def run(self, seconds):
+            turns.append((self.name, seconds))
+            return self.n, self.t
+
+    monkeypatch.setattr(bench, "_ScipyBands", Side("scipy", 3, 1.5))
+    monkeypatch.setattr(bench, "_EngineBands", Side("engine", 40, 0.5))
+    rate, scipy_rate, ratios = bench._pair(None, None, 1.0, 8, 6.0, slices=3)
+    assert turns == [("scipy", 2.0), ("engine", 2.0)] * 3
+    assert rate == pytest.approx(80.0) and scipy_rate == pytest.approx(2.0)
+    assert ratios == pytest.approx([40.0] * 3)
 
 
 def test_bench_engine_reports_the_scaling_table():
