@@ -23,30 +23,17 @@ Prints a row per seed and R/d and writes benchmarks/search_fan.json (with the co
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-
-HERE = Path(__file__).resolve().parent
+from band_sweep import study_engine, sweep
 
 
 def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
     from scipy.spatial import cKDTree
 
-    from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import BandEngine
-
-    case = Case(H_over_R=0.7, lam=1.0, R_over_d=R_over_d)
-    lat = case.lattice()
-    eng = BandEngine(lat, case.strengths(), 2, bands, burn_in, case.radius, seed, "f64",
-                     want_occurrence=False, want_omega=False)
+    lat, eng = study_engine(R_over_d, bands, burn_in, seed)
     eng.advance(burn_in)
     per_band = []
     previous = eng.last_band(0)
@@ -86,51 +73,15 @@ KEYS = ("expanded", "lowered", "expanded_per_band_grain", "distance_median", "di
         "distance_max", "distance_p90_median_band", "distance_p90_either_band")
 
 
-def _slope(rows, key, against="band_grains"):
-    """Slope of log key against log of the band's length (grains), from the first row to
-    the last."""
-    a, b = rows[0], rows[-1]
-    return float(np.log(b[key] / a[key]) / np.log(b[against] / a[against]))
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200, 400])
-    ap.add_argument("--bands", type=int, default=200)
-    ap.add_argument("--burn-in", type=int, default=200)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--json", default=str(HERE / "search_fan.json"))
-    args = ap.parse_args(argv)
-
-    from taichi_shear.model.runtime import init_taichi
-
-    init_taichi("cpu", 1)
-    out = {"command": "python benchmarks/search_fan.py " + " ".join(argv or sys.argv[1:]),
-           "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE,
-                                    capture_output=True, text=True).stdout.strip(),
-           "seeds": {}}
-    for seed in args.seeds:
-        rows = []
-        for R in args.sizes:
-            r = measure(R, args.bands, args.burn_in, seed)
-            rows.append(r)
-            print(f"seed {seed}, R/d {R:4d}: expanded {r['expanded']:5.0f}, lowered "
-                  f"{r['lowered']:5.0f}, band {r['band_grains']:4.0f} grains, "
-                  f"{r['expanded_per_band_grain']:4.2f} expanded per grain; distance to the "
-                  f"band: median {r['distance_median']:4.2f}, p90 {r['distance_p90']:5.2f} "
-                  f"(median band {r['distance_p90_median_band']:5.2f}, to either band "
-                  f"{r['distance_p90_either_band']:5.2f}), max {r['distance_max']:5.2f} grains",
-                  flush=True)
-        entry = {"rows": rows}
-        if len(rows) >= 2:
-            # growth against the band's length L (grains): expanded ~ L^a, distance ~ L^b
-            entry["exponents_vs_band_length"] = {k: _slope(rows, k) for k in KEYS}
-            print(f"seed {seed}, against the band's length L:",
-                  {k: round(v, 2) for k, v in entry["exponents_vs_band_length"].items()})
-        out["seeds"][str(seed)] = entry
-    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
-    return 0
+def describe(r) -> str:
+    return (f"expanded {r['expanded']:5.0f}, lowered {r['lowered']:5.0f}, band "
+            f"{r['band_grains']:4.0f} grains, {r['expanded_per_band_grain']:4.2f} expanded per "
+            f"grain; distance to the band: median {r['distance_median']:4.2f}, p90 "
+            f"{r['distance_p90']:5.2f} (median band {r['distance_p90_median_band']:5.2f}, to "
+            f"either band {r['distance_p90_either_band']:5.2f}), max {r['distance_max']:5.2f} "
+            f"grains")
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(sweep(sys.argv[1:], script=__file__, description=__doc__.split("\n")[0],
+                   measure=measure, describe=describe, keys=KEYS, bands=200))

@@ -38,18 +38,12 @@ commit).
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+from band_sweep import study_engine, sweep
 
-HERE = Path(__file__).resolve().parent
 #: Relative tolerance of "<= C*": far above f64 rounding of a sum of ~1e3 terms, far below
 #: the cost differences between routes.
 TOL = 1e-9
@@ -153,13 +147,7 @@ def bidirectional_floor(g, h_new, h_rep, g_rep, c_star, is_target) -> int:
 
 
 def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
-    from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import BandEngine
-
-    case = Case(H_over_R=0.7, lam=1.0, R_over_d=R_over_d)
-    lat = case.lattice()
-    eng = BandEngine(lat, case.strengths(), 2, bands, burn_in, case.radius, seed, "f64",
-                     want_occurrence=False, want_omega=False)
+    lat, eng = study_engine(R_over_d, bands, burn_in, seed)
     fields = Fields(lat)
     eng.advance(burn_in - 1)
     # the landscape before the last burn-in band's refresh: its exact cost-to-go is h_old
@@ -184,7 +172,7 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
         for phase in ("trace", "record", "update", "refresh", "repair"):
             eng.advance_phase(phase)
         lowered = int(eng.work.to_numpy()[0, 1]) - lowered_before   # by this band's repair
-        band_cost = float(eng.export()["records_cost"][0, -1])
+        band_cost = float(eng.bcost.to_numpy()[0])           # what the band records
         t = fields.is_target
         rows.append({
             "floor": below(g, h_rep, c_star, t),
@@ -211,59 +199,19 @@ def measure(R_over_d: int, bands: int, burn_in: int, seed: int = 1) -> dict:
     return out
 
 
-KEYS = ("floor", "floor_strict", "floor_bidirectional", "engine_set", "expanded", "lowered", "exact", "changed")
+KEYS = ("floor", "floor_strict", "floor_bidirectional", "engine_set", "expanded", "lowered",
+        "exact", "changed")
 
 
-def _slope(rows, key, against="band_grains"):
-    """Slope of log key against log of `against` (the band's length in grains, or the node
-    count), first row to last."""
-    a, b = rows[0], rows[-1]
-    return float(np.log(b[key] / a[key]) / np.log(b[against] / a[against]))
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 100, 200, 400])
-    ap.add_argument("--bands", type=int, default=100)
-    ap.add_argument("--burn-in", type=int, default=200)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--json", default=str(HERE / "search_floor.json"))
-    args = ap.parse_args(argv)
-
-    from taichi_shear.model.runtime import init_taichi
-
-    init_taichi("cpu", 1)
-    out = {"command": " ".join(["python benchmarks/search_floor.py", *(argv or sys.argv[1:])]),
-           "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE,
-                                    capture_output=True, text=True).stdout.strip(),
-           "seeds": {}}
-    for seed in args.seeds:
-        rows = []
-        for R in args.sizes:
-            r = measure(R, args.bands, args.burn_in, seed)
-            rows.append(r)
-            print(f"seed {seed}, R/d {R:4d}: band {r['band_grains']:4.0f} grains; floor "
-                  f"{r['floor']:6.0f} (bidirectional {r['floor_bidirectional']:5.0f}), engine's h {r['engine_set']:6.0f}, expanded "
-                  f"{r['expanded']:6.0f} (+ {r['lowered']:5.0f} lowered), exact {r['exact']:4.0f} ({r['band_move_ends']:4.0f} "
-                  f"move ends), changed {r['changed']:7.0f}; floor/expanded "
-                  f"{r['floor_over_expanded']:.2f}, split gap {r['split_gap_rep']:.4f}",
-                  flush=True)
-        entry = {"rows": rows}
-        if len(rows) >= 2:
-            entry["exponents_vs_band_length"] = {k: _slope(rows, k) for k in KEYS}
-            print(f"seed {seed}, against the band's length L:",
-                  {k: round(v, 2) for k, v in entry["exponents_vs_band_length"].items()})
-        by = {r["R_over_d"]: r for r in rows}
-        if 100 in by and 400 in by:
-            # the span of issue 18's criterion (time per band ~ N^0.6 from R/d 100 to 400)
-            pair = [by[100], by[400]]
-            entry["exponents_vs_nodes_100_400"] = {k: _slope(pair, k, "n_nodes") for k in KEYS}
-            print(f"seed {seed}, against the node count N from R/d 100 to 400:",
-                  {k: round(v, 2) for k, v in entry["exponents_vs_nodes_100_400"].items()})
-        out["seeds"][str(seed)] = entry
-    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
-    return 0
+def describe(r) -> str:
+    return (f"band {r['band_grains']:4.0f} grains; floor {r['floor']:6.0f} (bidirectional "
+            f"{r['floor_bidirectional']:5.0f}), engine's h {r['engine_set']:6.0f}, expanded "
+            f"{r['expanded']:6.0f} (+ {r['lowered']:5.0f} lowered), exact {r['exact']:4.0f} "
+            f"({r['band_move_ends']:4.0f} move ends), changed {r['changed']:7.0f}; "
+            f"floor/expanded {r['floor_over_expanded']:.2f}, split gap "
+            f"{r['split_gap_rep']:.4f}")
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(sweep(sys.argv[1:], script=__file__, description=__doc__.split("\n")[0],
+                   measure=measure, describe=describe, keys=KEYS, bands=100))

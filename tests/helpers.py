@@ -41,10 +41,14 @@ animation: {case: 1, bands: 300}
 
 
 def benchmark_module(name: str):
-    """benchmarks/<name>.py imported as a module (the folder is not a package)."""
+    """benchmarks/<name>.py imported as a module (the folder is not a package), with the
+    folder on sys.path as when the script runs, so that it can import its siblings."""
     import importlib.util
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    if str(folder) not in sys.path:
+        sys.path.append(str(folder))
+    path = folder / f"{name}.py"
     spec = importlib.util.spec_from_file_location(f"benchmarks_{name}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
