@@ -32,74 +32,137 @@ MODELS = ("narrow", "deterministic", "fluctuating")
 FIGURE_NAMES = FIGURES         # one list, the run directory's (results.py)
 
 SCHEMA = {
-    "name": {"kind": "name", "required": True},
-    "description": {"kind": "str", "default": ""},
-    "model": {"kind": "enum", "values": MODELS, "default": "fluctuating"},
+    "name": {"kind": "name", "required": True,
+             "doc": "names the run: its directory is renders/<name>/ unless --out says otherwise"},
+    "description": {"kind": "str", "default": "", "doc": "free text, kept with the results"},
+    "model": {"kind": "enum", "values": MODELS, "default": "fluctuating",
+              "doc": "narrow: the continuum band (no kernels); deterministic: the lattice band "
+                     "with every strength 1; fluctuating: the fluctuating-band model"},
     # the cell: the split-bottom disk, or the linear split-bottom cell (model/linear.py)
-    "geometry": {"kind": "enum", "values": GEOMETRIES, "default": "disk"},
+    "geometry": {"kind": "enum", "values": GEOMETRIES, "default": "disk",
+                 "doc": "disk: the split-bottom disk of radius R; linear: the bottom split "
+                        "along a straight line"},
     # the numerical knobs a scenario leaves out come from this level (model/accuracy.py)
-    "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL},
+    "accuracy": {"kind": "enum", "values": ACCURACY_LEVELS, "default": DEFAULT_LEVEL,
+                 "doc": "sets the knobs left out (stencil, replicas, bands, burn_in, precision) "
+                        "to a measured accuracy level; a knob given explicitly wins"},
     # a stack of layers from the bottom up (model/layers.py); null: one uniform material
-    "layers": {"kind": "layers", "default": None, "nullable": True},
-    "lattice": {"kind": "section", "keys": {
-        "R_over_d": dict(num(4, 2000, integer=True), default=40),
+    "layers": {"kind": "layers", "default": None, "nullable": True,
+               "doc": "a stack of materials from the bottom up, each {thickness, density, "
+                      "strength}; the top one has no thickness and fills up to H; null: one "
+                      "uniform material"},
+    "lattice": {"kind": "section", "doc": "the lattice of grains", "keys": {
+        "R_over_d": dict(num(4, 2000, integer=True), default=40,
+                         doc="disk radius in grain diameters: the grain size (physics, not a "
+                             "numerical knob); the paper's is 100"),
         # default (null): the accuracy level's (32 at standard: converged, convergence.md)
-        "stencil": {"kind": "enum", "values": STENCILS, "default": None, "nullable": True},
-        "move_cost": {"kind": "enum", "values": MOVE_COSTS, "default": "grains"},
-        "margin": dict(num(0, 10000, integer=True), default=0),
+        "stencil": {"kind": "enum", "values": STENCILS, "default": None, "nullable": True,
+                    "doc": "neighbours a move may reach; null: the accuracy level's (32)"},
+        "move_cost": {"kind": "enum", "values": MOVE_COSTS, "default": "grains",
+                      "doc": "grains: a move pays for every grain it crosses; endpoints: only "
+                             "for its two end grains (the older convention)"},
+        "margin": dict(num(0, 10000, integer=True), default=0,
+                       doc="columns past the split, in grains; 0: max(4, 0.1 R/d) for the "
+                           "disk, 1.2 H/d + 12 on each side for the linear cell"),
     }},
-    "fluctuations": {"kind": "section", "keys": {
-        "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "lognormal"},
+    "fluctuations": {"kind": "section", "doc": "the local strengths, P(mu_eff)", "keys": {
+        "distribution": {"kind": "enum", "values": DISTRIBUTIONS, "default": "lognormal",
+                         "doc": "family of P(mu_eff); constant: no fluctuations; table: "
+                                "samples read from fluctuations.table"},
         # only "a number" here: the family checks its own range (uniform, core_tail: (0, 1),
         # normal: (0, 1], lognormal/gamma/weibull: (0, 2]; see load_scenario and Strengths);
         # constant and table do not use it and keep the generic range WIDTH_UNUSED
-        "width": dict(num(), default=0.25),    # see Case
-        "radius": dict(num(0, 10), default=1.3),
-        "table": {"kind": "path", "default": None},
+        "width": dict(num(), default=0.25,    # see Case
+                      doc="the family's spread: half-width (uniform, core_tail, in (0, 1)), "
+                          "standard deviation (normal, in (0, 1]) or coefficient of variation "
+                          "(lognormal, gamma, weibull, in (0, 2])"),
+        "radius": dict(num(0, 10), default=1.3,
+                       doc="refresh radius xi in grains: the strengths within xi of a band's "
+                           "grains are redrawn after it"),
+        "table": {"kind": "path", "default": None,
+                  "doc": "file of strength samples for distribution: table (relative to the "
+                         "scenario file)"},
         # core_tail only: fraction of tail grains, [0, 1) (1 is refused by Strengths)
-        "tail": dict(num(0, 1), default=0.0),
+        "tail": dict(num(0, 1), default=0.0,
+                     doc="core_tail only: the fraction of strong grains, below 1"),
     }},
-    "sampling": {"kind": "section", "keys": {
+    "sampling": {"kind": "section", "doc": "how many bands, and how they are read", "keys": {
         # default (null): the accuracy level's
-        "replicas": dict(num(1, 100000, integer=True), default=None, nullable=True),
-        "bands": dict(num(1, 10**8, integer=True), default=None, nullable=True),
-        "burn_in": dict(num(0, 10**8, integer=True), default=None, nullable=True),
-        "seed": dict(num(0, 2**32 - 1, integer=True), default=1),
+        "replicas": dict(num(1, 100000, integer=True), default=None, nullable=True,
+                         doc="independent replicas, the units of the jackknife error; null: "
+                             "the accuracy level's"),
+        "bands": dict(num(1, 10**8, integer=True), default=None, nullable=True,
+                      doc="bands recorded per replica (the cap with target_stderr); null: the "
+                          "accuracy level's"),
+        "burn_in": dict(num(0, 10**8, integer=True), default=None, nullable=True,
+                        doc="bands per replica discarded first; null: the accuracy level's"),
+        "seed": dict(num(0, 2**32 - 1, integer=True), default=1,
+                     doc="the random numbers are a hash of (seed, replica, step, node): the "
+                         "same seed gives the same numbers on any thread count"),
         # how R_h locates the shear rate's peak (model/observables.py, PEAKS); "legacy": what
         # a run directory written before this key computed, so it is not taken for today's
-        "peak": {"kind": "enum", "values": PEAKS, "default": DEFAULT_PEAK, "legacy": "raw"},
+        "peak": {"kind": "enum", "values": PEAKS, "default": DEFAULT_PEAK, "legacy": "raw",
+                 "doc": "how R_h locates the shear rate's maximum: smoothed (a Gaussian of half "
+                        "the zone's width, refined by a parabola) or raw (the largest sample)"},
         # sample each case until these jackknife stderrs are met (bands is then the cap)
-        "target_stderr": {"kind": "section", "default": None, "nullable": True, "keys": {
-            name: dict(num(0, lo_open=True), default=None, nullable=True)
+        "target_stderr": {"kind": "section", "default": None, "nullable": True,
+                          "doc": "sample each case in chunks until every named jackknife "
+                                 "stderr is met (bands is then the cap); null: no target",
+                          "keys": {
+            name: dict(num(0, lo_open=True), default=None, nullable=True,
+                       doc=f"target stderr of {name}" + (" (the linear cell's centre)"
+                                                         if name == "X_H" else ""))
             # X_H: the linear cell's centre (each geometry's own, checked by Case)
             for name in TARGET_OBSERVABLES + ("X_H",)}},
     }},
-    "numerics": {"kind": "section", "keys": {
+    "numerics": {"kind": "section", "doc": "how the kernels run", "keys": {
         "precision": {"kind": "enum", "values": ("f64", "f32"), "default": None,
-                      "nullable": True},
-        "arch": {"kind": "enum", "values": ("cpu", "cuda", "auto"), "default": "cpu"},
-        "threads": dict(num(1, 1024, integer=True), default=None, nullable=True),
+                      "nullable": True,
+                      "doc": "floating-point precision of the kernels; null: the accuracy "
+                             "level's (f64)"},
+        "arch": {"kind": "enum", "values": ("cpu", "cuda", "auto"), "default": "cpu",
+                 "doc": "Taichi backend; cuda is refused where there is no CUDA"},
+        "threads": dict(num(1, 1024, integer=True), default=None, nullable=True,
+                        doc="Taichi CPU threads; null: all cores (results do not depend on it)"),
     }},
-    "cases": {"kind": "cases", "default": []},
-    "grid": {"kind": "grid", "default": None},
+    "cases": {"kind": "cases", "default": [],
+              "doc": "a list of cases, each {H_over_R, g, P} or {H_over_R, lam}"},
+    "grid": {"kind": "grid", "default": None,
+             "doc": "lists of H_over_R, g, P (or lam) whose cartesian product is added to the "
+                    "cases"},
     # renders: [] is a numbers-only run (summary and arrays, no images).
-    "renders": {"kind": "enumlist", "values": FIGURE_NAMES, "default": ["cases"], "allow_empty": True},
-    "animation": {"kind": "section", "keys": {
-        "case": dict(num(0, 10**6, integer=True), default=0),
-        "bands": dict(num(1, 10000, integer=True), default=60),
+    "renders": {"kind": "enumlist", "values": FIGURE_NAMES, "default": ["cases"],
+                "allow_empty": True,
+                "doc": "the images to draw; []: numbers only (summary and arrays)"},
+    "animation": {"kind": "section", "doc": "the GIF of the renders' animation", "keys": {
+        "case": dict(num(0, 10**6, integer=True), default=0,
+                     doc="index of the case animated (its cases/NNN.npz)"),
+        "bands": dict(num(1, 10000, integer=True), default=60,
+                      doc="bands of replica 0 kept for the animation"),
     }, "default": None},
     # refine the open -> closed transition of each lam to one lattice row (study/transition.py);
     # the run's summary.json then holds the curves under "transitions"
-    "transitions": {"kind": "section", "default": None, "nullable": True, "keys": {
+    "transitions": {"kind": "section", "default": None, "nullable": True,
+                    "doc": "refine each lam's open -> closed transition to one lattice row "
+                           "(summary.json then holds the curves under transitions)",
+                    "keys": {
         # default (null): every lam of the scenario's cases
-        "lam": {"kind": "lams", "default": None, "nullable": True},
-        "plateau": dict(num(0.5, 0.999999, lo_open=True), default=0.99),
-        "floor": dict(num(0, 0.5, lo_open=True), default=1e-3),
-        "min_open_bands": dict(num(1, 10**6, integer=True), default=20),
-        "max_bands": dict(num(1, 10**9, integer=True), default=100_000),
+        "lam": {"kind": "lams", "default": None, "nullable": True,
+                "doc": "the lam values refined; null: every lam of the cases"},
+        "plateau": dict(num(0.5, 0.999999, lo_open=True), default=0.99,
+                        doc="open fraction that counts as the open plateau"),
+        "floor": dict(num(0, 0.5, lo_open=True), default=1e-3,
+                      doc="the tail is followed upward until the open fraction (or its bound) "
+                          "is below this"),
+        "min_open_bands": dict(num(1, 10**6, integer=True), default=20,
+                               doc="open bands a tail row needs (or a bound below floor)"),
+        "max_bands": dict(num(1, 10**9, integer=True), default=100_000,
+                          doc="bands per row at most"),
     }},
-    "preset": {"kind": "str", "default": None, "nullable": True},
-    "presets": {"kind": "presets", "default": {}},
+    "preset": {"kind": "str", "default": None, "nullable": True,
+               "doc": "the name of one of presets, deep-merged over the file"},
+    "presets": {"kind": "presets", "default": {},
+                "doc": "named partial scenarios (any key but name, preset, presets)"},
 }
 
 #: The range of fluctuations.width where the distribution does not use it (constant, table).
