@@ -7,6 +7,7 @@ import math
 
 from . import commands
 from .errors import UsageError
+from .predict_cmd import add_predict_parser
 
 __all__ = ["build_parser"]
 
@@ -57,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of a failure (also: TAICHI_SHEAR_DEBUG=1)")
     for add in (_add_narrow, _add_run_and_validate, _add_render_and_fit, _add_threshold,
-                _add_bench):
+                _add_bench, add_predict_parser):
         add(sub)
     return parser
 
