@@ -27,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 def study_engine(R_over_d: int, bands: int, burn_in: int, seed: int):
     """(lattice, BandEngine) of the studies' setting (module docstring)."""
     from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     case = Case(H_over_R=0.7, lam=1.0, R_over_d=R_over_d)
     lat = case.lattice()
@@ -58,7 +58,7 @@ def sweep(argv, *, script: str, description: str, measure, describe, keys,
     ap.add_argument("--json", default=str(HERE / f"{name}.json"))
     args = ap.parse_args(argv)
 
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     init_taichi("cpu", 1)
     out = {"command": " ".join([f"python benchmarks/{name}.py", *(argv or sys.argv[1:])]),

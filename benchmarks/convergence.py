@@ -56,7 +56,7 @@ def _lam_str(lam: float) -> str:
 @lru_cache(maxsize=None)
 def continuum(H_over_R: float, lam: float):
     """The continuum narrow band (cached: a few tenths of a second each)."""
-    from taichi_shear.model.narrow import narrow_band
+    from taichi_shear.model.narrow.band import narrow_band
 
     return narrow_band(H_over_R, lam)
 
@@ -72,7 +72,7 @@ def lattice_band(H_over_R: float, lam: float, R_over_d: int, stencil: int,
         h_axis_over_R (closed: j/(R/d); bottom: 0.0; open: None), cost (lattice units),
         dissipation (cost / R_over_d, units of R), H_lat (the lattice's own H/R).
     """
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
     from taichi_shear.model.lattice import KIND_NAMES, Lattice
     from taichi_shear.model.strengths import Strengths
 
@@ -202,7 +202,7 @@ def main(argv=None) -> int:
                     help="how a move pays (default grains, the package default)")
     args = ap.parse_args(argv)
 
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     init_taichi("cpu")
     resolutions = tuple(args.resolutions or (QUICK_RESOLUTIONS if args.quick else RESOLUTIONS))

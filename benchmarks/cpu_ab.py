@@ -29,14 +29,14 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 def main(argv=None) -> int:
     from taichi_shear.model.case import Case
     from taichi_shear.model.lattice import Lattice
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
     from taichi_shear.model.strengths import Strengths
 
     sizes = [int(a) for a in (argv if argv is not None else sys.argv[1:])] or [100, 400]
     init_taichi("cpu", int(os.environ.get("THREADS", "2")))
     engines = {"base": importlib.import_module(
                    os.environ.get("BASE", "taichi_shear_base") + ".model.engine").BandEngine,
-               "new": importlib.import_module("taichi_shear.model.engine").BandEngine}
+               "new": importlib.import_module("taichi_shear.model.engine.band_engine").BandEngine}
     rounds = int(os.environ.get("ROUNDS", "6"))
     same_everywhere = True
     for R in sizes:

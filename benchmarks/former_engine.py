@@ -13,7 +13,7 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 def is_former_engine(script: str) -> bool:
     """True if the BandEngine on the path is the former one; otherwise says so on stderr."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     if "invalidate" in BandEngine.PHASES:
         return True
@@ -26,9 +26,9 @@ def warmed_engine(R_over_d: int, bands: int, warm_up: int, seed: int):
     """(lattice, engine): one replica of the Case default (H/R 0.7, lam 1, f64, no maps)
     with room for warm_up + bands + 1 bands, `warm_up` of them run."""
     from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
     from taichi_shear.model.lattice import Lattice
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
     from taichi_shear.model.strengths import Strengths
 
     init_taichi("cpu", 1)

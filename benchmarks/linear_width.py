@@ -63,9 +63,9 @@ def measure(H_over_d: int, lam: float, seed: int = 1) -> dict:
     import numpy as np
 
     from taichi_shear import Case
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
     from taichi_shear.model.linear import farthest_excursion, peak_center_width
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
     from taichi_shear.model.simulate import _result
 
     replicas, bands, burn_in = sampling_for(H_over_d)

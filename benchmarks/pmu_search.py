@@ -380,7 +380,7 @@ def pool_report(pooled: dict) -> str:
 def main(argv=None):
     from scipy.optimize import differential_evolution
 
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="benchmarks/pmu_search.json")

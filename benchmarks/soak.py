@@ -52,7 +52,7 @@ def main(argv=None):
 
     from taichi_shear import Case, simulate
     from taichi_shear.runs.checkpoint import CHECKPOINT_SECONDS, CaseCheckpoint
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     every = CHECKPOINT_SECONDS if args.checkpoint_seconds is None else args.checkpoint_seconds
     rss_import = rss_bytes()

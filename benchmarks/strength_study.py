@@ -130,7 +130,7 @@ def run_config(distribution, width, radius, R_over_d, bands, burn_in, replicas, 
 
 def narrow_reference():
     """The continuum narrow band (no fluctuations), fitted like the others (R_H only)."""
-    from taichi_shear.model.narrow import narrow_band
+    from taichi_shear.model.narrow.band import narrow_band
 
     t0 = time.perf_counter()
     H = np.array(HEIGHTS)
@@ -214,7 +214,7 @@ def main(argv=None):
                          "ranking is noisy)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[5, 6, 7])
     args = ap.parse_args(argv)
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     init_taichi("cpu")
     if args.quick:

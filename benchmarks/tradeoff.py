@@ -213,7 +213,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default="renders/tradeoff.png")
     ap.add_argument("--seed", type=int, default=11)
     args = ap.parse_args(argv)
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     init_taichi("cpu")
     # compile both precisions' kernels first, so that no timed case pays for a compile

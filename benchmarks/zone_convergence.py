@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed (default 1)")
     args = ap.parse_args(argv)
 
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     init_taichi("cpu")
     out = Path(args.json)

@@ -7,7 +7,7 @@ in Taichi, plus the fluctuation-free continuum band as an exact reference.
 __version__ = "0.1.0"
 
 from .model.case import Case
-from .model.narrow import NarrowBand, narrow_band, open_threshold
+from .model.narrow.band import NarrowBand, narrow_band, open_threshold
 from .model.observables import Estimate
 from .model.simulate import Result, simulate
 

@@ -9,7 +9,7 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 @pytest.fixture(scope="session")
 def taichi_cpu():
     """One ti.init per test session (ti.init resets every field and kernel)."""
-    from taichi_shear.model.runtime import init_taichi
+    from taichi_shear.model.engine.runtime import init_taichi
 
     return init_taichi("cpu")
 

@@ -20,7 +20,7 @@ __all__ = ["cmd_narrow", "cmd_validate", "cmd_run", "cmd_render", "cmd_fit", "cm
 
 
 def cmd_narrow(args):
-    from ..model.narrow import narrow_band
+    from ..model.narrow.band import narrow_band
 
     band = narrow_band(args.H_over_R, args.lam)
     if args.json:

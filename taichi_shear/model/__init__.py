@@ -1,10 +1,10 @@
 """The model: a Case in, a Result out.
 
 physics (pressure, lam), lattice (grains, stencils, move costs), strengths (P(mu_eff)), case
-(one configuration), accuracy (the numerical levels), kernels and engine (the fluctuating band
-in Taichi; heap, stencil, search and repair are the kernels' parts: the queue, the moves, the
-A* search of a band, the lower bound kept consistent), runtime (ti.init), observables
-(estimates with errors), simulate (Case -> Result), reference (the same band with scipy), narrow and narrow_geodesic (the continuum band).
+(one configuration), accuracy (the numerical levels), layers (a layered stack), linear (the
+linear cell), observables (estimates with errors), simulate (Case -> Result), reference (the
+same band with scipy). Two floors below: engine/ (the fluctuating band in Taichi: the engine
+and its kernels) and narrow/ (the continuum band, with and without layers).
 Nothing here knows scenarios, run directories or figures.
 """
 import os as _os

@@ -241,10 +241,10 @@ def simulate(case: Case, progress=None, threads: int | None = None, keep_bands: 
     Returns:
         Result.
     """
-    from .runtime import init_taichi
+    from .engine.runtime import init_taichi
 
     arch = init_taichi(case.arch, threads)
-    from .engine import BandEngine
+    from .engine.band_engine import BandEngine
 
     t0 = time.perf_counter()
     engine = BandEngine(case.lattice(), case.strengths(), case.replicas, case.bands, case.burn_in,

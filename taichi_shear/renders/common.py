@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import colors, patheffects  # noqa: E402
 
-from ..model.narrow import narrow_band  # noqa: E402
+from ..model.narrow.band import narrow_band  # noqa: E402
 from ..results import NPZ_DAMAGE, load_case  # noqa: E402
 
 #: Matching tolerance for the controls a figure asks for (H/R, g~, P~, lam).

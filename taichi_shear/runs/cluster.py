@@ -99,7 +99,7 @@ def compute_on_worker(k: int, case, model: str, keep: int = 0, threads: int | No
         raise RuntimeError(f"this worker runs taichi_shear {__version__}, the client "
                            f"{version}; install the same version on every worker")
     from .compute import compute_case
-    from ..model.runtime import active_arch
+    from ..model.engine.runtime import active_arch
 
     where, worker = _where()
     started, t0 = _now(), time.perf_counter()
@@ -278,7 +278,7 @@ def transition_on_worker(base, lam, settings, kept: dict, threads, version) -> d
     "rows": {key: (case json, counts)} of the row cases computed here}."""
     if version != __version__:
         raise RuntimeError(f"this worker runs taichi_shear {__version__}, the client {version}")
-    from ..model.runtime import active_arch
+    from ..model.engine.runtime import active_arch
     from ..study.transition import MemoryRowCache, find_transition
     from .compute import row_counts
 
@@ -369,7 +369,7 @@ def simulate_many(cases, client=None, threads: int | None = None, show_progress:
 def _simulate_on_worker(case, threads, version):
     if version != __version__:
         raise RuntimeError(f"this worker runs taichi_shear {__version__}, the client {version}")
-    from ..model.runtime import active_arch
+    from ..model.engine.runtime import active_arch
     from ..model.simulate import simulate
 
     with _TAICHI:

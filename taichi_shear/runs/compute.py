@@ -27,7 +27,7 @@ def run_case(case, keep_bands: int = 0, progress=None, threads=None, checkpoint=
 def narrow_summary(case) -> dict:
     """summary.json entry of a case solved by the continuum narrow band (no statistics: the
     band is exact, so every stderr is 0)."""
-    from ..model.narrow import narrow_band
+    from ..model.narrow.band import narrow_band
 
     t0 = time.perf_counter()
     if case.geometry == "linear":

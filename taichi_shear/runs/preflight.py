@@ -113,7 +113,7 @@ def check_arch(scenario: Scenario) -> str:
         return "none"
     arch = scenario.numerics.arch
     if arch == "cuda":
-        from ..model.runtime import cuda_available
+        from ..model.engine.runtime import cuda_available
 
         if not cuda_available():
             fail_at(scenario, ["numerics", "arch"],
@@ -171,10 +171,10 @@ def check_memory(scenario: Scenario, available: int | None = None) -> dict:
     """
     if scenario.model == "narrow":
         return {"largest_case": None, "available_bytes": None}
-    from ..model.runtime import import_taichi
+    from ..model.engine.runtime import import_taichi
 
     import_taichi()
-    from ..model.engine import memory_estimate
+    from ..model.engine.band_engine import memory_estimate
 
     if available is None:
         available = available_memory()

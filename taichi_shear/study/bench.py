@@ -37,7 +37,7 @@ class _ScipyBands:
     have passed (and at least `min_bands`) and returns (bands, seconds)."""
 
     def __init__(self, lattice, strengths, xi, seed=0):
-        from ..model.engine import refresh_offsets
+        from ..model.engine.band_engine import refresh_offsets
         from ..model.reference import ReferenceGraph
 
         self.lattice = lattice
@@ -75,7 +75,7 @@ class _EngineBands:
     from a probe's rate so that `total_seconds` of bands fit (Taichi's compile excluded)."""
 
     def __init__(self, lattice, strengths, xi, replicas, total_seconds, maps):
-        from ..model.engine import BandEngine
+        from ..model.engine.band_engine import BandEngine
 
         def engine(n_bands):
             return BandEngine(lattice, strengths, replicas, n_bands, 0, xi, 1,
@@ -174,7 +174,7 @@ def bench_engine(seconds: float = 5.0, replicas: int | None = None, threads: int
     exponent of time per band against lattice nodes N from R/d 100 to 400."""
     from ..model.case import Case
     from ..model.lattice import Lattice
-    from ..model.runtime import init_taichi
+    from ..model.engine.runtime import init_taichi
     from ..model.strengths import Strengths
 
     init_taichi("cpu", threads)
@@ -233,9 +233,9 @@ def bench_breakdown(R_over_d: int = 100, replicas: int | None = None, threads: i
         replicas divided by replicas / threads: one replica's band on one thread.
     """
     from ..model.case import Case
-    from ..model.engine import BandEngine
+    from ..model.engine.band_engine import BandEngine
     from ..model.lattice import Lattice
-    from ..model.runtime import init_taichi
+    from ..model.engine.runtime import init_taichi
     from ..model.strengths import Strengths
 
     init_taichi("cpu", threads)

@@ -349,7 +349,7 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
     Rd = base.R_over_d
     top = int(round(10 * Rd))            # H/R <= 10: the largest layer a case accepts
     if start_row is None:
-        from ..model.narrow import open_threshold
+        from ..model.narrow.band import open_threshold
 
         start_row = int(round(open_threshold(lam) * Rd))
     r0 = min(max(start_row, 1), top)

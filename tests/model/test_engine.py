@@ -20,7 +20,7 @@ pytestmark = pytest.mark.usefixtures("taichi_cpu")
 def test_relaxation_matches_dijkstra(stencil, lam, xi, H_over_R, move_cost):
     """Every band, warm start after warm start, is the scipy-Dijkstra minimum on its field,
     with the same move costs; the engine's band is the chain of grains of scipy's path."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     lattice = Lattice(H_over_R, 24, stencil, lam, move_cost=move_cost)
     engine = BandEngine(lattice, Strengths("uniform", 0.6), n_replicas=2, n_bands=25, burn_in=0,
@@ -168,7 +168,7 @@ def test_same_seed_same_accumulators_and_replicas_are_independent():
 _THREAD_SCRIPT = """
 import hashlib, sys
 from taichi_shear import Case, simulate
-from taichi_shear.model.runtime import init_taichi
+from taichi_shear.model.engine.runtime import init_taichi
 init_taichi("cpu", threads=int(sys.argv[1]))
 r = simulate(Case(H_over_R=0.5, lam=1.0, R_over_d=24, replicas=4, bands=40, burn_in=5, seed=3))
 h = hashlib.sha256()
@@ -191,7 +191,7 @@ def test_only_requested_accumulators_are_allocated():
                       accumulate=()))
     assert r.occurrence is None and r.omega_halves is None and r.R_H is None
     assert r.fractions["open"].value + r.fractions["closed"].value + r.fractions["bottom"].value == 1
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     eng = BandEngine(Lattice(0.5, 20, 16, 1.0), Strengths(), 2, 10, 0, 0, 1,
                      want_occurrence=False, want_omega=False)
@@ -227,7 +227,7 @@ def test_single_precision_compiles_without_warnings():
 @pytest.mark.parametrize("move_cost", ["grains", "endpoints"])
 def test_steps_one_at_a_time_are_the_fused_band(move_cost):
     """advance_phase over every step of a band is advance(1): the same state, bit for bit."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     lattice = Lattice(0.6, 24, 32, 1.0, move_cost=move_cost)
     a, b = (BandEngine(lattice, Strengths("uniform", 0.3), 2, 12, 3, 1.0, 5) for _ in range(2))
@@ -263,7 +263,7 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
     update; and a resumed engine continues with the same h."""
     from scipy.sparse.csgraph import dijkstra
 
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     lattice = Lattice(0.6, 20, stencil, 1.0, move_cost=move_cost)
     ref = ReferenceGraph(lattice)
@@ -307,7 +307,7 @@ def test_h_stays_a_consistent_lower_bound_that_is_exact_along_the_band(stencil, 
 def test_crossers_table(stencil, move_cost):
     """The flat crossers table is the (move, interior grain) pairs in the order of the nested
     loop it replaces, with a -1 sentinel; the endpoints convention has none."""
-    from taichi_shear.model.stencil import crossers
+    from taichi_shear.model.engine.stencil import crossers
 
     lattice = Lattice(0.6, 20, stencil, 1.0, move_cost=move_cost)
     xm, xcell = crossers(lattice)
@@ -319,12 +319,12 @@ def test_crossers_table(stencil, move_cost):
 
 @pytest.mark.parametrize("stencil", [4, 32, 48])
 def test_padded_layout_keeps_the_node_order_and_checkpoints_hold_the_plain_grids(stencil):
-    """The kernels' flat padded layout (model/layout.py): padded indices run in the order of
+    """The kernels' flat padded layout (model/engine/layout.py): padded indices run in the order of
     (i, j), which the search's tie rule relies on; the pad is as wide as the longest move and
     holds what makes every test fail (h infinite, c zero, stop set, as on the targets); and
     the checkpoint holds (B, n_r, n_h) grids, which load back into an engine unchanged."""
-    from taichi_shear.model.engine import BandEngine
-    from taichi_shear.model.layout import Layout
+    from taichi_shear.model.engine.band_engine import BandEngine
+    from taichi_shear.model.engine.layout import Layout
 
     lattice = Lattice(0.5, 16, stencil, 1.0)
     lay = Layout(lattice)

@@ -8,7 +8,7 @@ from scipy.optimize import minimize
 
 from taichi_shear import Case, simulate
 from taichi_shear.model.layers import Layer, LayersError, Stack, normalize_layers
-from taichi_shear.model.narrow import narrow_band
+from taichi_shear.model.narrow.band import narrow_band
 from taichi_shear.model.physics import pressure
 
 STRONG_BASE = [{"thickness": 0.3, "strength": 2.0}, {}]            # the band crosses

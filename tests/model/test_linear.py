@@ -79,7 +79,7 @@ def test_deterministic_lattice_band_is_the_vertical_column(stencil, lam):
 def test_engine_equals_scipy_on_the_linear_lattice(stencil, lam, xi):
     """Every band, warm start after warm start, is the scipy-Dijkstra minimum on its field
     (weight 1 per column), and its recorded span is its leftmost and rightmost grain."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     lattice = Lattice(0.6, 24, stencil, lam, geometry="linear")
     assert lattice.n_r == 2 * lattice.i_split + 1 and np.all(lattice.radial_weight == 1.0)
@@ -160,7 +160,7 @@ def test_the_linear_cell_has_no_axis_observables():
 def test_the_disk_is_what_it_was():
     """geometry: disk is the default and changes nothing: no span record, no new key in the
     case's JSON (so its .npz meta is the same bytes), the same lattice."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     case = Case(H_over_R=0.5, lam=1.0, R_over_d=20, stencil=8, replicas=2, bands=10, burn_in=2)
     assert case.geometry == "disk" and "geometry" not in case.to_json()

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from taichi_shear.model import narrow_geodesic as geo
+from taichi_shear.model.narrow import geodesic as geo
 from taichi_shear.cli import main
-from taichi_shear.model.narrow import (NarrowBand, band_radius_at, narrow_band, open_threshold,
+from taichi_shear.model.narrow.band import (NarrowBand, band_radius_at, narrow_band, open_threshold,
                                  uniform_height, uniform_open_height)
 from taichi_shear.model.physics import pressure
 
@@ -271,7 +271,7 @@ def test_open_threshold_grows_and_saturates(thresholds):
 def test_open_threshold_is_solved_once_per_lam(thresholds):
     """A second call for a lam (the finder's start row, then a check of it) is the first
     call's value, not a second solve; the same lam written as an int is the same key."""
-    from taichi_shear.model import narrow
+    from taichi_shear.model.narrow import band as narrow
 
     before = narrow._open_threshold.cache_info()
     assert open_threshold(1) == thresholds[1.0] and open_threshold(math.inf) == thresholds[math.inf]

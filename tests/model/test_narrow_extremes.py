@@ -35,7 +35,7 @@ def test_narrow_band_of_a_thin_layer_is_finite(H, lam):
 def test_thin_layer_limit_joins_the_shooting_solution():
     """Just above the switch (H/R = 1e-5) the shooting solver's band and the thin-layer limit
     agree far below every digit reported."""
-    from taichi_shear.model import narrow
+    from taichi_shear.model.narrow import band as narrow
 
     for lam in (0.0, 1.0, 1e3, math.inf):
         H = 2e-5

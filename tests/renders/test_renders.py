@@ -47,7 +47,7 @@ def _case(**kw):
 
 def _simulate_with_sample(case):
     """simulate(), but stepping one band at a time to keep replica 0's paths."""
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
     from taichi_shear.model.simulate import Result
 
     eng = BandEngine(case.lattice(), case.strengths(), case.replicas, case.bands, case.burn_in,

@@ -103,7 +103,7 @@ def test_a_case_larger_than_the_memory_available_is_refused(tmp_path, capsys, mo
 def test_memory_estimate_every_accepted_size_fits_32_bits():
     """What validation accepts has no array past 2**31 elements (the limit that overflowed)."""
     from taichi_shear.model.case import Case
-    from taichi_shear.model.engine import memory_estimate
+    from taichi_shear.model.engine.band_engine import memory_estimate
     from taichi_shear.runs.preflight import INDEX_LIMIT
 
     case = Case(H_over_R=10, lam=1, R_over_d=2000, replicas=64)
@@ -115,7 +115,7 @@ def test_memory_estimate_every_accepted_size_fits_32_bits():
 
 # --- finding 5: arch ---------------------------------------------------------------------
 def test_cuda_without_cuda_is_refused_before_anything_runs(tmp_path, capsys):
-    from taichi_shear.model.runtime import cuda_available
+    from taichi_shear.model.engine.runtime import cuda_available
 
     if cuda_available():
         pytest.skip("this machine has CUDA")

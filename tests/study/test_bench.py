@@ -36,7 +36,7 @@ def test_breakdown_steps_add_up_and_report_the_work():
     """The breakdown times every step of a band and reports the engine's work per band; the
     steps run one by one are the fused band exactly (the same records and field)."""
     from taichi_shear.study.bench import bench_breakdown, format_breakdown
-    from taichi_shear.model.engine import BandEngine
+    from taichi_shear.model.engine.band_engine import BandEngine
 
     out = bench_breakdown(R_over_d=24, replicas=2, bands=4, warm_up=2)
     assert list(out["phases"]) == list(BandEngine.PHASES)

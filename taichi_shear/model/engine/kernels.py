@@ -45,7 +45,7 @@ from .heap import heap_funcs
 from .repair import repair_funcs
 from .search import search_funcs
 from .stencil import stencil_funcs
-from .lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
+from ..lattice import KIND_BOTTOM, KIND_CLOSED, KIND_OPEN
 
 __all__ = ["kernels"]
 

@@ -2,7 +2,7 @@
 
 The band minimises E = int r^2 q(h) ds with the row factor q = p s of layers.Stack (R = 1).
 Inside a layer s is constant and p linear in h, so the band is a geodesic of the metric
-r^2 q |dx| with narrow_geodesic's equation, dt/ds = -2 sin t / r + (q'/q) cos t, q'/q = p'/p.
+r^2 q |dx| with geodesic.py's equation, dt/ds = -2 sin t / r + (q'/q) cos t, q'/q = p'/p.
 
 Refraction. At a horizontal interface h = z, move the crossing point along it by
 delta x = (delta r, 0): the first variation of E is [r^2 q t_r] delta r, with t_r = cos t the
@@ -22,7 +22,7 @@ two families to the open, closed and bottom ones: split -> lower piece tangent a
 to the axis (closed, h_axis = z: a detachment under the strong layer); and split -> lower
 piece to r1 -> creep inward to r2 <= r1 -> upper piece leaving at the critical angle, to the top
 (open) or to the axis above the interface (closed). Each piece is shot from its own free end,
-as in narrow_geodesic, and the two pieces meet on the creep, so they are found independently.
+as in geodesic.py, and the two pieces meet on the creep, so they are found independently.
 A stack with two such interfaces could need a band that creeps twice, a family not among these
 candidates: it is refused (ValueError) rather than answered wrongly.
 """
@@ -35,10 +35,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 # the shooting grids and tolerances of the single-layer solver: the same resolution
-from .narrow_geodesic import (_ATOL, _RTOL, N_PROFILE, NarrowBand, _closed_grid, _open_grid,
+from .geodesic import (_ATOL, _RTOL, N_PROFILE, NarrowBand, _closed_grid, _open_grid,
                               geodesic_rhs, sign_change_roots)
-from .layers import Stack
-from .physics import pressure_at_depth
+from ..layers import Stack
+from ..physics import pressure_at_depth
 
 __all__ = ["layered_band", "valley_interfaces"]
 
@@ -138,7 +138,7 @@ class _Solver:
     # --- the free ends ---
     def shoot_open(self, R_H, stop=None, dense=False) -> _Trace:
         """From the top at r = R_H, heading straight down (a loaded top meets the band at a
-        right angle; a free surface's regular solution too, see narrow_geodesic)."""
+        right angle; a free surface's regular solution too, see geodesic.py)."""
         k, H = self.n - 1, self.H
         if self.p(k, H) > 0.0:
             y0 = [R_H, H, -0.5 * math.pi, 0.0]

@@ -15,7 +15,7 @@ import numpy as np
 import taichi as ti
 
 from .kernels import kernels
-from .lattice import Lattice
+from ..lattice import Lattice
 from .layout import Layout
 from .stencil import MAX_CELLS, crossers
 

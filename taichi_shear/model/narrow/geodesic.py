@@ -1,5 +1,5 @@
 """The narrow band's geometry: the closed form at uniform pressure and the geodesic shooting,
-and the result they give (`NarrowBand`, shared by narrow.py and narrow_layers.py).
+and the result they give (`NarrowBand`, shared by band.py and layered.py).
 
 Lengths are in units of the disk radius R (R = 1); the band is a curve in the (r, h) half-plane
 from the split point (1, 0), of least dissipation E = integral of w ds, w(r, h) = r^2 p(h)
@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 from scipy.special import gamma, hyp2f1
 
-from .physics import LID_OVERBURDEN, format_lam
+from ..physics import LID_OVERBURDEN, format_lam
 
 __all__ = [
     "NarrowBand",
@@ -63,7 +63,7 @@ N_PROFILE = 241
 
 
 # --------------------------------------------------------------------------------------------
-# The result (shared by narrow.py and narrow_layers.py)
+# The result (shared by band.py and layered.py)
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class NarrowBand:
@@ -195,7 +195,7 @@ def p_dlogp(h: float, H: float, lam: float):
 def geodesic_rhs(weight):
     """The geodesic ODE in arc length for state (r, h, t, E), given weight(h) -> (w, d ln w/dh)
     with the band's weight r^2 w(h): dt/ds = -2 sin t / r + (ln w)' cos t, dE/ds = r^2 w.
-    One layer: w = p (`_rhs`); a layered stack: w = q = p s inside one layer (narrow_layers)."""
+    One layer: w = p (`_rhs`); a layered stack: w = q = p s inside one layer (layered.py)."""
     def f(_s, y):
         r, h, t, _e = y
         w, g = weight(h)

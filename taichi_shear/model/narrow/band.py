@@ -10,7 +10,7 @@ under the whole pile). It minimises the dissipation
 with p from `taichi_shear.physics.pressure` (exact at lam = 0 and lam = inf).
 
 This module compares the three families and reports the band: the open and closed candidates
-are geodesics of the metric w |dx|, shot from their free end (`taichi_shear.narrow_geodesic`,
+are geodesics of the metric w |dx|, shot from their free end (`geodesic.py`,
 which also holds the closed form at uniform pressure); the bottom band is the straight segment
 h = 0, E = p(0)/3, with no shooting; a layer thinner than 1e-5 R gets the exact thin-layer
 limit of the open band. The candidate with the smallest E wins (`narrow_band`), and
@@ -25,10 +25,10 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 from scipy.optimize import brentq
 
-from .narrow_geodesic import (N_PROFILE, NarrowBand, closed_candidates, open_candidates,
+from .geodesic import (N_PROFILE, NarrowBand, closed_candidates, open_candidates,
                               profile_from, shoot_closed, shoot_open, uniform_height,
                               uniform_open_height)
-from .physics import LID_OVERBURDEN, pressure
+from ..physics import LID_OVERBURDEN, pressure
 
 __all__ = [
     "NarrowBand",
@@ -156,7 +156,7 @@ def narrow_band(H_over_R: float, lam: float, layers=()) -> NarrowBand:
         H_over_R: layer height H/R, finite and > 0.
         lam: g~/P~ in [0, inf]; 0 is uniform pressure, math.inf a free surface.
         layers: a stack of layers (as Case's `layers`); the band then refracts at the
-            interfaces (narrow_layers.py). () or one layer of density 1 and strength 1 is
+            interfaces (layered.py). () or one layer of density 1 and strength 1 is
             one uniform material, solved here.
     Returns:
         NarrowBand (kind, end point, dissipation, profile from (1, 0)).
@@ -166,7 +166,7 @@ def narrow_band(H_over_R: float, lam: float, layers=()) -> NarrowBand:
     """
     H, lm = _check_args(H_over_R, lam)
     if layers:
-        from .layers import LayersError, check_height, normalize_layers
+        from ..layers import LayersError, check_height, normalize_layers
 
         try:
             stack = normalize_layers(layers)
@@ -176,7 +176,7 @@ def narrow_band(H_over_R: float, lam: float, layers=()) -> NarrowBand:
             why = check_height(stack, H)
             if why:
                 raise ValueError(f"layers: {why}")
-            from .narrow_layers import layered_band
+            from .layered import layered_band
 
             return layered_band(H, lm, stack)
     return _solve(H, lm)[0]
