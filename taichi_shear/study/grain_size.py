@@ -1,0 +1,411 @@
+"""How the laws depend on the grain size R/d: power laws in R/d with intervals.
+
+R/d is physics (the grain size of another material), so every constant of the laws may move
+with it. The study (``benchmarks/grain_size.py``) runs the laws' protocol at several R/d and
+hands this module, per R/d, the run's ``summary.json`` and its ``fits.json``. Here:
+
+* ``power_law``: W ~ A (R/d)^gamma by weighted least squares in logs (sigma_lnW = stderr / W),
+  the covariance scaled by max(1, reduced chi^2) (Birge), Student-t intervals: the width
+  exponent gamma of one series (fixed H/R and lam);
+* ``sliding_exponents``: the same fit over consecutive windows of R/d (as the linear cell's
+  beta was fitted over sliding ranges of H/d), and ``curvature``: ln W quadratic in ln(R/d),
+  whose local exponent gamma + 2 delta ln(R/d / 100) says whether gamma drifts (towards -1/3,
+  the directed polymer's) as the grains get finer;
+* ``grain_factors``: every width series at once, ln W_{s, r} = p_s + q_r, the common factor
+  exp(q_r) = W(R/d)/W(100) per R/d with its stderr (the series share it if the collapse holds,
+  which its reduced chi^2 says);
+* ``trend``: a constant q(R/d) against ln(R/d / 100): its slope with an interval and the
+  chi^2 of "one value at every R/d" (does it move, within its intervals?);
+* ``dependence``: the measured dependence as predict needs it, from the data written by
+  ``dependence_table``: inside the measured R/d interpolated, beyond it extrapolated with the
+  end window's exponent, its interval growing with that exponent's uncertainty, and flagged.
+
+Nothing here imports taichi or matplotlib. No NaN is ever returned: too few points is a
+``GrainSizeError``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["GrainSizeError", "CONFIDENCE", "REFERENCE_R_OVER_D", "DIRECTED_POLYMER",
+           "power_law", "sliding_exponents", "local_slopes", "curvature", "grain_factors",
+           "pooled_power_law", "trend", "dependence_table", "dependence", "load_dependence", "DATA_FILE"]
+
+#: Two-sided level of every interval.
+CONFIDENCE = 0.95
+#: The grain size the shipped laws are fitted at (the paper's): factors are relative to it.
+REFERENCE_R_OVER_D = 100.0
+#: The directed polymer's width exponent in d/R: W ~ H^(2/3) d^(1/3), i.e. (R/d)^(-1/3).
+DIRECTED_POLYMER = -1.0 / 3.0
+#: The measured dependence, written by the study (dependence_table) and read by dependence().
+DATA_FILE = Path(__file__).with_name("grain_size.json")
+
+
+class GrainSizeError(ValueError):
+    """A grain-size fit that cannot be done honestly (too few points, bad input)."""
+
+
+def _t(confidence: float, dof: int) -> float:
+    return float(stats.t.ppf(0.5 + confidence / 2.0, dof))
+
+
+def _positive_series(x, y, sig, what: str):
+    x, y, sig = (np.asarray(v, float) for v in (x, y, sig))
+    if not (x.shape == y.shape == sig.shape and x.ndim == 1):
+        raise GrainSizeError(f"{what}: R/d, values and stderrs must be 1-d of one length")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(sig))):
+        raise GrainSizeError(f"{what}: non-finite input")
+    if np.any(x <= 0) or np.any(y <= 0) or np.any(sig <= 0):
+        raise GrainSizeError(f"{what}: R/d, values and stderrs must be > 0")
+    return x, y, sig
+
+
+def _wls(X, z, w):
+    """Weighted least squares: (coef, Birge-scaled cov, reduced chi^2, dof)."""
+    A = X * w[:, None]
+    coef, *_ = np.linalg.lstsq(A, z * w, rcond=None)
+    r = A @ coef - z * w
+    dof = X.shape[0] - X.shape[1]
+    red = float(np.sum(r ** 2) / dof) if dof > 0 else 1.0
+    cov = np.linalg.inv(A.T @ A) * max(1.0, red)
+    return coef, cov, red, dof
+
+
+def power_law(R_over_d, W, stderr, *, confidence: float = CONFIDENCE,
+              reference: float = REFERENCE_R_OVER_D) -> dict:
+    """Fit W = W_ref (R/d / reference)^gamma by weighted least squares on ln W.
+
+    Args:
+        R_over_d, W, stderr: one series (> 0 each); sigma of ln W is stderr / W.
+        confidence: two-sided level of the intervals.
+        reference: the R/d at which the prefactor W_ref is given.
+    Returns:
+        {"gamma", "stderr", "interval", "W_ref", "W_ref_interval", "reduced_chi2",
+        "n_points", "R_over_d": [min, max]}. With two points the line goes through both
+        (no dof): its stderr is the propagated one (no Birge factor) and the interval uses
+        the normal quantile.
+    Raises:
+        GrainSizeError: fewer than 2 distinct R/d, or bad input.
+    """
+    x, y, sig = _positive_series(R_over_d, W, stderr, "power law")
+    if np.unique(x).size < 2:
+        raise GrainSizeError("power law: needs at least 2 distinct R/d")
+    u = np.log(x / reference)
+    coef, cov, red, dof = _wls(np.column_stack([np.ones_like(u), u]), np.log(y), y / sig)
+    q = _t(confidence, dof) if dof > 0 else float(stats.norm.ppf(0.5 + confidence / 2.0))
+    se_g, se_0 = math.sqrt(cov[1, 1]), math.sqrt(cov[0, 0])
+    return {"gamma": float(coef[1]), "stderr": se_g,
+            "interval": [float(coef[1] - q * se_g), float(coef[1] + q * se_g)],
+            "W_ref": float(math.exp(coef[0])),
+            "W_ref_interval": [float(math.exp(coef[0] - q * se_0)),
+                               float(math.exp(coef[0] + q * se_0))],
+            "reduced_chi2": red, "n_points": int(x.size),
+            "R_over_d": [float(x.min()), float(x.max())]}
+
+
+def sliding_exponents(R_over_d, W, stderr, *, span: int = 3,
+                      confidence: float = CONFIDENCE) -> List[dict]:
+    """``power_law`` over every window of ``span`` consecutive R/d (sorted), low to high.
+
+    A constant exponent gives windows that agree within their intervals; a drift shows as
+    windows that move one way.
+    """
+    x, y, sig = _positive_series(R_over_d, W, stderr, "sliding exponents")
+    if span < 2:
+        raise GrainSizeError("sliding exponents: span must be >= 2")
+    order = np.argsort(x)
+    x, y, sig = x[order], y[order], sig[order]
+    return [power_law(x[i:i + span], y[i:i + span], sig[i:i + span], confidence=confidence)
+            for i in range(0, x.size - span + 1)]
+
+
+def local_slopes(R_over_d, W, stderr) -> List[dict]:
+    """d ln W / d ln(R/d) between neighbouring R/d, with the stderr of each slope."""
+    x, y, sig = _positive_series(R_over_d, W, stderr, "local slopes")
+    order = np.argsort(x)
+    x, y, rel = x[order], y[order], (sig / y)[order]
+    out = []
+    for i in range(x.size - 1):
+        du = math.log(x[i + 1] / x[i])
+        out.append({"R_over_d": [float(x[i]), float(x[i + 1])],
+                    "slope": float(math.log(y[i + 1] / y[i]) / du),
+                    "stderr": float(math.hypot(rel[i], rel[i + 1]) / du)})
+    return out
+
+
+def curvature(R_over_d, W, stderr, *, confidence: float = CONFIDENCE,
+              reference: float = REFERENCE_R_OVER_D, target: float = DIRECTED_POLYMER) -> dict:
+    """ln W = c0 + gamma u + delta u^2, u = ln(R/d / reference): does the exponent drift?
+
+    The local exponent is gamma + 2 delta u: with gamma below the target (-1/3) a delta > 0
+    moves it towards the target as R/d grows, a delta < 0 away from it.
+
+    Returns:
+        {"gamma", "delta" (each value, stderr, interval), "local_exponent_at_max" (at the
+        largest R/d, value and interval), "target", "target_in_local_interval",
+        "drift_significant" (the delta interval excludes 0), "reduced_chi2", "n_points"}.
+    Raises:
+        GrainSizeError: fewer than 4 distinct R/d (a quadratic needs a dof), or bad input.
+    """
+    x, y, sig = _positive_series(R_over_d, W, stderr, "curvature")
+    if np.unique(x).size < 4:
+        raise GrainSizeError("curvature: needs at least 4 distinct R/d")
+    u = np.log(x / reference)
+    coef, cov, red, dof = _wls(np.column_stack([np.ones_like(u), u, u ** 2]), np.log(y),
+                               y / sig)
+    q = _t(confidence, dof)
+
+    def est(v, var):
+        se = math.sqrt(var)
+        return {"value": float(v), "stderr": se, "interval": [float(v - q * se),
+                                                               float(v + q * se)]}
+
+    um = float(u.max())
+    g = np.array([0.0, 1.0, 2.0 * um])
+    local = est(coef @ g, g @ cov @ g)
+    delta = est(coef[2], cov[2, 2])
+    return {"gamma": est(coef[1], cov[1, 1]), "delta": delta,
+            "local_exponent_at_max": dict(local, R_over_d=float(x.max())),
+            "target": target,
+            "target_in_local_interval": bool(local["interval"][0] <= target
+                                             <= local["interval"][1]),
+            "drift_significant": bool(not (delta["interval"][0] <= 0.0
+                                           <= delta["interval"][1])),
+            "reduced_chi2": red, "n_points": int(x.size)}
+
+
+def grain_factors(series: Sequence[dict], *, confidence: float = CONFIDENCE,
+                  reference: float = REFERENCE_R_OVER_D) -> dict:
+    """The common width factor per R/d: ln W_{s, r} = p_s + q_r, q_reference = 0.
+
+    Args:
+        series: dicts {"R_over_d": [...], "W": [...], "stderr": [...]} (one per H/R and lam);
+            a series must hold the reference R/d, and every R/d must occur in at least one.
+    Returns:
+        {"R_over_d": [...], "factor": [exp q_r], "ln_factor", "ln_stderr", "interval"
+        (of the factor), "reduced_chi2" (of the collapse: ~1 if every series scales alike),
+        "n_points", "n_series"}.
+    Raises:
+        GrainSizeError: no series, a series without the reference R/d, or bad input.
+    """
+    if not series:
+        raise GrainSizeError("grain factors: no series")
+    rows, cols_r = [], set()
+    for j, s in enumerate(series):
+        x, y, sig = _positive_series(s["R_over_d"], s["W"], s["stderr"], f"series {j}")
+        if not np.any(np.isclose(x, reference)):
+            raise GrainSizeError(f"grain factors: series {j} has no point at R/d {reference:g}")
+        for xi, yi, si in zip(x, y, sig):
+            rows.append((j, float(xi), yi, si))
+            cols_r.add(float(xi))
+    rds = sorted(r for r in cols_r if not math.isclose(r, reference))
+    n_s, n_r = len(series), len(rds)
+    X = np.zeros((len(rows), n_s + n_r))
+    z, w = np.empty(len(rows)), np.empty(len(rows))
+    for i, (j, xi, yi, si) in enumerate(rows):
+        X[i, j] = 1.0
+        if not math.isclose(xi, reference):
+            X[i, n_s + rds.index(xi)] = 1.0
+        z[i], w[i] = math.log(yi), yi / si
+    if X.shape[0] <= X.shape[1]:
+        raise GrainSizeError("grain factors: no degree of freedom left")
+    coef, cov, red, dof = _wls(X, z, w)
+    q = _t(confidence, dof)
+    all_rd = sorted(rds + [reference])
+    ln_q, ln_se = [], []
+    for r in all_rd:
+        if math.isclose(r, reference):
+            ln_q.append(0.0), ln_se.append(0.0)
+        else:
+            k = n_s + rds.index(r)
+            ln_q.append(float(coef[k])), ln_se.append(float(math.sqrt(cov[k, k])))
+    return {"R_over_d": all_rd, "factor": [math.exp(v) for v in ln_q], "ln_factor": ln_q,
+            "ln_stderr": ln_se,
+            "interval": [[math.exp(v - q * s), math.exp(v + q * s)] for v, s in zip(ln_q, ln_se)],
+            "reduced_chi2": red, "n_points": len(rows), "n_series": n_s}
+
+
+def pooled_power_law(series: Sequence[dict], *, window=None,
+                     confidence: float = CONFIDENCE) -> dict:
+    """One exponent for every series: ln W_{s, r} = p_s + gamma ln(R/d), p_s per series.
+
+    Args:
+        series: dicts {"R_over_d", "W", "stderr"} (one per H/R and lam).
+        window: (low, high): only the points with low <= R/d <= high enter (None: all); a
+            series left with fewer than 2 distinct R/d drops out (it says nothing of gamma).
+        confidence: two-sided level of the interval.
+    Returns:
+        {"gamma", "stderr", "interval", "reduced_chi2", "n_points", "n_series",
+        "R_over_d": [min, max]}.
+    Raises:
+        GrainSizeError: no series with 2 R/d in the window, no dof, or bad input.
+    """
+    pts = []
+    for j, s in enumerate(series):
+        x, y, sig = _positive_series(s["R_over_d"], s["W"], s["stderr"], f"series {j}")
+        if window is not None:
+            keep = (x >= window[0] * (1 - 1e-12)) & (x <= window[1] * (1 + 1e-12))
+            x, y, sig = x[keep], y[keep], sig[keep]
+        if np.unique(x).size >= 2:
+            pts.append((x, y, sig))
+    if not pts:
+        raise GrainSizeError(f"pooled power law: no series has 2 R/d in {window}")
+    n = sum(p[0].size for p in pts)
+    X = np.zeros((n, len(pts) + 1))
+    z, w, i0 = np.empty(n), np.empty(n), 0
+    for j, (x, y, sig) in enumerate(pts):
+        sl = slice(i0, i0 + x.size)
+        X[sl, j] = 1.0
+        X[sl, -1] = np.log(x / REFERENCE_R_OVER_D)
+        z[sl], w[sl] = np.log(y), y / sig
+        i0 += x.size
+    if n <= X.shape[1]:
+        raise GrainSizeError("pooled power law: no degree of freedom left")
+    coef, cov, red, dof = _wls(X, z, w)
+    q, se = _t(confidence, dof), math.sqrt(cov[-1, -1])
+    allx = np.concatenate([p[0] for p in pts])
+    return {"gamma": float(coef[-1]), "stderr": se,
+            "interval": [float(coef[-1] - q * se), float(coef[-1] + q * se)],
+            "reduced_chi2": red, "n_points": int(n), "n_series": len(pts),
+            "R_over_d": [float(allx.min()), float(allx.max())]}
+
+
+def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,
+          reference: float = REFERENCE_R_OVER_D) -> dict:
+    """Does a constant move with R/d? q = q_ref + s ln(R/d / reference), weighted.
+
+    Returns:
+        {"slope" (per e-fold of R/d; value, stderr, interval), "at_reference", "moves" (the
+        slope's interval excludes 0), "constant_chi2" and "constant_p" (chi^2 of the
+        weighted mean over the R/d, and its p-value: small p, the values differ by more
+        than their errors), "n_points"}.
+    Raises:
+        GrainSizeError: fewer than 3 distinct R/d or bad input (stderr must be > 0).
+    """
+    x = np.asarray(R_over_d, float)
+    v = np.asarray(values, float)
+    se = np.asarray(stderr, float)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v)) and np.all(np.isfinite(se))):
+        raise GrainSizeError("trend: non-finite input")
+    if np.any(x <= 0) or np.any(se <= 0):
+        raise GrainSizeError("trend: R/d and stderrs must be > 0")
+    if np.unique(x).size < 3:
+        raise GrainSizeError("trend: needs at least 3 distinct R/d")
+    u = np.log(x / reference)
+    coef, cov, red, dof = _wls(np.column_stack([np.ones_like(u), u]), v, 1.0 / se)
+    q = _t(confidence, dof)
+    s_se = math.sqrt(cov[1, 1])
+    w = 1.0 / se ** 2
+    mean = float(np.sum(w * v) / np.sum(w))
+    chi2 = float(np.sum(((v - mean) / se) ** 2))
+    interval = [float(coef[1] - q * s_se), float(coef[1] + q * s_se)]
+    return {"slope": {"value": float(coef[1]), "stderr": s_se, "interval": interval},
+            "at_reference": float(coef[0]),
+            "moves": bool(not (interval[0] <= 0.0 <= interval[1])),
+            "weighted_mean": mean, "constant_chi2": chi2,
+            "constant_p": float(stats.chi2.sf(chi2, x.size - 1)), "n_points": int(x.size)}
+
+
+# --------------------------------------------------------------------------------------------
+# The measured dependence, as predict uses it
+# --------------------------------------------------------------------------------------------
+
+def dependence_table(factors: dict, low_window: dict, high_window: dict, *, extra=None) -> dict:
+    """The data file's content: the width factor per measured R/d and the end windows.
+
+    Args:
+        factors: ``grain_factors`` output (W(R/d)/W(reference) per R/d with ln stderr).
+        low_window, high_window: ``pooled_power_law`` (or ``power_law``) fits over the
+            lowest and highest R/d (their gamma and interval extrapolate below and above the
+            measured range).
+        extra: anything else to record (the position's and the transition's measured
+            spread, provenance), copied as is.
+    Returns:
+        a JSON-ready dict read back by ``dependence``.
+    """
+    out = {"reference_R_over_d": REFERENCE_R_OVER_D, "confidence": CONFIDENCE,
+           "width": {"R_over_d": list(factors["R_over_d"]),
+                     "ln_factor": list(factors["ln_factor"]),
+                     "ln_stderr": list(factors["ln_stderr"]),
+                     "below": {k: low_window[k] for k in ("gamma", "stderr", "interval",
+                                                           "R_over_d")},
+                     "above": {k: high_window[k] for k in ("gamma", "stderr", "interval",
+                                                           "R_over_d")}}}
+    if extra:
+        out.update(extra)
+    return out
+
+
+def load_dependence(path=None) -> dict:
+    """The measured dependence (``DATA_FILE`` unless ``path``)."""
+    with open(path or DATA_FILE, "r", encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def dependence(R_over_d, table: Optional[dict] = None) -> dict:
+    """How much wider (or narrower) the zone is at R/d than at the reference R/d, measured.
+
+    Inside the measured range the ln of the factor, and its stderr, are interpolated linearly
+    in ln(R/d) between the measured R/d; beyond it the end point is carried with the end
+    window's exponent, ln f = ln f_end + gamma ln(R/d / R/d_end), and the interval's half-width
+    grows by the exponent's half-width times |ln(R/d / R/d_end)|: an extrapolation is only as
+    good as the exponent.
+
+    Args:
+        R_over_d: the grain size, a finite number > 0.
+        table: the measured data (``load_dependence()`` by default).
+    Returns:
+        {"R_over_d", "width_factor" (value), "width_interval" [low, high] at the table's
+        confidence, "extrapolated" (bool), "measured_range" [min, max], "note" (one line:
+        which rule gave the number)} plus every extra record of the table (position,
+        transition) under its own key.
+    Raises:
+        GrainSizeError: R_over_d not a finite number > 0.
+    """
+    if isinstance(R_over_d, bool) or not isinstance(R_over_d, (int, float)) or not (
+            math.isfinite(R_over_d) and R_over_d > 0):
+        raise GrainSizeError(f"R/d must be a finite number > 0 (got {R_over_d!r})")
+    table = load_dependence() if table is None else table
+    wd = table["width"]
+    conf = float(table.get("confidence", CONFIDENCE))
+    z = float(stats.norm.ppf(0.5 + conf / 2.0))
+    u = np.log(np.asarray(wd["R_over_d"], float))
+    lnf = np.asarray(wd["ln_factor"], float)
+    lse = np.asarray(wd["ln_stderr"], float)
+    ux = math.log(R_over_d)
+    lo_rd, hi_rd = float(np.exp(u[0])), float(np.exp(u[-1]))
+    if u[0] - 1e-12 <= ux <= u[-1] + 1e-12:
+        val = float(np.interp(ux, u, lnf))
+        half = z * float(np.interp(ux, u, lse))
+        extrapolated = False
+        note = (f"R/d {R_over_d:g} is inside the measured range {lo_rd:g}-{hi_rd:g}: the "
+                f"width factor is interpolated between the measured grain sizes")
+    else:
+        end = "above" if ux > u[-1] else "below"
+        k = -1 if end == "above" else 0
+        win = wd[end]
+        du = ux - u[k]
+        g_half = 0.5 * (win["interval"][1] - win["interval"][0])
+        val = float(lnf[k] + win["gamma"] * du)
+        half = z * float(lse[k]) + g_half * abs(du)
+        extrapolated = True
+        note = (f"R/d {R_over_d:g} is outside the measured range {lo_rd:g}-{hi_rd:g}: the "
+                f"width factor is extrapolated with W ~ (R/d)^{win['gamma']:.3f} "
+                f"[{win['interval'][0]:.3f}, {win['interval'][1]:.3f}] (fitted over R/d "
+                f"{win['R_over_d'][0]:g}-{win['R_over_d'][1]:g}); its interval grows with "
+                f"the exponent's uncertainty")
+    out = {"R_over_d": float(R_over_d), "reference_R_over_d": table["reference_R_over_d"],
+           "width_factor": math.exp(val),
+           "width_interval": [math.exp(val - half), math.exp(val + half)],
+           "confidence": conf, "extrapolated": extrapolated,
+           "measured_range": [lo_rd, hi_rd], "note": note}
+    for key, value in table.items():
+        if key not in ("width", "reference_R_over_d", "confidence") and key not in out:
+            out[key] = value
+    return out
