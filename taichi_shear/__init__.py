@@ -10,5 +10,7 @@ from .model.case import Case
 from .model.narrow.band import NarrowBand, narrow_band, open_threshold
 from .model.observables import Estimate
 from .model.simulate import Result, simulate
+from . import predict  # callable: taichi_shear.predict(...) answers from the fitted laws
 
-__all__ = ["Case", "simulate", "Result", "Estimate", "narrow_band", "open_threshold", "NarrowBand"]
+__all__ = ["Case", "simulate", "Result", "Estimate", "narrow_band", "open_threshold", "NarrowBand",
+           "predict"]
