@@ -128,7 +128,7 @@ def load_case(path: Path) -> dict:
     """Arrays of a saved case plus 'meta' (a dict), every member read whole.
 
     Raises:
-        one of NPZ_DAMAGE for a missing, truncated or damaged file.
+        NPZ_DAMAGE: any of these exceptions, for a missing, truncated or damaged file.
     """
     with np.load(path, allow_pickle=False) as z:
         out = {k: z[k] for k in z.files}

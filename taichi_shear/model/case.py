@@ -44,7 +44,9 @@ _NUMERIC_FIELDS = ("H_over_R", "g", "P", "lam", "R_over_d", "stencil", "margin",
 class Case:
     """One split-bottom case.
 
-    Physics (give g and P, or lam):
+    Give g and P, or lam.
+
+    Physics:
         H_over_R: layer height over disk radius, > 0.
         g: g~ = g / g_earth, >= 0.
         P: P~ = P_ext / P0 (P0: the pressure of a 0.1 R pile at Earth gravity), >= 0.

@@ -97,8 +97,8 @@ class Result:
     # --- profiles ---
     @cached_property
     def profiles(self):
-        """{"h": h/R per row, "R_h": [Estimate|None], "W_h": [Estimate|None]} ("X_h"
-        instead of "R_h" in the linear cell)."""
+        """The profiles per height, a dict of "h" (h/R per row), "R_h" and "W_h" (an
+        Estimate or None per row; "X_h" instead of "R_h" in the linear cell)."""
         if self.omega_halves is None:
             return None
         rows = [self._center_width(j) for j in range(self.lattice.n_h)]
@@ -128,7 +128,7 @@ class Result:
 
     @property
     def X_H(self) -> Estimate | None:
-        """The linear cell's X_H/R: the zone's centre at the top, the split at 0."""
+        """The linear cell's X_H/R, the zone's centre at the top (the split at 0)."""
         self._only("linear", "X_H")
         return self._top[0]
 
@@ -172,7 +172,7 @@ class Result:
 
     @cached_property
     def Omega_H0(self) -> Estimate | None:
-        """Omega_H(r=0)/Omega: omega on the axis at the top."""
+        """Omega_H(r=0)/Omega, omega on the axis at the top."""
         self._only("disk", "Omega_H0")
         if self.omega_halves is None:
             return None
@@ -183,7 +183,7 @@ class Result:
 
     @cached_property
     def fractions(self) -> dict:
-        """{"open", "closed", "bottom"}: Estimates of the fractions of band kinds."""
+        """Estimates of the fractions of band kinds, by kind ("open", "closed", "bottom")."""
         return fractions(self.records_kind)
 
     @cached_property

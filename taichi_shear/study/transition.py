@@ -340,7 +340,7 @@ def find_transition(base: Case, lam: float, settings: FinderSettings = FinderSet
         stop: callable() -> bool, checked before every row case (KeyboardInterrupt if true).
         start_row: first row to look at (default: the continuum band's threshold).
     Returns:
-        dict (JSON-ready): lam, H_star {value, interval}, decay {H_099, H_floor}, rows (the
+        dict: JSON-ready; lam, H_star {value, interval}, decay {H_plateau, H_floor}, rows (the
         curve, by row), cost {cases, bands_computed, nodes_settled, seconds}, uniform_grid
         {rows, cases, bands_computed}, settings.
     """
