@@ -23,7 +23,9 @@ interval adds the fit's residual scatter s (constants.py) in the same variable:
 se_pred^2 = G C G^T + s^2, the scatter of a single model run about the law, which the delta
 method alone (the uncertainty of the law's mean) does not contain. Endpoints are mapped back
 (exp for W, exp(-e^u) for Omega). On the plateau H <= H_c the law gives exactly 1; the lower end
-is then exp(-(H~_hi/sigma)^alpha) with H~_hi = H~ + t se(H~) where that is > 0.
+is then exp(-(H~_hi/sigma)^alpha) with H~_hi = H~ + t se(H~) where that is > 0, and the
+prediction interval's lower end at most PLATEAU_EDGE (0.99): the fit counts every row at or above
+it as the plateau, so on the plateau the law claims no more than Omega_H(0)/Omega >= 0.99.
 """
 from __future__ import annotations
 
@@ -32,7 +34,11 @@ from statistics import NormalDist
 
 import numpy as np
 
-__all__ = ["logistic", "interp_weights", "t_quantile", "evaluate", "axial_u", "table_value",
+#: Open fraction from which the axial fit counts a row as the plateau (the same value as
+#: taichi_shear.study.laws.counts.PLATEAU_EDGE, not imported: that module loads scipy).
+PLATEAU_EDGE = 0.99
+
+__all__ = ["PLATEAU_EDGE", "logistic", "interp_weights", "t_quantile", "evaluate", "axial_u", "table_value",
            "param_vector"]
 
 
@@ -250,8 +256,10 @@ def evaluate(c, h: float, lam: float, confidence: float = 0.95) -> dict:
         alpha, sigma = theta[7], theta[8]
         hi = ht + q3 * se_ht
         lo = math.exp(-(hi / sigma) ** alpha) if hi > 0 else 1.0
+        # the fit counts rows at >= PLATEAU_EDGE as the plateau: that is all the law claims
         out["Omega_H0"] = {"value": 1.0, "se": 0.0, "interval": [lo, 1.0],
-                           "prediction_interval": [lo, 1.0], "transform": "plateau"}
+                           "prediction_interval": [min(lo, PLATEAU_EDGE), 1.0],
+                           "transform": "plateau"}
 
     hc, _, hc_inside = table_value(c.axial["H_c"], lam)
     out["H_c_over_R"] = hc

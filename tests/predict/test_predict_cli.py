@@ -9,7 +9,7 @@ import pytest
 
 import taichi_shear.predict
 from taichi_shear.cli import main
-from taichi_shear.predict import grain_size_adjustment, predict
+from taichi_shear.predict import predict
 from taichi_shear.predict.grain import grain_size_adjustment as grain_fn
 
 SI_MOON = ["--H", "0.04", "--R", "0.1", "--g", "moon", "--P", "50", "--density", "1500"]
@@ -51,7 +51,7 @@ def test_an_unreadable_fits_file_is_one_line(tmp_path, capsys):
 
 
 def test_json_shape(capsys):
-    assert main(["predict", *SI_MOON, "--d", "1e-4", "--json"]) == 0
+    assert main(["predict", *SI_MOON, "--d", "1e-3", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     for key in ("inputs", "lam", "H_over_R", "kind", "R_H_over_R", "W_H_over_R", "Omega_H0",
                 "warnings", "SI", "chance_open", "profile"):
@@ -64,8 +64,7 @@ def test_json_shape(capsys):
     assert d["H_over_R"] == pytest.approx(0.4)
     assert d["SI"]["R_H_m"]["value"] == pytest.approx(0.1 * d["R_H_over_R"]["value"])
     assert d["SI"]["P0_Pa"] == pytest.approx(1500 * 9.80665 * 0.01)
-    assert d["R_over_d"] == pytest.approx(1000)
-    assert any("R/d = 1000 is the grain size" in w for w in d["warnings"])
+    assert d["R_over_d"] == pytest.approx(100)
     assert d["inputs"]["g"] == "moon"
     # a free surface: lam = inf, written as "inf"
     assert main(["predict", "--H-over-R", "0.3", "--lam", "inf", "--json"]) == 0
@@ -89,7 +88,6 @@ def test_api_and_cli_agree_and_the_module_is_callable(capsys):
     (dict(H_over_R=1.5, lam=1), "H/R = 1.5 is outside the fitted range"),
     (dict(H_over_R=0.6, lam=1), "the width law is fitted only up to"),
     (dict(H_over_R=0.62, lam=1), "near the transition"),
-    (dict(H_over_R=0.3, lam=1, R_over_d=50), "R/d = 50 is the grain size"),
 ])
 def test_range_warnings(kwargs, needle):
     p = predict(**kwargs)
@@ -109,12 +107,25 @@ def test_a_closed_zone_has_no_surface_zone():
     assert p.to_json()["profile"] is None
 
 
-def test_grain_hook_keeps_its_contract():
+def test_grain_hook_keeps_its_contract(monkeypatch):
+    # predict calls grain_size_adjustment(R/d, observables, fitted R/d) whenever R/d is
+    # given, and shows what it returns
     obs = predict(H_over_R=0.3, lam=1).observables
-    adjusted, warnings = grain_fn(200, obs, 100)
-    assert adjusted == obs and adjusted is not obs and len(warnings) == 1
-    assert grain_size_adjustment(100, obs, 100) == (obs, [])
-    assert "unknown" in grain_fn(100, obs, None)[1][0]
+    adjusted, warnings = grain_fn(100, obs, 100)
+    assert adjusted == obs and adjusted is not obs and warnings == []
+    calls = []
+
+    def hook(R_over_d, observables, fitted):
+        calls.append((R_over_d, fitted))
+        out = dict(observables)
+        out["W_H_over_R"] = dict(out["W_H_over_R"], value=0.5)
+        return out, ["from the hook"]
+
+    monkeypatch.setattr(sys.modules["taichi_shear.predict"], "grain_size_adjustment", hook)
+    p = predict(H_over_R=0.3, lam=1, R_over_d=250)
+    assert calls == [(250.0, 100)]
+    assert p.observables["W_H_over_R"]["value"] == 0.5 and "from the hook" in p.warnings
+    assert predict(H_over_R=0.3, lam=1).warnings == [] and len(calls) == 1
 
 
 def test_kind_follows_the_open_share():

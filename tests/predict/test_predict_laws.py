@@ -141,6 +141,11 @@ def test_plateau_is_one_with_a_lower_end_near_h_c():
     hc = laws.table_value(c.axial["H_c"], 1.0)[0]
     far = laws.evaluate(c, hc - 0.2, 1.0)["Omega_H0"]
     assert far["value"] == 1.0 and far["interval"] == [1.0, 1.0]
+    # the fit's plateau is every row at >= 0.99: the prediction claims no more
+    from taichi_shear.study.laws.counts import PLATEAU_EDGE
+
+    assert laws.PLATEAU_EDGE == PLATEAU_EDGE
+    assert far["prediction_interval"] == [PLATEAU_EDGE, 1.0]
     near = laws.evaluate(c, hc - 0.002, 1.0)["Omega_H0"]
     assert near["value"] == 1.0 and near["interval"][0] < 1.0
 
