@@ -1,9 +1,12 @@
 import os
+import tempfile
 
 import pytest
 
 # No network here: never let ti.init wait on Taichi's version server.
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+# The runs of the tests record their rate in a cache of their own, never the user's.
+os.environ.setdefault("TAICHI_SHEAR_CACHE", tempfile.mkdtemp(prefix="taichi_shear_cache-"))
 
 
 @pytest.fixture(scope="session")

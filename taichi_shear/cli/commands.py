@@ -35,7 +35,7 @@ def _load(args):
     from ..runs.scenario import ScenarioError, load_scenario
 
     try:
-        sc = load_scenario(args.scenario, args.set or ())
+        sc = load_scenario(args.scenario, args.set or (), max_cases=args.max_cases)
         for note in sc.notes:
             print(f"taichi-shear: {note}", file=sys.stderr)
         from ..runs.preflight import check_scenario
@@ -64,13 +64,15 @@ def cmd_validate(args):
         text += f", largest case {big['case']} needs ~{_size(2 * big['bytes'])}"
         if found["available_bytes"] is not None:
             text += f" of {_size(found['available_bytes'])} available"
-    print(text)
+    from ..runs.cost import cost_text, scenario_cost
+
+    print(text + "; " + cost_text(scenario_cost(sc)))
     return 0
 
 
 def cmd_run(args):
     from ..runs.folders import RunDirError
-    from ..runs.runner import run_scenario
+    from ..runs.runner import RunWriteFailed, run_scenario
     from ..runs.scenario import ScenarioError
 
     sc, _ = _load(args)        # the preflight, once: before any cluster starts
@@ -91,13 +93,19 @@ def cmd_run(args):
                                   worker_threads=worker_threads)
     except (ScenarioError, RunDirError) as err:
         raise UsageError(str(err)) from None
-    except ClusterError as err:
+    except (ClusterError, RunWriteFailed) as err:
         raise Failed(str(err)) from None
     summary = report.summary
     if report.status == "complete":
-        print(f"{out}: already holds the complete results of scenario {sc.name!r} "
-              f"({len(summary['cases'])} cases); nothing to run (redraw: taichi-shear render "
-              f"{out}; recompute: --overwrite)")
+        if report.redrawn:
+            print(f"{out}: already holds the complete results of scenario {sc.name!r} "
+                  f"({len(summary['cases'])} cases); drew the figures again, "
+                  f"{len(report.redrawn)} of them were missing, failed or changed "
+                  f"({', '.join(report.redrawn[:4])}{', ...' if len(report.redrawn) > 4 else ''})")
+        else:
+            print(f"{out}: already holds the complete results of scenario {sc.name!r} "
+                  f"({len(summary['cases'])} cases); nothing to run (redraw: taichi-shear "
+                  f"render {out}; recompute: --overwrite)")
         if report.figure_errors:
             failed = "; ".join(f"{k}: {v}" for k, v in report.figure_errors.items())
             raise Failed(f"{len(report.figure_errors)} figure(s) of {out} could not be drawn "
@@ -144,7 +152,15 @@ def _linear_line(entry) -> str:
 
 
 def _run_dir_arg(command, path):
+    """A finished run's directory, refused (exit 2) when it names or links to a path outside
+    itself (runs/confine.py)."""
+    from ..runs.folders import RunDirError, check_confined
+
     run_dir = Path(path)
+    try:
+        check_confined(run_dir)
+    except RunDirError as err:
+        raise UsageError(f"{command}: {first_line(err)}") from None
     if not (run_dir / "summary.json").is_file():
         raise UsageError(f"{command}: {run_dir}: not a run directory (no summary.json)")
     return run_dir
@@ -169,6 +185,12 @@ def cmd_render(args):
             run_dir, out_dir=tmp / "renders", figures=figures))
     except ValueError as err:
         raise UsageError(f"render: {first_line(err)}") from None
+    from ..runs.manifest import read_manifest, read_missing, write_manifest
+
+    missing = read_missing(run_dir)          # figures a run failed to draw: drawn now?
+    if missing:
+        write_manifest(run_dir, read_manifest(run_dir) or {},
+                       missing=[m for m in missing if m not in figures or m in errors])
     print(f"wrote {len(paths)} images to {run_dir / 'renders'}")
     if errors:
         failed = "; ".join(f"{k}: {v}" for k, v in errors.items())

@@ -79,6 +79,9 @@ def _add_run_and_validate(sub):
         p.add_argument("scenario", help="scenario YAML file")
         p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
                        help="override a scenario key, e.g. --set sampling.bands=200 or --set preset=fast")
+        p.add_argument("--max-cases", type=_positive_int("--max-cases"), default=None,
+                       metavar="N", help="refuse a scenario of more than N cases (default "
+                       "10000: a grid with a typo is seen before it starts)")
         if name == "run":
             _add_run_options(p)
         p.set_defaults(func=commands.cmd_run if name == "run" else commands.cmd_validate)

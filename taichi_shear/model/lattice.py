@@ -13,6 +13,7 @@ for each. The band starts at the split node (R/d, 0) and ends on the first targe
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -63,6 +64,13 @@ def stencil_moves(stencil: int):
 
 
 def move_cells(a: int, b: int, move_cost: str = "grains"):
+    """The grains a move (a, b) pays for: `_move_cells`, computed once per move (every case of
+    a scenario has the same stencil, and its exact traversal costs a millisecond a move)."""
+    return list(_move_cells(a, b, move_cost))
+
+
+@functools.lru_cache(maxsize=None)
+def _move_cells(a: int, b: int, move_cost: str):
     """The grains a move (a, b) from (0, 0) pays for, with the weight of each.
 
     "grains": an exact grid traversal (Amanatides-Woo) of the segment (0, 0) -> (a, b) through
@@ -80,7 +88,7 @@ def move_cells(a: int, b: int, move_cost: str = "grains"):
 
     L = math.hypot(a, b)
     if move_cost == "endpoints":
-        return [(0, 0, 0.5 * L), (a, b, 0.5 * L)]
+        return ((0, 0, 0.5 * L), (a, b, 0.5 * L))
     if move_cost != "grains":
         raise ValueError(f"move_cost must be one of {MOVE_COSTS} (got {move_cost!r})")
     # Parameters t in (0, 1) where the segment crosses a cell boundary x = k + 1/2 or
@@ -97,7 +105,7 @@ def move_cells(a: int, b: int, move_cost: str = "grains"):
         i, j = math.floor(a * tm + Fraction(1, 2)), math.floor(b * tm + Fraction(1, 2))
         cells.append((i, j, float(t1 - t0) * L))
     assert cells[0][:2] == (0, 0) and cells[-1][:2] == (a, b)
-    return cells
+    return tuple(cells)
 
 
 #: The linear cell (geometry "linear"): the default columns on each side of the split: HALF_WIDTH_MIN + HALF_WIDTH_PER_ROW * H/d.

@@ -32,6 +32,11 @@ TRUNCATION = 1e-4
 MAX_CV = 2.0
 
 
+#: The largest strength table read (64 MiB: millions of samples, far past what a histogram of
+#: P(mu_eff) needs), so that a wrong path (a disk image, a device) is refused, not read.
+MAX_TABLE_BYTES = 64 << 20
+
+
 def read_table(path) -> tuple:
     """The samples of P(mu_eff) in a table file: numbers separated by white space or commas,
     '#' starts a comment. Every value must be a finite number > 0, at least 2 of them.
@@ -47,6 +52,10 @@ def read_table(path) -> tuple:
     if p.is_dir():
         raise ValueError(f"{p}: is a directory, not a table file")
     try:
+        size = p.stat().st_size
+        if size > MAX_TABLE_BYTES:
+            raise ValueError(f"{p}: {size} bytes, more than a table of P(mu_eff) needs (the "
+                             f"limit is {MAX_TABLE_BYTES} bytes, a few million samples)")
         text = p.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ValueError(f"{p}: table file not found") from None

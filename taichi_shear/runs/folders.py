@@ -13,9 +13,10 @@ import re
 from pathlib import Path
 
 from ..texts import notice
+from .confine import OutsideRunDir, RunDirError, check_entries, check_links
 from .manifest import MANIFEST
 
-__all__ = ["RunDirError", "STAGE", "STAGE_FILES", "is_run_dir", "check_out_dir", "remove_stage",
+__all__ = ["RunDirError", "OutsideRunDir", "check_confined", "STAGE", "STAGE_FILES", "is_run_dir", "check_out_dir", "remove_stage",
            "write_into_run"]
 
 STAGE = ".partial"
@@ -26,10 +27,6 @@ STAGE_FILES = re.compile(
     r"|transitions/[0-9a-f]{24}\.json|renders/[^/]+\.(png|gif))"
     r"|(.+/)?\.[^/]+\.tmp-\d+")
 
-class RunDirError(ValueError):
-    """A run directory this run must not write (another scenario's results, a run in progress,
-    a path that is not a run's own folder, damaged results): one line saying what is there
-    and how to proceed; exit status 2."""
 
 
 def is_run_dir(path: Path) -> bool:
@@ -67,9 +64,55 @@ def check_out_dir(out: Path):
                                   "run; choose another --out")
 
 
+#: What the tool reads or writes in a run directory by name: none of these may be a link.
+_NAMED = ("manifest.json", "summary.json", "scenario.yaml", "provenance.json", "fits.json",
+          "cases", "renders", STAGE, STAGE + ".new", ".rows", "transitions.json") + tuple(
+    f"{STAGE}/{n}" for n in ("fingerprint", "scenario.yaml", "COMPLETE", "summary.json",
+                             "provenance.json", "fits.json", "checkpoint.npz", "checkpoint.json",
+                             "cases", "entries", "renders", "transitions"))
+#: Folders whose files the tool reads: none of those may be a link that leads out.
+_LISTED = ("cases", "renders", ".rows", f"{STAGE}/cases", f"{STAGE}/entries", f"{STAGE}/renders",
+           f"{STAGE}/transitions")
+
+
+def check_confined(run_dir):
+    """Refuse a run directory that names, or links to, a path outside itself (confine.py),
+    before anything in it is read, written or removed: its manifest's entries and its stage's
+    COMPLETE list must be paths inside it, and nothing it reads or writes by name is a link.
+    A folder that does not exist yet passes.
+
+    Raises:
+        OutsideRunDir: one line naming the file and the entry (or the link).
+    """
+    from .manifest import read_manifest
+    from ..results import read_json
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return
+    check_links(run_dir, _NAMED, _LISTED)
+    try:
+        read_manifest(run_dir)              # raises OutsideRunDir for an entry outside
+    except ValueError as err:
+        if isinstance(err, OutsideRunDir):
+            raise
+    complete = run_dir / STAGE / "COMPLETE"
+    if complete.is_file():
+        try:
+            files = read_json(complete)["files"]
+        except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+            return                          # a damaged COMPLETE is finished again (rundir.py)
+        if isinstance(files, dict):
+            check_entries(complete, run_dir, files)
+
+
 def remove_stage(stage: Path):
     """Remove a stage: the files the tool writes there, then the folders left empty. What the
-    tool did not write stays (the stage is then moved aside, so a new one can be made)."""
+    tool did not write stays (the stage is then moved aside, so a new one can be made). A
+    stage that is a link is refused: its files are not the run directory's."""
+    if stage.is_symlink():
+        raise OutsideRunDir(f"{stage}: is a symlink; taichi-shear never removes what a link in "
+                            "a run directory points to")
     if not stage.exists():
         return
     others = []

@@ -22,16 +22,18 @@ import os
 import re
 from pathlib import Path
 
+from .confine import check_entries
 from .identity import case_count, read_yaml
 from ..results import atomic_write
 
-__all__ = ["MANIFEST", "digest", "read_manifest", "write_manifest", "vouched", "install",
+__all__ = ["MANIFEST", "digest", "read_manifest", "write_manifest", "read_missing", "vouched", "install",
            "remove_files", "legacy_files", "add_to_run", "ManifestError"]
 
 MANIFEST = "manifest.json"
 #: Files the renderer writes (`renders/`): what a run directory without a manifest vouches for.
 _RENDER_NAMES = re.compile(r"(case_\d{3,}|fig2|fig3|fig4|fig5b|fig4c_collapse|fig4d_width|"
                            r"fig4e_axial|fig4f_collapse)\.png|animation\.gif")
+_CASE_NAME = re.compile(r"\d{3,}\.npz")
 _TOP_NAMES = ("summary.json", "scenario.yaml", "provenance.json", "fits.json")
 
 
@@ -55,6 +57,8 @@ def read_manifest(run_dir) -> dict | None:
 
     Raises:
         ManifestError: the manifest exists but is not a readable manifest.
+        OutsideRunDir: an entry is not a path inside DIR (confine.py): the manifest is not
+            trusted at all, not even as damaged.
     """
     path = Path(run_dir) / MANIFEST
     if not path.exists():
@@ -66,12 +70,33 @@ def read_manifest(run_dir) -> dict | None:
             raise ValueError("malformed")
     except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
         raise ManifestError(f"{path}: not a readable manifest") from None
+    check_entries(path, run_dir, files)
     return files
 
 
-def write_manifest(run_dir, files: dict):
-    text = json.dumps({"files": dict(sorted(files.items()))}, indent=1) + "\n"
+def write_manifest(run_dir, files: dict, missing=None):
+    """Write DIR/manifest.json: `files` ({relative path: digest}) and `missing`, the figures
+    the run asked for that failed to draw (None keeps the list the manifest has now), which
+    a rerun draws before it calls the results complete."""
+    if missing is None:
+        missing = read_missing(run_dir)
+    doc = {"files": dict(sorted(files.items()))}
+    if missing:
+        doc["missing"] = sorted(missing)
+    text = json.dumps(doc, indent=1) + "\n"
     atomic_write(Path(run_dir) / MANIFEST, lambda f: f.write(text.encode()))
+
+
+def read_missing(run_dir) -> list:
+    """The figures DIR/manifest.json records as asked for and not drawn ([] if none, or no
+    readable manifest)."""
+    try:
+        missing = json.loads((Path(run_dir) / MANIFEST).read_text()).get("missing", [])
+    except (OSError, ValueError, AttributeError, UnicodeDecodeError):
+        return []
+    if not isinstance(missing, list):
+        return []
+    return [m for m in missing if isinstance(m, str)]
 
 
 def vouched(run_dir, rel: str, files: dict) -> bool:
@@ -151,10 +176,14 @@ def legacy_files(run_dir, n_cases: int) -> dict:
     if not ((run_dir / "summary.json").is_file() and (run_dir / "scenario.yaml").is_file()):
         return {}                       # no run there: nothing in it is the tool's
     rels = [n for n in _TOP_NAMES if (run_dir / n).is_file()]
-    rels += [f"cases/{k:03d}.npz" for k in range(n_cases) if (run_dir / f"cases/{k:03d}.npz").is_file()]
+    # the files that are there, not every index a (possibly huge) case count names
+    if (run_dir / "cases").is_dir():
+        rels += [f"cases/{p.name}" for p in sorted((run_dir / "cases").iterdir())
+                 if p.is_file() and not p.is_symlink() and _CASE_NAME.fullmatch(p.name)
+                 and int(p.name[:-4]) < n_cases and p.name == f"{int(p.name[:-4]):03d}.npz"]
     if (run_dir / "renders").is_dir():
         rels += [f"renders/{p.name}" for p in sorted((run_dir / "renders").iterdir())
-                 if p.is_file() and _RENDER_NAMES.fullmatch(p.name)]
+                 if p.is_file() and not p.is_symlink() and _RENDER_NAMES.fullmatch(p.name)]
     return {rel: digest(run_dir / rel) for rel in rels}
 
 

@@ -32,11 +32,12 @@ from pathlib import Path
 import yaml
 
 from .checkpoint import CaseCheckpoint
-from .folders import STAGE, STAGE_FILES, RunDirError, check_out_dir, is_run_dir, remove_stage
+from .folders import (STAGE, STAGE_FILES, RunDirError, check_confined, check_out_dir, is_run_dir,
+                      remove_stage)
 from .identity import (case_count, differences, filled, fingerprint_of, identity, read_yaml,
                        table_digest)
 from .manifest import (ManifestError, digest, install, legacy_files, read_manifest,
-                       remove_files, vouched, write_manifest)
+                       read_missing, remove_files, vouched, write_manifest)
 from ..results import NPZ_DAMAGE, atomic_write, load_case, read_json, save_npz, write_json
 from ..texts import notice
 
@@ -69,6 +70,8 @@ class RunDir:
         self.lattice_model = scenario.model != "narrow"
         #: figures of complete results found missing or changed (`open`): to be drawn again
         self.stale_renders: list = []
+        #: figures the complete results asked for that failed to draw: to be drawn again
+        self.missing_figures: list = []
         self._kept: set = set()
         self._fd = None
 
@@ -87,6 +90,7 @@ class RunDir:
         check_out_dir(self.out)
         if self.out.exists() and not self.out.is_dir():
             raise RunDirError(f"{self.out}: exists and is not a directory; choose another --out")
+        check_confined(self.out)       # before anything in it is read, written or removed
         try:
             self.out.mkdir(parents=True, exist_ok=True)
         except OSError as err:
@@ -103,6 +107,7 @@ class RunDir:
         final = self._final()
         if final is not None and final["fingerprint"] == self.fingerprint and not self.overwrite:
             self._verify_final()
+            self.missing_figures = read_missing(self.out)
             return "complete"
         other_final = final is not None and final["fingerprint"] != self.fingerprint
         other_stage = stage_fp is not None and stage_fp != self.fingerprint
@@ -218,13 +223,20 @@ class RunDir:
         if not present or not is_run_dir(self.out):
             return None          # no run here: what is in it is the user's, and stays
         resolved = read_yaml(self.out / "scenario.yaml")
-        if resolved is None or not (self.out / "summary.json").exists():
-            shown = ", ".join(n + ("/" if (self.out / n).is_dir() else "") for n in present)
-            return {"fingerprint": "?", "what": f"results of another run ({shown})"}
         try:
             fp = read_json(self.out / "provenance.json").get("scenario_fingerprint")
         except (OSError, ValueError, AttributeError, UnicodeDecodeError):
             fp = None
+        if resolved is None or not (self.out / "summary.json").exists():
+            if fp == self.fingerprint:
+                # this scenario's results, damaged: _verify_final names the damaged file
+                return {"fingerprint": fp, "what": "this scenario's damaged results"}
+            shown = ", ".join(n + ("/" if (self.out / n).is_dir() else "") for n in present)
+            lost = [n for n in ("scenario.yaml", "summary.json")
+                    if not (self.out / n).is_file() or (n == "scenario.yaml" and resolved is None)]
+            return {"fingerprint": "?", "what": f"the results of a run whose {' and '.join(lost)} "
+                    f"{'is' if len(lost) == 1 else 'are'} missing or unreadable ({shown}), so "
+                    "it cannot be told whether they are this scenario's"}
         if fp is None:       # a run directory written before fingerprints
             fp = fingerprint_of(resolved)
         if fp != self.fingerprint and self._same_as_now(resolved):
@@ -395,9 +407,10 @@ class RunDir:
         """A JSON file of the run into the stage (summary.json, provenance.json)."""
         write_json(self.stage / name, obj)
 
-    def commit(self):
+    def commit(self, missing=()):
         """Move the staged results into out_dir, replacing the tool's files of the results it
-        held (never another file), and drop the stage."""
+        held (never another file), and drop the stage. `missing`: the figures that failed to
+        draw, recorded in the manifest so that a rerun draws them."""
         self._write_stage_scenario()
         rels = [n for n in OUTPUTS[:4] if (self.stage / n).is_file()]
         if self.lattice_model:
@@ -405,7 +418,8 @@ class RunDir:
         if (self.stage / "renders").is_dir():
             rels += [f"renders/{p.name}" for p in sorted((self.stage / "renders").iterdir())
                      if p.is_file() and STAGE_FILES.fullmatch(f"renders/{p.name}")]
-        write_json(self.stage / "COMPLETE", {"files": {r: digest(self.stage / r) for r in rels}})
+        write_json(self.stage / "COMPLETE", {"files": {r: digest(self.stage / r) for r in rels},
+                                             "missing": sorted(missing)})
         self._move_in()
 
     def _complete_files(self):
@@ -414,6 +428,13 @@ class RunDir:
             return files if isinstance(files, dict) else None
         except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
             return None
+
+    def _complete_missing(self) -> list:
+        try:
+            missing = read_json(self.stage / "COMPLETE").get("missing", [])
+        except (OSError, ValueError, AttributeError, UnicodeDecodeError):
+            return []
+        return [m for m in missing if isinstance(m, str)] if isinstance(missing, list) else []
 
     def _move_in(self):
         # Repeatable after a kill at any point: a name still staged is moved in, one already
@@ -429,7 +450,7 @@ class RunDir:
             moved = install(src, self.out, rel, old)
             if moved:
                 notice(moved)
-        write_manifest(self.out, new)
+        write_manifest(self.out, new, missing=self._complete_missing())
         remove_stage(self.stage)
         replaced = [r for r in old if r in new]
         if removed or replaced:

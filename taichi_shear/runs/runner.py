@@ -28,7 +28,7 @@ from .rundir import RunDir
 from .scenario import Scenario, figures_for
 from ..texts import first_line, notice
 
-__all__ = ["run_scenario", "RunReport", "RunInterrupted"]
+__all__ = ["run_scenario", "RunReport", "RunInterrupted", "RunWriteFailed"]
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -37,6 +37,27 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, message: str):
         super().__init__(message)
         self.message = message
+
+
+class RunWriteFailed(Exception):
+    """A write of the run failed (a full disk, a quota, a folder made read-only): one line
+    naming the file, what is kept, and what to do; the next run resumes from what is kept."""
+
+
+def _write_failed(rundir: RunDir, err: OSError) -> RunWriteFailed:
+    import errno
+
+    what = {errno.ENOSPC: "no space left", errno.EDQUOT: "disk quota exceeded"}.get(
+        err.errno, (err.strerror or "failed").lower())
+    where = f" writing {err.filename}" if err.filename else ""
+    if rundir.stage.is_dir() and (rundir.stage / "COMPLETE").is_file():
+        kept = f"all {rundir.n_cases} cases and the results are kept in {rundir.stage}"
+    elif rundir.stage.is_dir():
+        kept = f"{rundir.n_done()} of {rundir.n_cases} cases are kept in {rundir.stage}"
+    else:
+        kept = "nothing was computed yet"
+    fix = "free space" if err.errno in (errno.ENOSPC, errno.EDQUOT) else "fix that"
+    return RunWriteFailed(f"{what}{where}; {kept}; {fix} and run the same command again")
 
 
 @dataclass
@@ -58,6 +79,8 @@ class RunReport:
     kept: list = field(default_factory=list)
     computed: list = field(default_factory=list)
     figure_errors: dict = field(default_factory=dict)
+    #: with "complete": the figures found missing, failed or changed, and drawn again
+    redrawn: list = field(default_factory=list)
 
 
 def _provenance(scenario: Scenario, timings, arch, fingerprint):
@@ -140,11 +163,16 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True,
         status = rundir.open()
         if status == "complete":
             report = RunReport("complete", Path(out_dir), read_summary(out_dir))
-            if rundir.stale_renders:
+            again = sorted(set(rundir.missing_figures)
+                           | {f"renders/{Path(r).name}" for r in rundir.stale_renders})
+            if again:
                 report.figure_errors = _redraw(scenario, Path(out_dir))
+                report.redrawn = again
             return report
         return _run(scenario, rundir, status, show_progress, checkpoint_seconds,
                     client, worker_threads)
+    except OSError as err:
+        raise _write_failed(rundir, err) from err
     finally:
         rundir.close()
 
@@ -208,8 +236,11 @@ def _redraw(scenario, out_dir) -> dict:
     from ..renders import draw_figures
     from .folders import write_into_run
 
+    from .manifest import read_manifest, write_manifest
+
     _, errors = write_into_run(out_dir, lambda tmp: draw_figures(
         out_dir, out_dir=tmp / "renders", figures=figures_for(scenario.settings)))
+    write_manifest(out_dir, read_manifest(out_dir), missing=sorted(errors))
     return errors
 
 
@@ -242,6 +273,13 @@ def _run_one(k, case, rundir, bar, stop, model, anim, threads, checkpoint_second
     # a case stopped by its target: count its unused bands as done (the bar's total stays
     # right), and say so
     bar.update(weight(case, model) - case.replicas * done[0])
+    if model != "narrow":        # this machine's rate, for `validate`'s cost estimate
+        from .cost import case_work, record_rate
+
+        entry = out["record"]["entry"]
+        used = entry.get("bands_used") or case.bands
+        record_rate(case_work(case) * (used + case.burn_in) / (case.bands + case.burn_in),
+                    out["record"]["timing"]["seconds"])
     message = target_message(k, case, out["record"]["entry"])
     if message:
         bar.write(message, file=sys.stderr)
@@ -313,6 +351,6 @@ def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunRe
         # one at a time: a failing figure does not stop the others (the cases are read once)
         _, failed = draw_figures(rundir.stage, out_dir=rundir.stage / "renders", figures=figures)
         figure_errors.update(failed)
-    rundir.commit()
+    rundir.commit(missing=sorted(figure_errors))
     return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
                      kept=kept, computed=computed, figure_errors=figure_errors)

@@ -20,11 +20,16 @@ from .schema import (EXTRA_KINDS, FIGURE_NAMES, KNOB_SECTIONS, MODELS, SCHEMA, S
                      NumericsSection, SamplingSection, TransitionsSection)
 from ..model.strengths import read_table
 from ..texts import first_line
-from .yamlcheck import (CheckError, Ctx, DuplicateKey, check, check_num, deep_merge, key_lines,
-                        yaml_load)
+from .yamlcheck import (CheckError, Ctx, DuplicateKey, YamlTooBig, bounded_compose, check,
+                        check_num, deep_merge, key_lines, yaml_load)
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "figures_for", "case_path", "fail_at",
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "MAX_CASES", "count_cases", "figures_for", "case_path", "fail_at",
            "MODELS", "FIGURE_NAMES", "SCHEMA"]
+
+
+#: The most cases a scenario may have unless the user raises it (--max-cases): the paper's
+#: largest grid is 171 cases, and 10^4 cases of the default lattice take hours here.
+MAX_CASES = 10_000
 
 
 class ScenarioError(CheckError):
@@ -42,7 +47,7 @@ def _apply_set(raw, assignment, ctx):
         raise ScenarioError(f"--set {key}: empty value; give a YAML value after '='")
     try:
         value = yaml_load(text)
-    except DuplicateKey as err:
+    except (DuplicateKey, YamlTooBig) as err:
         raise ScenarioError(f"--set {key}: {err}") from None
     except yaml.YAMLError:
         raise ScenarioError(f"--set {key}: value {text!r} is not valid YAML") from None
@@ -220,7 +225,33 @@ def _read_table(path) -> tuple:
         raise ScenarioError(f"fluctuations.table: {err}") from None
 
 
-def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
+def count_cases(settings: dict) -> int:
+    """The cases a checked scenario names (listed, plus the grid's product), counted without
+    building them."""
+    n = len(settings.get("cases") or [])
+    grid = settings.get("grid")
+    if grid:
+        n_grid = 1
+        for values in grid.values():
+            n_grid *= len(values)
+        n += n_grid
+    return n
+
+
+def _check_case_count(settings: dict, ctx, max_cases: int):
+    n = count_cases(settings)
+    if n <= max_cases:
+        return
+    grid = settings.get("grid") or {}
+    parts = ([f"cases: {len(settings['cases'])}"] if settings.get("cases") else []) + (
+        [f"grid: {' x '.join(f'{len(v)} {k}' for k, v in grid.items())}"] if grid else [])
+    ctx.fail(["grid"] if grid else ["cases"],
+             f"{n} cases ({', '.join(parts)}), more than the limit of {max_cases}; check the "
+             f"grid for a typo, or raise the limit with --max-cases {n}")
+
+
+def load_scenario(path, overrides=(), text: str | None = None,
+                  max_cases: int | None = None) -> Scenario:
     """Read, merge the selected preset, apply --set overrides, and validate every key.
 
     Args:
@@ -228,8 +259,11 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
             relative paths are taken from).
         overrides: "KEY.PATH=VALUE" assignments (--set).
         text: the scenario's YAML itself, instead of reading `path`.
+        max_cases: refuse more cases than this (default MAX_CASES), counted before any is
+            built.
     Raises:
-        ScenarioError: missing file, YAML syntax, unknown key, wrong type or value out of range.
+        ScenarioError: missing file, YAML syntax or past its limits, unknown key, wrong type,
+            value out of range, more cases than max_cases.
     """
     path = Path(path)
     node, raw = _parse(path, _read_text(path) if text is None else text)
@@ -241,6 +275,7 @@ def load_scenario(path, overrides=(), text: str | None = None) -> Scenario:
             ctx.fail([k], f"unknown key; allowed: {', '.join(SCHEMA)}")
     raw, preset_note = _with_preset(raw, overrides, ctx, path)
     settings = _checked_settings(raw, ctx, path)
+    _check_case_count(settings, ctx, MAX_CASES if max_cases is None else max_cases)
     _check_strengths(settings["fluctuations"], ctx)
     _check_targets(settings, ctx)
     sc = Scenario(settings, str(path), ctx.lines, overrides=dict(ctx.overrides))
@@ -269,10 +304,12 @@ def _read_text(path: Path) -> str:
 def _parse(path: Path, text: str):
     """(composed node for the lines, the mapping): YAML syntax and duplicate keys refused."""
     try:
-        node = yaml.compose(text)
+        node = bounded_compose(text)
         raw = yaml_load(text)
     except DuplicateKey as err:
         raise ScenarioError(f"{path}:{err.line}: {err}") from None
+    except YamlTooBig as err:
+        raise ScenarioError(f"{path}: refused: {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = f":{mark.line + 1}" if mark else ""

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..results import read_json, write_json
 from . import compute
-from .folders import RunDirError, check_out_dir
+from .folders import RunDirError, check_confined, check_out_dir
 from ..study.transition import RowCache, find_transitions
 
 __all__ = ["threshold_into"]
@@ -43,6 +43,7 @@ def threshold_into(scenario, settings, out: Path, overwrite: bool = False,
     check_out_dir(out)
     if out.exists() and not out.is_dir():
         raise RunDirError(f"--out {out}: exists and is not a folder")
+    check_confined(out)            # .rows and transitions.json are never links
     base = scenario.cases()[0]
     lams = scenario.transition_lams()
     fp = _fingerprint(base, lams, settings)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import yaml
 
-__all__ = ["CheckError", "DuplicateKey", "yaml_load", "key_lines", "dotted", "Ctx", "num",
+__all__ = ["CheckError", "DuplicateKey", "YamlTooBig", "MAX_BYTES", "MAX_DEPTH", "MAX_NODES",
+           "bounded_compose", "yaml_load", "key_lines", "dotted", "Ctx", "num",
            "check_num", "range_text", "check", "deep_merge"]
 
 
@@ -56,8 +57,106 @@ class UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+#: Limits no real scenario meets (the largest shipped is 3 KB, 4 levels deep, 200 nodes), so
+#: that a small file cannot keep the tool busy: a 1 KB file of nested aliases expands to 10^9
+#: nodes, and 10^5 nested brackets overflow the parser's stack.
+MAX_BYTES = 1 << 20            # 1 MiB of YAML
+MAX_DEPTH = 64                 # nested mappings and sequences
+MAX_NODES = 100_000            # values once every alias is expanded where it is used
+
+
+class YamlTooBig(yaml.YAMLError):
+    """YAML past a limit (size, nesting or expanded size): refused before it is built."""
+
+
+def bounded_compose(text: str):
+    """The composed node tree of `text` (None for an empty document), refused past the limits
+    before anything is built from it: the events are read first (the parser is iterative, so
+    depth is counted before the recursive composer could overflow), then the node graph's
+    expanded size is counted once per node (aliases shared), so checking is linear in the
+    file even when its expansion is not.
+
+    Raises:
+        YamlTooBig: "... (the limit is N)": over MAX_BYTES, MAX_DEPTH or MAX_NODES, or an
+            alias of itself.
+        yaml.YAMLError: not valid YAML.
+    """
+    if len(text) > MAX_BYTES:
+        raise YamlTooBig(f"{len(text)} characters of YAML (the limit is {MAX_BYTES})")
+    if _flow_depth(text) > MAX_DEPTH:
+        raise YamlTooBig(f"nested more than {MAX_DEPTH} levels deep (the limit is {MAX_DEPTH})")
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise YamlTooBig(f"nested more than {MAX_DEPTH} levels deep (the limit is "
+                                 f"{MAX_DEPTH})")
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    if node is not None and _expanded_size(node) > MAX_NODES:
+        raise YamlTooBig(f"more than {MAX_NODES} values once its aliases are expanded (the "
+                         f"limit is {MAX_NODES}; write the values out, or use fewer aliases)")
+    return node
+
+
+_NOT_BRACKETS = re.compile(r"'[^'\n]*'|\"(?:[^\"\\\n]|\\.)*\"|#[^\n]*|[^\[\]{}]")
+
+
+def _flow_depth(text: str) -> int:
+    """The deepest nesting of [ ] and { } outside quotes and comments, read before the parser:
+    PyYAML's scanner looks 1024 characters ahead at every open bracket, so a run of brackets
+    costs it a second before the first event arrives."""
+    import numpy as np
+
+    brackets = np.frombuffer(_NOT_BRACKETS.sub("", text).encode("ascii"), dtype=np.uint8)
+    if not brackets.size:
+        return 0
+    steps = np.where((brackets == ord("[")) | (brackets == ord("{")), 1, -1)
+    return int(np.cumsum(steps).max())
+
+
+def _children(node):
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _expanded_size(root) -> int:
+    """Nodes of the tree once every alias is expanded, counted on the graph (each node once,
+    iteratively); stops counting past MAX_NODES. An alias of a node inside itself (a cycle)
+    is refused."""
+    size, state, stack = {}, {}, [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            total = 1
+            for child in _children(node):
+                total = min(total + size[id(child)], MAX_NODES + 1)
+            size[key], state[key] = total, "done"
+            continue
+        if state.get(key) == "done":
+            continue
+        if state.get(key) == "open":
+            raise YamlTooBig("an alias of a node inside itself (a recursive structure)")
+        state[key] = "open"
+        stack.append((node, True))
+        for child in _children(node):
+            if state.get(id(child)) == "open":
+                raise YamlTooBig("an alias of a node inside itself (a recursive structure)")
+            if state.get(id(child)) != "done":
+                stack.append((child, False))
+    return size[id(root)]
+
+
 def yaml_load(text):
-    """yaml.safe_load that refuses duplicate keys (raises _DuplicateKey, a YAMLError)."""
+    """yaml.safe_load that refuses duplicate keys (raises DuplicateKey, a YAMLError) and YAML
+    past the limits (YamlTooBig, checked first by bounded_compose)."""
+    bounded_compose(text)
     return yaml.load(text, Loader=UniqueKeyLoader)
 
 
