@@ -146,11 +146,23 @@ def test_scaling_every_strength_changes_no_band():
 
 
 def test_margin_beyond_R_changes_no_observable():
+    """The random numbers are a hash of (seed, replica, step, node), so columns added past R
+    that no band reaches change nothing: the same bands and costs, the same maps with zeros
+    in the added columns, the same observables."""
     base = Case(H_over_R=0.45, lam=1.0, R_over_d=30, replicas=6, bands=300, burn_in=50)
     narrow, wide = simulate(base), simulate(base.with_(margin=15))
-    assert wide.lattice.n_r > narrow.lattice.n_r
-    for a, b in ((narrow.R_H, wide.R_H), (narrow.W_H, wide.W_H)):
-        assert abs(a.value - b.value) <= 3 * np.hypot(a.stderr, b.stderr) + 1e-12
+    n_r = narrow.lattice.n_r
+    assert wide.lattice.n_r > n_r
+    np.testing.assert_array_equal(wide.records_end, narrow.records_end)
+    np.testing.assert_array_equal(wide.records_cost, narrow.records_cost)
+    np.testing.assert_array_equal(wide.records_kind, narrow.records_kind)
+    for name in ("occurrence", "omega_halves"):
+        a, b = getattr(narrow, name), getattr(wide, name)
+        np.testing.assert_array_equal(b[:, :n_r], a)
+        assert not b[:, n_r:].any()
+    for a, b in ((narrow.R_H, wide.R_H), (narrow.W_H, wide.W_H), (narrow.Omega_H0, wide.Omega_H0)):
+        assert a is not None and b is not None
+        assert (a.value, a.stderr) == pytest.approx((b.value, b.stderr), rel=1e-12, abs=1e-15)
 
 
 def test_same_seed_same_accumulators_and_replicas_are_independent():
@@ -199,10 +211,20 @@ def test_only_requested_accumulators_are_allocated():
 
 
 def test_single_precision_agrees_with_double():
+    """The same random numbers in f32 and f64: the bands are the same but where two paths'
+    costs tie to within f32's rounding. Measured here: every band identical, costs within
+    1.9e-7 relative (f32's epsilon is 1.2e-7); the bounds allow one band in a hundred and
+    1e-6."""
     case = Case(H_over_R=0.4, lam=1.0, R_over_d=30, replicas=6, bands=300, burn_in=50)
     d, s = simulate(case), simulate(case.with_(precision="f32"))
     assert np.all(np.isfinite(s.records_cost))
-    assert abs(d.R_H.value - s.R_H.value) <= 3 * np.hypot(d.R_H.stderr, s.R_H.stderr) + 1e-12
+    same = np.all(d.records_end == s.records_end, axis=-1)
+    assert same.mean() >= 0.99, same.mean()
+    np.testing.assert_allclose(s.records_cost[same], d.records_cost[same], rtol=1e-6)
+    assert d.R_H is not None and s.R_H is not None
+    if same.all():
+        np.testing.assert_array_equal(s.occurrence, d.occurrence)
+        assert s.R_H.value == d.R_H.value and s.W_H.value == d.W_H.value
 
 
 _F32_SCRIPT = """

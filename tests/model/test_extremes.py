@@ -26,11 +26,18 @@ def test_no_nan_across_lam(lam, precision):
 
 @pytest.mark.parametrize("near, limit", [(1e-6, 0.0), (1e6, math.inf)])
 def test_results_are_continuous_at_both_lam_limits(near, limit):
+    """lam = 1e-6 and 0, 1e6 and inf draw the same random numbers (a hash of seed, replica,
+    step and node) on pressures that differ by ~1e-6: the same bands, and costs within
+    1e-5 relative (measured: 3.3e-6 at 1e-6 against 0, 6.6e-7 at 1e6 against inf)."""
     a, b = (simulate(Case(H_over_R=0.35, lam=lam, R_over_d=30, replicas=6, bands=200,
                           burn_in=50)) for lam in (near, limit))
-    assert a.fractions["open"].value == pytest.approx(b.fractions["open"].value, abs=0.05)
-    if a.R_H is not None and b.R_H is not None:
-        assert abs(a.R_H.value - b.R_H.value) <= 3 * math.hypot(a.R_H.stderr, b.R_H.stderr) + 1e-9
+    np.testing.assert_array_equal(a.records_end, b.records_end)
+    np.testing.assert_array_equal(a.records_kind, b.records_kind)
+    np.testing.assert_array_equal(a.occurrence, b.occurrence)
+    np.testing.assert_allclose(a.records_cost, b.records_cost, rtol=1e-5)
+    assert a.fractions["open"].value == b.fractions["open"].value
+    assert a.R_H is not None and b.R_H is not None
+    assert a.R_H.value == b.R_H.value and a.R_H.stderr == b.R_H.stderr
 
 
 def test_a_layer_one_grain_thick_is_open():
