@@ -26,7 +26,6 @@ import types
 from . import constants as _constants
 from . import laws as _laws
 from .constants import Constants, ConstantsError
-from .grain import grain_size_adjustment
 from .inputs import InputError, Point, check_confidence, read_point
 from .profile import erf_profile, profile_band
 from .result import Prediction
@@ -98,6 +97,9 @@ def predict(H_over_R=None, lam=None, g=None, P=None, *, H=None, R=None, density=
                         f"{100 * om['value']:.0f} % of the bands, R_H and W_H are those of "
                         "the open ones")
     if point.R_over_d is not None:
+        # imported here: the grain-size dependence is only needed when R/d is given
+        from .grain import grain_size_adjustment
+
         obs, more = grain_size_adjustment(point.R_over_d, obs, c.range.get("R_over_d"))
         warnings.extend(more)
     laws_rest = {k: v for k, v in ev.items() if k not in obs}

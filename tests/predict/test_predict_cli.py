@@ -121,7 +121,7 @@ def test_grain_hook_keeps_its_contract(monkeypatch):
         out["W_H_over_R"] = dict(out["W_H_over_R"], value=0.5)
         return out, ["from the hook"]
 
-    monkeypatch.setattr(sys.modules["taichi_shear.predict"], "grain_size_adjustment", hook)
+    monkeypatch.setattr(sys.modules["taichi_shear.predict.grain"], "grain_size_adjustment", hook)
     p = predict(H_over_R=0.3, lam=1, R_over_d=250)
     assert calls == [(250.0, 100)]
     assert p.observables["W_H_over_R"]["value"] == 0.5 and "from the hook" in p.warnings
@@ -144,17 +144,21 @@ def test_plot_writes_a_png(tmp_path, capsys):
     assert f"wrote {out}" in capsys.readouterr().out
 
 
-def test_predict_imports_neither_taichi_nor_matplotlib():
+def test_predict_imports_neither_taichi_nor_matplotlib_nor_scipy():
+    # the fast path: the command answers from numpy and the shipped JSON alone
     code = ("import sys; from taichi_shear.cli import main; "
             "main(['predict', '--H-over-R', '0.4', '--lam', '1']); "
-            "print('taichi' in sys.modules, 'matplotlib' in sys.modules)")
+            "print('taichi' in sys.modules, 'matplotlib' in sys.modules, 'scipy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
-    assert out.strip().splitlines()[-1] == "False False"
+    assert out.strip().splitlines()[-1] == "False False False"
 
 
 @pytest.mark.usefixtures("taichi_cpu")
-def test_simulate_prints_both(capsys):
+def test_simulate_prints_both(capsys, monkeypatch):
+    # R/d 30 keeps the run short; the grain-size dependence is not what is tested here
+    monkeypatch.setattr(sys.modules["taichi_shear.predict.grain"], "grain_size_adjustment",
+                        lambda R_over_d, obs, fitted: (obs, []))
     assert main(["predict", "--H-over-R", "0.3", "--lam", "1", "--R-over-d", "30",
                  "--simulate", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
