@@ -55,6 +55,22 @@ def benchmark_module(name: str):
     return module
 
 
+def engine_inputs(case) -> dict:
+    """Everything simulate() hands the engine for a case (model/simulate.py): the lattice's
+    parameters and arrays (as bytes), the strengths and the sampling knobs. Two cases with
+    equal inputs run the same kernels on the same numbers."""
+    lat = case.lattice()
+    out = {f"lattice.{k}": v for k, v in vars(lat).items()}
+    for name in ("row_factor", "row_pressure", "radial_weight", "column_position"):
+        out[f"lattice.{name}"] = np.asarray(getattr(lat, name)).tobytes()
+    out["lattice.moves"] = repr(lat.moves)
+    out["lattice.cells"] = repr(lat.cells)
+    out["strengths"] = np.asarray(case.strengths().quantile_table()).tobytes()
+    for knob in ("replicas", "bands", "burn_in", "radius", "seed", "precision", "accumulate"):
+        out[knob] = getattr(case, knob)
+    return out
+
+
 def write(tmp_path, text, name="s.yaml"):
     p = tmp_path / name
     p.write_text(text)

@@ -102,12 +102,22 @@ def test_narrow_band_without_fluctuations():
 
 
 def test_free_surface_does_not_depend_on_gravity():
-    runs = [simulate(Case(H_over_R=0.5, g=g, P=0, R_over_d=24, replicas=2, bands=60, burn_in=10))
-            for g in (0.01, 1, 100)]
-    for r in runs[1:]:
-        np.testing.assert_array_equal(r.records_end, runs[0].records_end)
-        np.testing.assert_array_equal(r.occurrence, runs[0].occurrence)
-        np.testing.assert_array_equal(r.omega_halves, runs[0].omega_halves)
+    """With no lid (P = 0) every g is lam = inf: the engine is handed the same lattice, the
+    same pressure rows and the same knobs, so it computes the same bands. What it is handed
+    is compared directly (the engine's determinism is tested above)."""
+    from helpers import engine_inputs
+
+    cases = [Case(H_over_R=0.5, g=g, P=0, R_over_d=24, replicas=2, bands=60, burn_in=10)
+             for g in (0.01, 1, 100)]
+    assert all(c.lam == np.inf for c in cases)
+    ref = engine_inputs(cases[0])
+    for c in cases[1:]:
+        assert engine_inputs(c) == ref
+    h = np.arange(cases[0].lattice().n_h) / 24
+    np.testing.assert_array_equal(cases[0].lattice().row_pressure, 0.5 - h)     # p = H - h
+    # and a lid makes g matter: the same g's give other rows
+    lidded = [Case(H_over_R=0.5, g=g, P=1, R_over_d=24).lattice().row_pressure for g in (0.01, 100)]
+    assert not np.array_equal(*lidded)
 
 
 def _open_threshold(g, heights):

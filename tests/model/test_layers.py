@@ -1,4 +1,4 @@
-"""Layered material (issue 20): the stack, its pressure and strength, the lattice through it
+"""Layered material: the stack, its pressure and strength, the lattice through it
 and the narrow band that refracts at its interfaces, against independent calculations."""
 import math
 
@@ -10,6 +10,8 @@ from taichi_shear import Case, simulate
 from taichi_shear.model.layers import Layer, LayersError, Stack, normalize_layers
 from taichi_shear.model.narrow.band import narrow_band
 from taichi_shear.model.physics import pressure
+
+from helpers import engine_inputs
 
 STRONG_BASE = [{"thickness": 0.3, "strength": 2.0}, {}]            # the band crosses
 DENSE_BASE = [{"thickness": 0.3, "density": 2.0}, {}]              # q kinks, no jump
@@ -97,12 +99,6 @@ def test_a_grain_belongs_to_the_layer_holding_its_centre_the_upper_one_on_an_int
 SMALL = dict(R_over_d=20, stencil=16, replicas=2, bands=12, burn_in=4, seed=5)
 
 
-def _arrays(result):
-    return {"records_end": result.records_end, "records_cost": result.records_cost,
-            "records_kind": result.records_kind, "occurrence": result.occurrence,
-            "omega": result.omega_halves}
-
-
 @pytest.mark.usefixtures("taichi_cpu")
 def test_one_plain_layer_is_todays_model_byte_for_byte():
     base = Case(H_over_R=0.5, lam=1.0, **SMALL)
@@ -111,9 +107,7 @@ def test_one_plain_layer_is_todays_model_byte_for_byte():
         assert case == base and case.to_json() == base.to_json()
         lat = case.lattice()
         assert lat.row_factor is lat.row_pressure        # the same array: the same code path
-    ref, same = simulate(base), simulate(Case(H_over_R=0.5, lam=1.0, layers=[{}], **SMALL))
-    for name, arr in _arrays(ref).items():
-        assert arr.tobytes() == _arrays(same)[name].tobytes(), name
+        assert lat.layers == () and engine_inputs(case) == engine_inputs(base)
 
 
 @pytest.mark.usefixtures("taichi_cpu")
@@ -123,10 +117,9 @@ def test_identical_layers_are_one_layer_exactly_on_the_lattice_and_in_the_narrow
     whole = [dict(A, thickness=0.375), {"strength": 0.5}]
     a = Case(H_over_R=0.6, lam=1.0, layers=split, **SMALL)
     b = Case(H_over_R=0.6, lam=1.0, layers=whole, **SMALL)
+    assert a.layers == b.layers == normalize_layers(whole) and len(a.layers) == 2
     assert a.lattice().row_factor.tobytes() == b.lattice().row_factor.tobytes()
-    ra, rb = simulate(a), simulate(b)
-    for name, arr in _arrays(ra).items():
-        assert arr.tobytes() == _arrays(rb)[name].tobytes(), name
+    assert engine_inputs(a) == engine_inputs(b)       # the engine is handed the same numbers
     na, nb = narrow_band(0.6, 1.0, split), narrow_band(0.6, 1.0, whole)
     assert na.dissipation == nb.dissipation and na.profile.tobytes() == nb.profile.tobytes()
     # and a layer indistinguishable from its neighbour is (to rounding) no interface at all
