@@ -35,7 +35,8 @@ from scipy import stats
 
 __all__ = ["GrainSizeError", "CONFIDENCE", "REFERENCE_R_OVER_D", "DIRECTED_POLYMER",
            "power_law", "sliding_exponents", "local_slopes", "curvature", "grain_factors",
-           "pooled_power_law", "trend", "dependence_table", "dependence", "load_dependence", "DATA_FILE"]
+           "pooled_power_law", "trend", "dependence_table", "dependence", "load_dependence",
+           "DATA_FILE"]
 
 #: Two-sided level of every interval.
 CONFIDENCE = 0.95
@@ -43,8 +44,9 @@ CONFIDENCE = 0.95
 REFERENCE_R_OVER_D = 100.0
 #: The directed polymer's width exponent in d/R: W ~ H^(2/3) d^(1/3), i.e. (R/d)^(-1/3).
 DIRECTED_POLYMER = -1.0 / 3.0
-#: The measured dependence, written by the study (dependence_table) and read by dependence().
-DATA_FILE = Path(__file__).with_name("grain_size.json")
+#: The measured dependence, written by the study (dependence_table) and read by dependence():
+#: shipped with predict, its user (taichi_shear/predict/grain.py).
+DATA_FILE = Path(__file__).resolve().parents[1] / "predict" / "grain_size.json"
 
 
 class GrainSizeError(ValueError):
@@ -278,13 +280,16 @@ def pooled_power_law(series: Sequence[dict], *, window=None,
 
 def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,
           reference: float = REFERENCE_R_OVER_D) -> dict:
-    """Does a constant move with R/d? q = q_ref + s ln(R/d / reference), weighted.
+    """Does a constant move with R/d, within its intervals?
+
+    Two answers: the chi^2 of "one value at every R/d" (the weighted mean) against the
+    stderrs, whose p-value decides ``moves`` (p < 1 - confidence: the values differ by more
+    than their errors allow); and how fast it moves, the weighted line q = q_ref + s ln(R/d /
+    reference) with the slope's interval (Birge-scaled, Student t with n - 2 dof).
 
     Returns:
-        {"slope" (per e-fold of R/d; value, stderr, interval), "at_reference", "moves" (the
-        slope's interval excludes 0), "constant_chi2" and "constant_p" (chi^2 of the
-        weighted mean over the R/d, and its p-value: small p, the values differ by more
-        than their errors), "n_points"}.
+        {"moves", "constant_chi2", "constant_p", "weighted_mean", "slope" (per e-fold of R/d;
+        value, stderr, interval), "at_reference", "n_points"}.
     Raises:
         GrainSizeError: fewer than 3 distinct R/d or bad input (stderr must be > 0).
     """
@@ -304,39 +309,44 @@ def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,
     w = 1.0 / se ** 2
     mean = float(np.sum(w * v) / np.sum(w))
     chi2 = float(np.sum(((v - mean) / se) ** 2))
-    interval = [float(coef[1] - q * s_se), float(coef[1] + q * s_se)]
-    return {"slope": {"value": float(coef[1]), "stderr": s_se, "interval": interval},
-            "at_reference": float(coef[0]),
-            "moves": bool(not (interval[0] <= 0.0 <= interval[1])),
-            "weighted_mean": mean, "constant_chi2": chi2,
-            "constant_p": float(stats.chi2.sf(chi2, x.size - 1)), "n_points": int(x.size)}
+    p = float(stats.chi2.sf(chi2, x.size - 1))
+    return {"moves": bool(p < 1.0 - confidence), "constant_chi2": chi2, "constant_p": p,
+            "weighted_mean": mean,
+            "slope": {"value": float(coef[1]), "stderr": s_se,
+                      "interval": [float(coef[1] - q * s_se), float(coef[1] + q * s_se)]},
+            "at_reference": float(coef[0]), "n_points": int(x.size)}
 
 
 # --------------------------------------------------------------------------------------------
 # The measured dependence, as predict uses it
 # --------------------------------------------------------------------------------------------
 
-def dependence_table(factors: dict, low_window: dict, high_window: dict, *, extra=None) -> dict:
-    """The data file's content: the width factor per measured R/d and the end windows.
+def dependence_table(factors: dict, low_window: dict, high_window: dict, *,
+                     position: Optional[tuple] = None, extra=None) -> dict:
+    """The data file's content: a factor per measured R/d and the end windows' exponents.
 
     Args:
-        factors: ``grain_factors`` output (W(R/d)/W(reference) per R/d with ln stderr).
+        factors: ``grain_factors`` of the width: W(R/d)/W(reference) per R/d, ln stderr.
         low_window, high_window: ``pooled_power_law`` (or ``power_law``) fits over the
             lowest and highest R/d (their gamma and interval extrapolate below and above the
             measured range).
-        extra: anything else to record (the position's and the transition's measured
-            spread, provenance), copied as is.
+        position: optionally (factors, low_window, high_window) of 1 - R_H/R, the position
+            law's scale f(lam) (H/R)^(5/2), in the same form.
+        extra: anything else to record (the transition's measured spread, provenance),
+            copied as is.
     Returns:
         a JSON-ready dict read back by ``dependence``.
     """
+    def record(fac, low, high):
+        keys = ("gamma", "stderr", "interval", "R_over_d")
+        return {"R_over_d": list(fac["R_over_d"]), "ln_factor": list(fac["ln_factor"]),
+                "ln_stderr": list(fac["ln_stderr"]), "reduced_chi2": fac["reduced_chi2"],
+                "below": {k: low[k] for k in keys}, "above": {k: high[k] for k in keys}}
+
     out = {"reference_R_over_d": REFERENCE_R_OVER_D, "confidence": CONFIDENCE,
-           "width": {"R_over_d": list(factors["R_over_d"]),
-                     "ln_factor": list(factors["ln_factor"]),
-                     "ln_stderr": list(factors["ln_stderr"]),
-                     "below": {k: low_window[k] for k in ("gamma", "stderr", "interval",
-                                                           "R_over_d")},
-                     "above": {k: high_window[k] for k in ("gamma", "stderr", "interval",
-                                                           "R_over_d")}}}
+           "width": record(factors, low_window, high_window)}
+    if position is not None:
+        out["position"] = record(*position)
     if extra:
         out.update(extra)
     return out
@@ -348,23 +358,48 @@ def load_dependence(path=None) -> dict:
         return json.load(fh)
 
 
-def dependence(R_over_d, table: Optional[dict] = None) -> dict:
-    """How much wider (or narrower) the zone is at R/d than at the reference R/d, measured.
+def _factor_at(rec: dict, R_over_d: float, z: float, what: str):
+    """(ln factor, half-width of its interval in ln, extrapolated, note) of one record."""
+    u = np.log(np.asarray(rec["R_over_d"], float))
+    lnf = np.asarray(rec["ln_factor"], float)
+    lse = np.asarray(rec["ln_stderr"], float)
+    ux = math.log(R_over_d)
+    lo_rd, hi_rd = float(np.exp(u[0])), float(np.exp(u[-1]))
+    if u[0] - 1e-12 <= ux <= u[-1] + 1e-12:
+        return (float(np.interp(ux, u, lnf)), z * float(np.interp(ux, u, lse)), False,
+                f"{what}: R/d {R_over_d:g} is inside the measured range {lo_rd:g}-{hi_rd:g}, "
+                f"interpolated between the measured grain sizes")
+    end = "above" if ux > u[-1] else "below"
+    k = -1 if end == "above" else 0
+    win = rec[end]
+    du = ux - u[k]
+    g_half = 0.5 * (win["interval"][1] - win["interval"][0])
+    return (float(lnf[k] + win["gamma"] * du), z * float(lse[k]) + g_half * abs(du), True,
+            f"{what}: R/d {R_over_d:g} is outside the measured range {lo_rd:g}-{hi_rd:g}, "
+            f"extrapolated as (R/d)^{win['gamma']:.3f} [{win['interval'][0]:.3f}, "
+            f"{win['interval'][1]:.3f}] (fitted over R/d {win['R_over_d'][0]:g}-"
+            f"{win['R_over_d'][1]:g}); the interval grows with the exponent's uncertainty")
 
-    Inside the measured range the ln of the factor, and its stderr, are interpolated linearly
-    in ln(R/d) between the measured R/d; beyond it the end point is carried with the end
-    window's exponent, ln f = ln f_end + gamma ln(R/d / R/d_end), and the interval's half-width
-    grows by the exponent's half-width times |ln(R/d / R/d_end)|: an extrapolation is only as
-    good as the exponent.
+
+def dependence(R_over_d, table: Optional[dict] = None) -> dict:
+    """How the zone at R/d differs from the zone at the reference R/d, as measured.
+
+    Each measured dependence (the width W_H/R; the position's scale 1 - R_H/R where the table
+    has it) is a factor on the reference R/d's value. Inside the measured range the ln of the
+    factor, and its stderr, are interpolated linearly in ln(R/d) between the measured R/d;
+    beyond it the end point is carried with the end window's exponent, ln f = ln f_end +
+    gamma ln(R/d / R/d_end), and the interval's half-width grows by the exponent's half-width
+    times |ln(R/d / R/d_end)|: an extrapolation is only as good as the exponent.
 
     Args:
         R_over_d: the grain size, a finite number > 0.
         table: the measured data (``load_dependence()`` by default).
     Returns:
-        {"R_over_d", "width_factor" (value), "width_interval" [low, high] at the table's
-        confidence, "extrapolated" (bool), "measured_range" [min, max], "note" (one line:
-        which rule gave the number)} plus every extra record of the table (position,
-        transition) under its own key.
+        {"R_over_d", "reference_R_over_d", "confidence", "extrapolated" (bool),
+        "measured_range" [min, max], "width_factor", "width_interval" [low, high],
+        "position_factor", "position_interval" (None without a position record), "notes"
+        (one line per factor: which rule gave it)} plus every extra record of the table
+        under its own key.
     Raises:
         GrainSizeError: R_over_d not a finite number > 0.
     """
@@ -372,40 +407,24 @@ def dependence(R_over_d, table: Optional[dict] = None) -> dict:
             math.isfinite(R_over_d) and R_over_d > 0):
         raise GrainSizeError(f"R/d must be a finite number > 0 (got {R_over_d!r})")
     table = load_dependence() if table is None else table
-    wd = table["width"]
     conf = float(table.get("confidence", CONFIDENCE))
     z = float(stats.norm.ppf(0.5 + conf / 2.0))
-    u = np.log(np.asarray(wd["R_over_d"], float))
-    lnf = np.asarray(wd["ln_factor"], float)
-    lse = np.asarray(wd["ln_stderr"], float)
-    ux = math.log(R_over_d)
-    lo_rd, hi_rd = float(np.exp(u[0])), float(np.exp(u[-1]))
-    if u[0] - 1e-12 <= ux <= u[-1] + 1e-12:
-        val = float(np.interp(ux, u, lnf))
-        half = z * float(np.interp(ux, u, lse))
-        extrapolated = False
-        note = (f"R/d {R_over_d:g} is inside the measured range {lo_rd:g}-{hi_rd:g}: the "
-                f"width factor is interpolated between the measured grain sizes")
-    else:
-        end = "above" if ux > u[-1] else "below"
-        k = -1 if end == "above" else 0
-        win = wd[end]
-        du = ux - u[k]
-        g_half = 0.5 * (win["interval"][1] - win["interval"][0])
-        val = float(lnf[k] + win["gamma"] * du)
-        half = z * float(lse[k]) + g_half * abs(du)
-        extrapolated = True
-        note = (f"R/d {R_over_d:g} is outside the measured range {lo_rd:g}-{hi_rd:g}: the "
-                f"width factor is extrapolated with W ~ (R/d)^{win['gamma']:.3f} "
-                f"[{win['interval'][0]:.3f}, {win['interval'][1]:.3f}] (fitted over R/d "
-                f"{win['R_over_d'][0]:g}-{win['R_over_d'][1]:g}); its interval grows with "
-                f"the exponent's uncertainty")
     out = {"R_over_d": float(R_over_d), "reference_R_over_d": table["reference_R_over_d"],
-           "width_factor": math.exp(val),
-           "width_interval": [math.exp(val - half), math.exp(val + half)],
-           "confidence": conf, "extrapolated": extrapolated,
-           "measured_range": [lo_rd, hi_rd], "note": note}
+           "confidence": conf,
+           "measured_range": [float(table["width"]["R_over_d"][0]),
+                              float(table["width"]["R_over_d"][-1])],
+           "extrapolated": False, "notes": []}
+    for key, what in (("width", "the width W_H"), ("position", "the position's 1 - R_H/R")):
+        if key not in table:
+            out[f"{key}_factor"] = out[f"{key}_interval"] = None
+            continue
+        val, half, extra_, note = _factor_at(table[key], float(R_over_d), z, what)
+        out[f"{key}_factor"] = math.exp(val)
+        out[f"{key}_interval"] = [math.exp(val - half), math.exp(val + half)]
+        out["extrapolated"] = out["extrapolated"] or extra_
+        out["notes"].append(note)
     for key, value in table.items():
-        if key not in ("width", "reference_R_over_d", "confidence") and key not in out:
+        if key not in ("width", "position", "reference_R_over_d", "confidence") \
+                and key not in out:
             out[key] = value
     return out

@@ -122,9 +122,18 @@ def _table():
         W, se = _series(-0.4, 0.01, rng, W100=W100)
         series.append({"R_over_d": RD, "W": W, "stderr": se})
     fac = gs.grain_factors(series)
-    return gs.dependence_table(fac, gs.pooled_power_law(series, window=(25, 100)),
-                               gs.pooled_power_law(series, window=(100, 400)),
-                               extra={"position": {"note": "kept"}}), fac
+    low = gs.pooled_power_law(series, window=(25, 100))
+    high = gs.pooled_power_law(series, window=(100, 400))
+    pos = [{"R_over_d": RD, "W": np.full(RD.size, v), "stderr": np.full(RD.size, 1e-3)}
+           for v in (0.06, 0.2)]
+    pfac = gs.grain_factors(pos)
+    position = (pfac, gs.pooled_power_law(pos, window=(25, 100)),
+                gs.pooled_power_law(pos, window=(100, 400)))
+    return gs.dependence_table(fac, low, high, position=position,
+                               extra={"H_star": {"H_star[inf]": {
+                                   "R_over_d": list(RD), "value": [0.74, 0.735, 0.731, 0.73, 0.729],
+                                   "interval": [[v - 0.005, v + 0.005] for v in
+                                                (0.74, 0.735, 0.731, 0.73, 0.729)]}}}), fac
 
 
 def test_dependence_interpolates_inside_and_flags_extrapolation():
@@ -135,9 +144,14 @@ def test_dependence_interpolates_inside_and_flags_extrapolation():
         assert gs.dependence(r, table)["width_factor"] == pytest.approx(f, rel=1e-9)
     mid = gs.dependence(math.sqrt(100 * 200), table)
     assert mid["width_factor"] == pytest.approx(math.sqrt(fac["factor"][2] * fac["factor"][3]))
-    assert mid["position"] == {"note": "kept"}
+    assert mid["H_star"]["H_star[inf]"]["value"][0] == 0.74
+    # a position that does not move: factor 1 everywhere, its interval wider the farther out
+    assert gs.dependence(1e4, table)["position_factor"] == pytest.approx(1.0, abs=1e-9)
+    assert gs.dependence(1e4, table)["position_interval"][1] > \
+        gs.dependence(1e3, table)["position_interval"][1] > 1.0
     near, far = gs.dependence(1000.0, table), gs.dependence(1e4, table)
-    assert near["extrapolated"] and far["extrapolated"] and "extrapolated" in far["note"]
+    assert near["extrapolated"] and far["extrapolated"]
+    assert all("extrapolated" in n for n in far["notes"])
     g = table["width"]["above"]["gamma"]
     assert far["width_factor"] / near["width_factor"] == pytest.approx(10 ** g, rel=1e-9)
 
@@ -164,3 +178,40 @@ def test_bad_series_are_refused():
         gs.power_law([50, 50], [0.05, 0.04], [1e-3, 1e-3])
     with pytest.raises(gs.GrainSizeError, match="4 distinct"):
         gs.curvature([25, 50, 100], [0.05, 0.04, 0.03], [1e-3] * 3)
+
+
+def test_predict_applies_the_measured_factors(tmp_path, monkeypatch):
+    import json
+
+    from taichi_shear.predict import grain
+
+    table, fac = _table()
+    path = tmp_path / "grain_size.json"
+    path.write_text(json.dumps(table))
+    monkeypatch.setattr(grain, "DATA_FILE", path)
+    obs = {"W_H_over_R": {"value": 0.03, "interval": [0.028, 0.032],
+                          "prediction_interval": [0.027, 0.033]},
+           "R_H_over_R": {"value": 0.94, "interval": [0.93, 0.95]},
+           "Omega_H0": {"value": 1.0, "interval": [1.0, 1.0]}, "other": 7}
+    same, said = grain.grain_size_adjustment(100, obs, 100)
+    assert same == obs and said == []
+    adj, said = grain.grain_size_adjustment(400, obs, 100)
+    assert adj is not obs and obs["W_H_over_R"]["value"] == 0.03      # input untouched
+    assert adj["W_H_over_R"]["value"] == pytest.approx(0.03 * fac["factor"][-1])
+    lo, hi = adj["W_H_over_R"]["interval"]
+    assert lo < adj["W_H_over_R"]["value"] < hi
+    assert lo < 0.028 * fac["factor"][-1] and hi > 0.032 * fac["factor"][-1]   # widened
+    assert adj["Omega_H0"] == obs["Omega_H0"] and adj["other"] == 7
+    assert any(w.startswith("R/d = 400 is the grain size") for w in said)
+    assert not any("outside the measured" in w for w in said)
+    far, said = grain.grain_size_adjustment(1e4, obs, 100)
+    assert any("outside the measured R/d 25-400" in w for w in said)
+    assert any("move by up to 0.011 R" in w for w in said)
+    w400, w1e4 = adj["W_H_over_R"]["prediction_interval"], far["W_H_over_R"]["prediction_interval"]
+    assert w1e4[1] / w1e4[0] > w400[1] / w400[0]
+    # from laws fitted at 200 to the user's 400: the ratio of the two factors
+    rel, _ = grain.grain_size_adjustment(400, obs, 200)
+    assert rel["W_H_over_R"]["value"] == pytest.approx(0.03 * fac["factor"][-1]
+                                                       / fac["factor"][-2])
+    unknown, said = grain.grain_size_adjustment(400, obs, None)
+    assert unknown == obs and "unknown" in said[0]

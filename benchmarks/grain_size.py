@@ -1,0 +1,509 @@
+"""The laws at five grain sizes: how R_H, W_H, the transition and the axial decay depend on R/d.
+
+    python benchmarks/grain_size.py [--root renders/grain_size] [--nice 10] [--no-run]
+
+R/d is the grain size (physics, not resolution). Per R/d (25, 50, 100, 200, 400) one run of
+``scenarios/grain_size.yaml`` with its preset (``taichi-shear run ... --set preset=rdN --out
+ROOT/rdN``): the same heights H/R (multiples of 0.04, whole rows at every R/d) and lam (0.01,
+0.1, 1, inf) at every R/d, and each lam's transition refined to one row (the `transitions`
+section). R/d 400 costs ~20x R/d 100 per band: fewer heights there, each with twice the bands,
+and its transition only at lam = 0.01, run apart with the others' sampling (``taichi-shear
+threshold ... --set preset=rd400_transition``). Each command resumes where a killed run stopped
+(a finished one is skipped), so rerunning this script after a kill loses at most a case.
+
+Then, with the project's own fits (taichi_shear.study.laws.fit_laws, as ``taichi-shear fit``):
+the laws at each R/d with intervals, and with taichi_shear.study.grain_size the dependence on
+R/d: the width exponent gamma (W_H/R ~ (R/d)^gamma) per H/R and lam, over all R/d and over
+sliding windows of three R/d, with the curvature test of a drift towards -1/3; one gamma for
+all series (per-series prefactors) over the same windows; the common width factor W(R/d)/W(100);
+every constant's trend in ln(R/d) (does it move, within its intervals?); sigma and the axial
+decay's width against the zone's width. A width point enters where its case is open and
+H/R <= 0.8 H*(lam) at that R/d (the width law's rule).
+
+Writes ROOT/rdN/fits.json, OUT.json (dated, with the commit and the commands), the measured
+dependence for predict (taichi_shear/study/grain_size.json) and the figures
+renders/grain_size_width.png and renders/grain_size_transition.png.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from taichi_shear.study import grain_size as gs  # noqa: E402
+from taichi_shear.study.laws import fit_laws  # noqa: E402
+from taichi_shear.study.laws.result import jsonable  # noqa: E402
+
+SCENARIO = "scenarios/grain_size.yaml"
+#: preset -> R/d, in the order they run (the cheap ones first)
+PRESETS = {"rd25": 25, "rd50": 50, "rd100": 100, "rd200": 200, "rd400": 400}
+#: R/d whose transitions are run apart (preset of the threshold command)
+APART = {400: "rd400_transition"}
+KAPPA = 0.8          # the width law's exclusion: H/R <= KAPPA H*(lam)
+SPAN = 3             # R/d per sliding window
+REF_WIDTH = (0.32, "inf")   # the zone whose width sigma and the decay are compared with
+
+
+def lam_key(lam) -> str:
+    """One spelling per lam: "inf" for a free surface, else %g ("1.0" and 1 are "1")."""
+    value = float(lam)          # float("inf") and float("0.01") both parse
+    return "inf" if math.isinf(value) else f"{value:g}"
+
+
+def run_commands(root: Path, nice: int):
+    """The commands of the study, (preset, R/d, argv) in order."""
+    pre = ["nice", "-n", str(nice)] if nice else []
+    out = []
+    for preset, rd in PRESETS.items():
+        out.append((preset, rd, pre + ["taichi-shear", "run", SCENARIO, "--set", f"preset={preset}",
+                                       "--out", str(root / preset), "--quiet"]))
+        if rd in APART:
+            p = APART[rd]
+            out.append((p, rd, pre + ["taichi-shear", "threshold", SCENARIO, "--set",
+                                      f"preset={p}", "--out", str(root / p), "--quiet"]))
+    return out
+
+
+def run_all(root: Path, nice: int) -> list:
+    """Run (or resume, or skip) every command; their wall times."""
+    walls = []
+    for preset, rd, argv in run_commands(root, nice):
+        t0 = time.perf_counter()
+        print(" ".join(argv), flush=True)
+        subprocess.run(argv, cwd=REPO, check=True, stdout=subprocess.DEVNULL)
+        walls.append({"preset": preset, "R_over_d": rd, "command": " ".join(argv),
+                      "wall_seconds_this_call": round(time.perf_counter() - t0, 1)})
+    return walls
+
+
+def load_runs(root: Path) -> dict:
+    """R/d -> the summary (transitions run apart merged in), fitted."""
+    runs = {}
+    for preset, rd in PRESETS.items():
+        if not (root / preset / "summary.json").exists():
+            print(f"no {root / preset / 'summary.json'}: R/d {rd} left out", flush=True)
+            continue
+        summary = json.loads((root / preset / "summary.json").read_text())
+        apart = root / APART.get(rd, "-") / "transitions.json"
+        if apart.exists():
+            tr = json.loads(apart.read_text())
+            summary["transitions"] = tr.get("transitions", tr)
+        fits = fit_laws(summary)
+        (root / preset / "fits.json").write_text(json.dumps(fits, indent=2) + "\n")
+        cost = sum(c["seconds"] for c in summary["cases"])
+        rows = [r for l in (summary.get("transitions") or {}).get("lams", []) for r in l["rows"]]
+        runs[rd] = {"summary": summary, "fits": fits,
+                    "compute_seconds": {"cases": round(cost, 1),
+                                        "transition_rows": round(sum(r["seconds"] for r in rows), 1)},
+                    "n_cases": len(summary["cases"]), "n_rows": len(rows),
+                    "bands": {"cases": sum(c["bands"] * c["replicas"] for c in summary["cases"]),
+                              "rows": sum(r["bands_computed"] for r in rows)}}
+    return runs
+
+
+def h_stars(runs) -> dict:
+    """(R/d, lam key) -> {"value", "interval", "decay": [H_plateau, H_floor]}."""
+    out = {}
+    for rd, run in runs.items():
+        for entry in (run["summary"].get("transitions") or {}).get("lams", []):
+            hs = entry.get("H_star") or {}
+            if hs.get("value") is None:
+                continue
+            dec = entry.get("decay") or {}
+            ends = [(dec.get(k) or {}).get("value") for k in ("H_plateau", "H_floor")]
+            out[(rd, lam_key(entry["lam"]))] = {"value": hs["value"], "interval": hs["interval"],
+                                                "decay": ends}
+    return out
+
+
+def h_star_for(hs, rd, lam):
+    """H* at (rd, lam), else the nearest R/d's (H* barely moves with R/d: see the record)."""
+    if (rd, lam) in hs:
+        return hs[(rd, lam)]["value"]
+    near = sorted((abs(math.log(r / rd)), r) for r, l in hs if l == lam)
+    return hs[(near[0][1], lam)]["value"] if near else None
+
+
+def observable_series(runs, hs, name: str, *, cut: bool):
+    """(H/R, lam) -> {"R_over_d", "W" (values), "stderr", "H_over_H_star"}: open cases, and
+    with ``cut`` only those with H/R <= KAPPA H*(lam)."""
+    series = {}
+    for rd, run in sorted(runs.items()):
+        for c in run["summary"]["cases"]:
+            obs, lam = c.get(name), lam_key(c["lam"])
+            if obs is None or obs.get("value") is None or (c["fraction_open"] or 0) < 0.5:
+                continue
+            hstar = h_star_for(hs, rd, lam)
+            if cut and hstar is not None and c["H_over_R"] > KAPPA * hstar * (1 + 1e-12):
+                continue
+            s = series.setdefault((round(c["H_over_R"], 4), lam),
+                                  {"R_over_d": [], "W": [], "stderr": [], "H_over_H_star": []})
+            s["R_over_d"].append(rd)
+            s["W"].append(obs["value"])
+            s["stderr"].append(max(obs["stderr"] or 0.0, 1e-4))
+            s["H_over_H_star"].append(None if hstar is None else c["H_over_R"] / hstar)
+    return series
+
+
+def _try(fun, *args, **kw):
+    try:
+        return fun(*args, **kw)
+    except gs.GrainSizeError as exc:
+        return {"error": str(exc)}
+
+
+def width_study(series) -> dict:
+    per = {}
+    for (h, lam), s in sorted(series.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        if len(s["R_over_d"]) < 2:
+            continue
+        args = (s["R_over_d"], s["W"], s["stderr"])
+        per[f"H={h:g},lam={lam}"] = {
+            "H_over_R": h, "lam": lam, "points": s, "fit": gs.power_law(*args),
+            "sliding": _try(gs.sliding_exponents, *args, span=SPAN) if len(args[0]) >= SPAN else [],
+            "local_slopes": gs.local_slopes(*args),
+            "curvature": _try(gs.curvature, *args) if len(args[0]) >= 4 else None}
+    full = [s for s in series.values() if len(s["R_over_d"]) >= 2]
+    rds = sorted(PRESETS.values())
+    windows = [(rds[i], rds[i + SPAN - 1]) for i in range(len(rds) - SPAN + 1)]
+    pairs = [(rds[i], rds[i + 1]) for i in range(len(rds) - 1)]
+    with_ref = [s for s in full if gs.REFERENCE_R_OVER_D in s["R_over_d"]]
+    return {"per_series": per,
+            "pooled": gs.pooled_power_law(full),
+            "pooled_sliding": [_try(gs.pooled_power_law, full, window=w) for w in windows],
+            "pooled_pairs": [_try(gs.pooled_power_law, full, window=w) for w in pairs],
+            "factors": gs.grain_factors(with_ref)}
+
+
+def _stderr_of(interval, confidence=0.95):
+    from scipy import stats
+    return (interval[1] - interval[0]) / (2 * float(stats.norm.ppf(0.5 + confidence / 2)))
+
+
+def constants_table(runs, hs) -> dict:
+    """name -> {"R_over_d", "value", "stderr", "interval", "trend"} for every constant."""
+    table = {}
+
+    def add(name, rd, value, se, interval):
+        t = table.setdefault(name, {"R_over_d": [], "value": [], "stderr": [], "interval": []})
+        t["R_over_d"].append(rd), t["value"].append(value), t["stderr"].append(se)
+        t["interval"].append(interval)
+
+    for rd, run in sorted(runs.items()):
+        f = run["fits"]
+        for law, names in (("position", ("a", "b", "c")),
+                           ("width", ("a_W", "b_W", "c_W", "beta")),
+                           ("axial", ("alpha", "sigma"))):
+            if "error" in f[law]:
+                continue
+            for n in names:
+                add(n, rd, f[law]["params"][n], f[law]["stderr"][n], f[law]["intervals"][n])
+        if "error" not in f["position"]:
+            for lam, fr in f["position"]["extra"]["f_free_per_lambda"].items():
+                add(f"f_free[{lam_key(lam)}]", rd, fr["value"], fr["stderr"], None)
+        if "error" not in f["axial"]:
+            for lam, v in f["axial"]["params"]["H_c"].items():
+                add(f"H_c[{lam_key(lam)}]", rd, v, f["axial"]["stderr"]["H_c"][lam],
+                    f["axial"]["intervals"]["H_c"][lam])
+    for (rd, lam), h in sorted(hs.items()):
+        add(f"H_star[{lam}]", rd, h["value"], _stderr_of(h["interval"]), h["interval"])
+        if None not in h["decay"]:
+            add(f"decay_width[{lam}]", rd, h["decay"][1] - h["decay"][0], None, None)
+    for name, t in table.items():
+        if t["stderr"][0] is not None and len(set(t["R_over_d"])) >= 3:
+            t["trend"] = _try(gs.trend, t["R_over_d"], t["value"],
+                              [max(s, 1e-6) for s in t["stderr"]])
+    return table
+
+
+def scale_with_width(table, series) -> dict:
+    """sigma, the decay's width (0.99 -> floor) and H* - H_c against R/d, as power laws, beside
+    the reference zone's width exponent: the same exponent means they scale with the width."""
+    out = {}
+    h, lam = REF_WIDTH
+    ref = series.get((h, lam))
+    if ref:
+        out["reference_width"] = {"H_over_R": h, "lam": lam,
+                                  "fit": gs.power_law(ref["R_over_d"], ref["W"], ref["stderr"])}
+    sig = table.get("sigma")
+    if sig:
+        out["sigma"] = _try(gs.power_law, sig["R_over_d"], sig["value"], sig["stderr"])
+    for name, t in table.items():
+        if name.startswith("decay_width[") and len(t["R_over_d"]) >= 2:
+            # a decay is resolved to one row: its width's error is about one row, d/R
+            se = [1.0 / rd for rd in t["R_over_d"]]
+            out[name] = _try(gs.power_law, t["R_over_d"], t["value"], se)
+    return out
+
+
+def position_factors(series_rh) -> dict:
+    """The position's scale 1 - R_H/R (= f(lam) (H/R)^(5/2) by law 1) as the width's: one
+    factor per R/d common to every (H/R, lam), and its pooled exponent over the windows."""
+    series = [{"R_over_d": s["R_over_d"], "W": [1.0 - v for v in s["W"]],
+               "stderr": s["stderr"]} for s in series_rh.values() if len(s["R_over_d"]) >= 2]
+    rds = sorted(PRESETS.values())
+    windows = [(rds[i], rds[i + SPAN - 1]) for i in range(len(rds) - SPAN + 1)]
+    with_ref = [s for s in series if gs.REFERENCE_R_OVER_D in s["R_over_d"]]
+    return {"factors": gs.grain_factors(with_ref), "pooled": gs.pooled_power_law(series),
+            "pooled_sliding": [_try(gs.pooled_power_law, series, window=w) for w in windows]}
+
+
+def position_spread(series_rh) -> dict:
+    """R_H/R per (H/R, lam): its trend in ln(R/d) (does the position move with the grains?)."""
+    out = {}
+    for (h, lam), s in sorted(series_rh.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        if len(set(s["R_over_d"])) >= 3:
+            out[f"H={h:g},lam={lam}"] = dict(_try(gs.trend, s["R_over_d"], s["W"], s["stderr"]),
+                                             H_over_R=h, lam=lam, points=s)
+    return out
+
+
+def _rd_axis(ax):
+    """A log R/d axis labelled at the study's grain sizes."""
+    from matplotlib.ticker import NullFormatter, NullLocator
+
+    ax.set_xscale("log")
+    ax.set_xlim(20, 500)
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xticks(list(PRESETS.values()), [str(v) for v in PRESETS.values()])
+
+
+def draw(record, out_dir: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    per = record["width"]["per_series"]
+    lams = ["0.01", "0.1", "1", "inf"]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.6), sharey=True)
+    for ax, lam in zip(axes, lams):
+        items = [v for v in per.values() if v["lam"] == lam]
+        cmap = plt.get_cmap("viridis")
+        for i, v in enumerate(sorted(items, key=lambda v: v["H_over_R"])):
+            col = cmap(i / max(1, len(items) - 1))
+            p = v["points"]
+            ax.errorbar(p["R_over_d"], p["W"], yerr=p["stderr"], fmt="o", color=col, ms=4,
+                        capsize=2, label=f"H/R {v['H_over_R']:g}: γ = {v['fit']['gamma']:.3f}")
+            x = np.geomspace(min(p["R_over_d"]), max(p["R_over_d"]), 50)
+            ax.plot(x, v["fit"]["W_ref"] * (x / 100.0) ** v["fit"]["gamma"], "-", color=col,
+                    lw=1)
+        if items:
+            # the directed polymer's slope, through the lowest series at R/d 100, shifted down
+            low = min(items, key=lambda v: v["H_over_R"])["fit"]["W_ref"] * 0.7
+            x = np.geomspace(25, 400, 10)
+            ax.plot(x, low * (x / 100.0) ** (-1 / 3), "k:", lw=1, label="slope −1/3")
+        _rd_axis(ax)
+        ax.set_yscale("log")
+        ax.set_title(f"λ = {'∞' if lam == 'inf' else lam}")
+        ax.set_xlabel("R/d")
+        ax.legend(fontsize=7, loc="upper right")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("W_H / R")
+    pooled = record["width"]["pooled"]
+    fig.suptitle(f"Width of the zone at the top against the grain size (points: H ≤ 0.8 H*; "
+                 f"lines: W ∝ (R/d)^γ per series); pooled γ = {pooled['gamma']:.3f} "
+                 f"[{pooled['interval'][0]:.3f}, {pooled['interval'][1]:.3f}]", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out_dir / "grain_size_width.png", dpi=110)
+    plt.close(fig)
+
+    table = record["constants"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    ax = axes[0]
+    for lam, mk in zip(lams, "osD^"):
+        t = table.get(f"H_star[{lam}]")
+        if not t:
+            continue
+        lo = [v - i[0] for v, i in zip(t["value"], t["interval"])]
+        hi = [i[1] - v for v, i in zip(t["value"], t["interval"])]
+        ax.errorbar(t["R_over_d"], t["value"], yerr=[lo, hi], fmt=mk + "-", capsize=3,
+                    label=f"λ = {'∞' if lam == 'inf' else lam}")
+    _rd_axis(ax)
+    ax.set_xlabel("R/d"), ax.set_ylabel("H*/R (open fraction ½, 95 %)")
+    ax.set_title("The transition against the grain size")
+    ax.legend(fontsize=8), ax.grid(True, which="both", alpha=0.3)
+    ax = axes[1]
+    ref = record["scale_with_width"].get("reference_width")
+    for name, mk in (("sigma", "o"),):
+        t = table.get(name)
+        if t:
+            lo = [v - i[0] for v, i in zip(t["value"], t["interval"])]
+            hi = [i[1] - v for v, i in zip(t["value"], t["interval"])]
+            ax.errorbar(t["R_over_d"], t["value"], yerr=[lo, hi], fmt=mk, capsize=3,
+                        label="σ (axial law)")
+    for lam, mk in zip(lams, "osD^"):
+        t = table.get(f"decay_width[{lam}]")
+        if t:
+            ax.plot(t["R_over_d"], t["value"], mk + "--", ms=4, alpha=0.8,
+                    label=f"decay 0.99 → floor, λ = {'∞' if lam == 'inf' else lam} (H/R)")
+    t = table.get("decay_width[inf]")
+    if t and 100 in t["R_over_d"]:
+        g = pooled["gamma"]
+        x = np.geomspace(25, 400, 20)
+        ax.plot(x, t["value"][t["R_over_d"].index(100)] * (x / 100.0) ** g, "k-", lw=1,
+                label=f"the width's slope (pooled γ = {g:.3f}), through λ = ∞ at R/d 100")
+    _rd_axis(ax)
+    ax.set_yscale("log")
+    ax.set_xlabel("R/d")
+    ax.set_title("The axial decay's scale against the zone's width")
+    ax.legend(fontsize=7), ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "grain_size_transition.png", dpi=110)
+    plt.close(fig)
+
+
+def _iv(v, i, nd=3):
+    return f"{v:.{nd}f} [{i[0]:.{nd}f}, {i[1]:.{nd}f}]"
+
+
+def tables(record) -> str:
+    """The record's results as Markdown tables (what grain_size.md quotes)."""
+    lines = []
+    rds = sorted(int(r) for r in record["runs"])
+    lines += ["| R/d | " + " | ".join(map(str, rds)) + " |",
+              "|---|" + "---|" * len(rds)]
+    cons = record["constants"]
+    names = ["a", "b", "c", "a_W", "b_W", "c_W", "beta", "alpha", "sigma"]
+    names += sorted(k for k in cons if k.startswith("H_c["))
+    names += sorted(k for k in cons if k.startswith("H_star["))
+    for n in names:
+        t = cons.get(n)
+        if not t:
+            continue
+        cells = []
+        for rd in rds:
+            if rd in t["R_over_d"]:
+                j = t["R_over_d"].index(rd)
+                nd = 4 if n.startswith("H_star") else 3
+                cells.append(_iv(t["value"][j], t["interval"][j], nd) if t["interval"][j]
+                             else f"{t['value'][j]:.3f}")
+            else:
+                cells.append("")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    lines += ["", "| constant | slope per e-fold of R/d (95 %) | moves (one value rejected at 5 %)? "
+              "| chi2 of one value, p |",
+              "|---|---|---|---|"]
+    for n in names + sorted(k for k in cons if k.startswith("f_free[")):
+        tr = cons.get(n, {}).get("trend")
+        if tr and "slope" in tr:
+            sl = tr["slope"]
+            lines.append(f"| {n} | {_iv(sl['value'], sl['interval'], 4)} | "
+                         f"{'yes' if tr['moves'] else 'no'} | {tr['constant_chi2']:.1f}, "
+                         f"{tr['constant_p']:.3g} |")
+    lines += ["", "| H/R | lam | R/d | gamma (95 %) | chi2_red | windows of 3 R/d | "
+              "local exponent at the top R/d (curvature) |", "|---|---|---|---|---|---|---|"]
+    for v in record["width"]["per_series"].values():
+        f = v["fit"]
+        win = "; ".join(f"{int(w['R_over_d'][0])}-{int(w['R_over_d'][1])}: "
+                        f"{_iv(w['gamma'], w['interval'])}"
+                        for w in (v["sliding"] if isinstance(v["sliding"], list) else []))
+        cur = v["curvature"]
+        loc = (_iv(cur["local_exponent_at_max"]["value"],
+                   cur["local_exponent_at_max"]["interval"]) if cur and "gamma" in cur else "")
+        lines.append(f"| {v['H_over_R']:g} | {v['lam']} | {int(f['R_over_d'][0])}-"
+                     f"{int(f['R_over_d'][1])} | {_iv(f['gamma'], f['interval'])} | "
+                     f"{f['reduced_chi2']:.2f} | {win} | {loc} |")
+    lines += ["", "| pooled over | gamma (95 %) | chi2_red | points | series |",
+              "|---|---|---|---|---|"]
+    w = record["width"]
+    for fit in [w["pooled"]] + w["pooled_sliding"] + w["pooled_pairs"]:
+        if "gamma" in fit:
+            lines.append(f"| R/d {int(fit['R_over_d'][0])}-{int(fit['R_over_d'][1])} | "
+                         f"{_iv(fit['gamma'], fit['interval'])} | {fit['reduced_chi2']:.2f} | "
+                         f"{fit['n_points']} | {fit['n_series']} |")
+    fac = w["factors"]
+    lines += ["", "| R/d | W(R/d)/W(100) (95 %) | (1 - R_H/R) factor (95 %) |", "|---|---|---|"]
+    pf = record["position_factors"]["factors"]
+    for j, rd in enumerate(fac["R_over_d"]):
+        k = pf["R_over_d"].index(rd) if rd in pf["R_over_d"] else None
+        lines.append(f"| {int(rd)} | {_iv(fac['factor'][j], fac['interval'][j])} | "
+                     + (_iv(pf["factor"][k], pf["interval"][k]) if k is not None else "") + " |")
+    lines.append(f"\nwidth factors: chi2_red {fac['reduced_chi2']:.2f} over {fac['n_points']} "
+                 f"points, {fac['n_series']} series; position factors: chi2_red "
+                 f"{pf['reduced_chi2']:.2f} over {pf['n_points']} points")
+    lines += ["", "| scale | exponent in R/d (95 %) | chi2_red |", "|---|---|---|"]
+    for n, v in record["scale_with_width"].items():
+        fit = v.get("fit", v)
+        if "gamma" in fit:
+            lines.append(f"| {n} | {_iv(fit['gamma'], fit['interval'])} | "
+                         f"{fit['reduced_chi2']:.2f} |")
+    return "\n".join(lines)
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", default="renders/grain_size", help="folder of the runs")
+    ap.add_argument("--nice", type=int, default=10, help="niceness of the runs (0: none)")
+    ap.add_argument("--no-run", action="store_true", help="only fit and draw the runs there")
+    ap.add_argument("--out", default="benchmarks/grain_size", help="record OUT.json")
+    ap.add_argument("--data", default="taichi_shear/predict/grain_size.json",
+                    help="the dependence for predict")
+    ap.add_argument("--tables", action="store_true",
+                    help="print the record's tables (Markdown) and exit")
+    args = ap.parse_args(argv)
+    if args.tables:
+        print(tables(json.loads((REPO / (args.out + ".json")).read_text())))
+        return
+    root = (REPO / args.root).resolve()
+    walls = [] if args.no_run else run_all(root, args.nice)
+    runs = load_runs(root)
+    hs = h_stars(runs)
+    series_w = observable_series(runs, hs, "W_H_over_R", cut=True)
+    series_rh = observable_series(runs, hs, "R_H_over_R", cut=False)
+    width = width_study(series_w)
+    table = constants_table(runs, hs)
+    record = {
+        "what": "the laws at R/d 25-400 and their dependence on R/d (benchmarks/grain_size.py)",
+        "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": git_commit(),
+        "command": "python benchmarks/grain_size.py " + " ".join(argv or sys.argv[1:]),
+        "commands": [" ".join(a) for _, _, a in run_commands(Path(args.root), args.nice)],
+        "walls": walls, "kappa": KAPPA, "span": SPAN,
+        "runs": {str(rd): {k: v for k, v in r.items() if k not in ("summary", "fits")}
+                 | {"fits": {law: r["fits"][law] for law in ("position", "width", "axial")}}
+                 for rd, r in sorted(runs.items())},
+        "width": width, "constants": table,
+        "scale_with_width": scale_with_width(table, series_w),
+        "position": position_spread(series_rh),
+        "position_factors": position_factors(series_rh)}
+    record = jsonable(record, "grain_size")
+    out = REPO / (args.out + ".json")
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    fac = width["factors"]
+    sl = [w for w in width["pooled_sliding"] if "gamma" in w]
+    extra = {"source": f"benchmarks/grain_size.json ({record['date']}, commit {record['commit']})",
+             "H_star": {k: {"R_over_d": v["R_over_d"], "value": v["value"],
+                            "interval": v["interval"]}
+                        for k, v in table.items() if k.startswith("H_star[")},
+             "sigma": {k: table["sigma"][k] for k in ("R_over_d", "value", "interval")}
+             if "sigma" in table else None}
+    pf = record["position_factors"]
+    psl = [w for w in pf["pooled_sliding"] if "gamma" in w]
+    data = gs.dependence_table(fac, sl[0], sl[-1], extra=extra,
+                               position=(pf["factors"], psl[0], psl[-1]))
+    (REPO / args.data).write_text(json.dumps(jsonable(data, "dependence"), indent=1) + "\n")
+    draw(record, REPO / "renders")
+    print(f"wrote {out}, {args.data}, renders/grain_size_width.png, "
+          f"renders/grain_size_transition.png")
+
+
+if __name__ == "__main__":
+    main()
