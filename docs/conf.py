@@ -36,6 +36,9 @@ source_suffix = {".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build"]
 
+# Options are written as typed: "--out" stays two hyphens, not an en dash.
+smartquotes = False
+
 myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 

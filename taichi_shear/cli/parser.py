@@ -51,12 +51,26 @@ def _nonneg_float(name):
     return _number(name, float, lambda v: 0 <= v < math.inf, "a finite number >= 0")
 
 
+def _version() -> str:
+    """The installed distribution's version (the one pip reports)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("taichi_shear")
+    except PackageNotFoundError:   # run from a source tree that was never installed
+        from .. import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="taichi-shear",
                      description="one subcommand per stage of the data flow")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of a failure (also: TAICHI_SHEAR_DEBUG=1)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}",
+                        help="print the installed version and exit")
     for add in (_add_narrow, _add_run_and_validate, _add_render_and_fit, _add_threshold,
                 _add_bench, add_predict_parser):
         add(sub)
