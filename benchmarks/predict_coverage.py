@@ -141,7 +141,8 @@ def score(c, records, confidence, R_over_d):
             fi, pi = o["interval"], o["prediction_interval"]
             row[name] = {"simulated": v, "stderr": s["stderr"], "predicted": o["value"],
                          "fit_interval": fi, "prediction_interval": pi,
-                         "in_fit": fi[0] <= v <= fi[1], "in_prediction": pi[0] <= v <= pi[1]}
+                         "in_fit": bool(fi[0] <= v <= fi[1]),
+                         "in_prediction": bool(pi[0] <= v <= pi[1])}
         if "profile" in rec and p.kind == "open":
             pr = rec["profile"]
             erf_pred.append(compare(pr["r_over_R"], pr["omega_over_Omega"],
@@ -165,6 +166,14 @@ def score(c, records, confidence, R_over_d):
                        "median_half_width_prediction": _median(half_pred),
                        "median_abs_error": _median(err), "max_abs_error": err[-1],
                        "median_simulation_stderr": _median(se) if se else None}
+    by_lam = {}
+    for lam in sorted({r["lam"] for r in rows}):
+        sub = [r for r in rows if r["lam"] == lam]
+        by_lam[f"{lam:g}"] = {name: {"n": sum(name in r for r in sub),
+                                     "prediction": (sum(r[name]["in_prediction"] for r in sub
+                                                        if name in r)
+                                                    / max(1, sum(name in r for r in sub)))}
+                              for name in OBSERVABLES}
     own = [r["erf_own"] for r in records if "erf_own" in r]
     erf = {"n": len(own),
            "own_max_abs": {"median": _median([e["max_abs"] for e in own]),
@@ -173,7 +182,7 @@ def score(c, records, confidence, R_over_d):
                        "max": max(e["rms"] for e in own)} if own else None,
            "predicted_max_abs": {"median": _median([e["max_abs"] for e in erf_pred]),
                                  "max": max(e["max_abs"] for e in erf_pred)} if erf_pred else None}
-    return {"rows": rows, "table": table, "erf": erf}
+    return {"rows": rows, "table": table, "by_lam": by_lam, "erf": erf}
 
 
 def _median(xs):
@@ -221,6 +230,21 @@ def markdown(record) -> str:
                      f"{100 * r['prediction']:.0f} % | {r['median_half_width_fit']:.4f} / "
                      f"{r['median_half_width_prediction']:.4f} | {r['median_abs_error']:.4f} | "
                      f"{r['max_abs_error']:.4f} | {'-' if se is None else f'{se:.4f}'} |")
+    short = [n for n in OBSERVABLES if n in t and t[n]["fit"] < conf]
+    misfit = [n for n in short if t[n]["median_simulation_stderr"] is not None
+              and t[n]["median_simulation_stderr"] < 0.5 * t[n]["median_abs_error"]]
+    if misfit:
+        lines += ["", f"The fit interval alone falls short for "
+                  f"{', '.join(label[n] for n in short)}; for "
+                  f"{', '.join(label[n] for n in misfit)} the simulations' own stderr is under "
+                  "half the median "
+                  "error: the shortfall is the laws' misfit (their residual scatter about the "
+                  "model), not the sampling, and the prediction interval adds that scatter."]
+    lines += ["", "Per lam, the prediction interval's coverage (n):", "",
+              "| lam | R_H/R | W_H/R | Omega_H(0)/Omega |", "|---|---|---|---|"]
+    for lam, cov in record["by_lam"].items():
+        cell = lambda c: "-" if not c["n"] else f"{100 * c['prediction']:.0f} % ({c['n']})"  # noqa: E731
+        lines.append(f"| {lam} | " + " | ".join(cell(cov[n]) for n in OBSERVABLES) + " |")
     e = record["erf"]
     if e["own_max_abs"]:
         lines += ["", f"Top profile against the error-function form (profile.py), over the "
@@ -283,18 +307,18 @@ def main(argv=None):
     scored = score(c, records, args.confidence, rd)
     record = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
               "commit": _commit(),
-              "command": "python benchmarks/predict_coverage.py " + " ".join(
-                  argv if argv is not None else sys.argv[1:]),
+              "command": " ".join(["python benchmarks/predict_coverage.py",
+                                   *(argv if argv is not None else sys.argv[1:])]),
               "constants": c.source.get("fits") or c.source.get("run"),
               "R_over_d": rd, "level": args.level, "seeds": args.seeds, "lams": args.lam,
               "confidence": args.confidence, "n_cases": len(records),
               "compute_seconds": sum(r["seconds"] for r in records),
               "points": [list(p) for p in pts], **scored}
-    with open(args.json, "w", encoding="utf-8") as fh:
-        json.dump(record, fh, indent=1, allow_nan=False)
-        fh.write("\n")
-    with open(args.md, "w", encoding="utf-8") as fh:
-        fh.write(markdown(record))
+    text = json.dumps(record, indent=1, allow_nan=False) + "\n"   # fails before writing
+    for path, body in ((args.json, text), (args.md, markdown(record))):
+        with open(path + ".tmp", "w", encoding="utf-8") as fh:
+            fh.write(body)
+        os.replace(path + ".tmp", path)
     print(markdown(record))
     return 0
 
