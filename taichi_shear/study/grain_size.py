@@ -11,6 +11,8 @@ hands this module, per R/d, the run's ``summary.json`` and its ``fits.json``. He
   beta was fitted over sliding ranges of H/d), and ``curvature``: ln W quadratic in ln(R/d),
   whose local exponent gamma + 2 delta ln(R/d / 100) says whether gamma drifts (towards -1/3,
   the directed polymer's) as the grains get finer;
+* ``pooled_power_law`` and ``pooled_curvature``: one exponent (and one drift) for every
+  series at once, a prefactor per series;
 * ``grain_factors``: every width series at once, ln W_{s, r} = p_s + q_r, the common factor
   exp(q_r) = W(R/d)/W(100) per R/d with its stderr (the series share it if the collapse holds,
   which its reduced chi^2 says);
@@ -35,8 +37,8 @@ from scipy import stats
 
 __all__ = ["GrainSizeError", "CONFIDENCE", "REFERENCE_R_OVER_D", "DIRECTED_POLYMER",
            "power_law", "sliding_exponents", "local_slopes", "curvature", "grain_factors",
-           "pooled_power_law", "trend", "dependence_table", "dependence", "load_dependence",
-           "DATA_FILE"]
+           "pooled_power_law", "pooled_curvature", "trend", "dependence_table", "dependence",
+           "load_dependence", "DATA_FILE"]
 
 #: Two-sided level of every interval.
 CONFIDENCE = 0.95
@@ -276,6 +278,58 @@ def pooled_power_law(series: Sequence[dict], *, window=None,
             "interval": [float(coef[-1] - q * se), float(coef[-1] + q * se)],
             "reduced_chi2": red, "n_points": int(n), "n_series": len(pts),
             "R_over_d": [float(allx.min()), float(allx.max())]}
+
+
+def pooled_curvature(series: Sequence[dict], *, confidence: float = CONFIDENCE,
+                     target: float = DIRECTED_POLYMER) -> dict:
+    """``curvature`` for every series at once: ln W_{s, r} = p_s + gamma u + delta u^2.
+
+    One gamma and one delta (u = ln(R/d / 100)) with a prefactor per series: the sharpest
+    test of a drift of the exponent that the series share.
+
+    Returns:
+        as ``curvature``, plus "n_series".
+    Raises:
+        GrainSizeError: fewer than 4 distinct R/d over all series, no dof, or bad input.
+    """
+    pts = [(_positive_series(s["R_over_d"], s["W"], s["stderr"], f"series {j}"))
+           for j, s in enumerate(series)]
+    pts = [p for p in pts if np.unique(p[0]).size >= 2]
+    allx = np.concatenate([p[0] for p in pts]) if pts else np.array([])
+    if np.unique(allx).size < 4:
+        raise GrainSizeError("pooled curvature: needs at least 4 distinct R/d")
+    n = allx.size
+    X = np.zeros((n, len(pts) + 2))
+    z, w, i0 = np.empty(n), np.empty(n), 0
+    for j, (x, y, sig) in enumerate(pts):
+        sl = slice(i0, i0 + x.size)
+        u = np.log(x / REFERENCE_R_OVER_D)
+        X[sl, j], X[sl, -2], X[sl, -1] = 1.0, u, u ** 2
+        z[sl], w[sl] = np.log(y), y / sig
+        i0 += x.size
+    if n <= X.shape[1]:
+        raise GrainSizeError("pooled curvature: no degree of freedom left")
+    coef, cov, red, dof = _wls(X, z, w)
+    q = _t(confidence, dof)
+
+    def est(v, var):
+        se = math.sqrt(var)
+        return {"value": float(v), "stderr": se, "interval": [float(v - q * se),
+                                                               float(v + q * se)]}
+
+    um = float(np.log(allx.max() / REFERENCE_R_OVER_D))
+    g = np.zeros(X.shape[1])
+    g[-2], g[-1] = 1.0, 2.0 * um
+    local = est(coef @ g, g @ cov @ g)
+    delta = est(coef[-1], cov[-1, -1])
+    return {"gamma": est(coef[-2], cov[-2, -2]), "delta": delta,
+            "local_exponent_at_max": dict(local, R_over_d=float(allx.max())),
+            "target": target,
+            "target_in_local_interval": bool(local["interval"][0] <= target
+                                             <= local["interval"][1]),
+            "drift_significant": bool(not (delta["interval"][0] <= 0.0
+                                           <= delta["interval"][1])),
+            "reduced_chi2": red, "n_points": int(n), "n_series": len(pts)}
 
 
 def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,

@@ -98,6 +98,24 @@ def test_grain_factors_recover_a_shared_factor_and_pooled_gamma():
     assert upper["R_over_d"] == [100.0, 400.0] and upper["n_points"] == 9
 
 
+def test_pooled_curvature_sees_a_shared_drift():
+    u = np.log(RD / 100.0)
+    d = (-1 / 3 + 0.45) / (2 * u[-1])
+    series = [{"R_over_d": RD, "W": A * np.exp(-0.45 * u + d * u ** 2),
+               "stderr": A * np.exp(-0.45 * u + d * u ** 2) * 1e-3} for A in (0.02, 0.05)]
+    cur = gs.pooled_curvature(series)
+    assert cur["drift_significant"] and cur["n_series"] == 2
+    assert cur["local_exponent_at_max"]["value"] == pytest.approx(-1 / 3, abs=1e-3)
+    rng = np.random.default_rng(7)
+    flat = []
+    for A in (0.02, 0.05):
+        W, se = _series(-0.41, 0.01, rng, W100=A)
+        flat.append({"R_over_d": RD, "W": W, "stderr": se})
+    cur = gs.pooled_curvature(flat)
+    assert not cur["drift_significant"]
+    assert cur["gamma"]["interval"][0] <= -0.41 <= cur["gamma"]["interval"][1]
+
+
 def test_grain_factors_need_the_reference_in_every_series():
     with pytest.raises(gs.GrainSizeError, match="R/d 100"):
         gs.grain_factors([{"R_over_d": [25, 50], "W": [0.05, 0.04], "stderr": [1e-3, 1e-3]}])
