@@ -31,7 +31,7 @@ so it runs against a checkout of that engine, e.g.
     git worktree add /tmp/former c9a9ed6
     PYTHONPATH=/tmp/former python benchmarks/adaptive_astar.py ...
 
-(results and the commit in repair_leads.json; benchmarks/engine.md, "Session 7").
+(results and the commit in repair_leads.json; benchmarks/engine.md, "Changes kept").
 """
 from __future__ import annotations
 

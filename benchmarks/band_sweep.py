@@ -6,7 +6,8 @@ The setting: the Case default (32 neighbours, grain costs, lognormal CV 0.25, xi
 H/R 0.7, lam 1, f64; one engine of 2 replicas without maps, of which replica 0 is measured.
 The growth of a count is the slope of its log against the log of the band's length L (from
 the first size to the last) and, when R/d 100 and 400 are both run, against the lattice's
-node count N between them: the span of issue 18's criterion (time per band ~ N^0.6).
+node count N between them: the span over which time per band was asked to grow no faster
+than N^0.6.
 """
 from __future__ import annotations
 

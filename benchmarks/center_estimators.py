@@ -1,4 +1,4 @@
-"""Which estimator of the zone's centre R_H has honest error bars on a broad zone? (issue 19)
+"""Which estimator of the zone's centre R_H has honest error bars on a broad zone?
 
     python benchmarks/center_estimators.py [--seeds 24] [--json benchmarks/center_estimators.json]
 

@@ -1,4 +1,4 @@
-"""The cluster runner measured here, and projected on paper to 16, 64 and 256 cores (issue 11).
+"""The cluster runner measured here, and projected on paper to 16, 64 and 256 cores.
 
     python benchmarks/cluster.py overhead [--reps 2]   # fig3 --set preset=fast: serial,
                                                        # --workers 2 -T 1, --workers 1 -T 2

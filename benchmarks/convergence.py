@@ -1,4 +1,4 @@
-"""Convergence of the lattice narrow band to the continuum narrow band (issue 3).
+"""Convergence of the lattice narrow band to the continuum narrow band.
 
     python benchmarks/convergence.py [--quick] [--json OUT] [--move-cost grains|endpoints]
 

@@ -1,4 +1,4 @@
-"""The width of the linear cell's shear zone against the layer's height (issue 20).
+"""The width of the linear cell's shear zone against the layer's height.
 
     python benchmarks/linear_width.py [--heights 10 20 ...] [--lams 0 inf] [--out benchmarks/linear_width]
 

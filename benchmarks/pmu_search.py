@@ -1,4 +1,4 @@
-"""Search P(mu_eff) for a setting that gives the paper's three laws at once (open issue).
+"""Search P(mu_eff) for a setting that gives the paper's three laws at once.
 
     python benchmarks/pmu_search.py [--maxiter 2] [--popsize 2] [--budget-s 2400]
         [--confirm 3] [--out benchmarks/pmu_search.json]

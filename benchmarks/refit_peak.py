@@ -1,4 +1,4 @@
-"""The laws of a run made with the raw peak, refitted with R_H by the smoothed one (issue 19).
+"""The laws of a run made with the raw peak, refitted with R_H by the smoothed one.
 
     python benchmarks/refit_peak.py --errors SMOOTHED_RUN RAW_RUN ...
 

@@ -24,7 +24,7 @@ so it runs against a checkout of that engine, e.g.
     git worktree add /tmp/former c9a9ed6
     PYTHONPATH=/tmp/former python benchmarks/reset_region.py ...
 
-(results and the commit in repair_leads.json; benchmarks/engine.md, "Session 7").
+(results and the commit in repair_leads.json; benchmarks/engine.md, "Tried, measured, not kept").
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 comes from, measured.
 
 The engine's work per band (nodes the A* search expands, nodes the repair lowers) grows as
-N^0.78 from R/d = 100 to 400 (benchmarks/engine.md, session 9), while the band itself has
+N^0.78 from R/d = 100 to 400 (benchmarks/engine.md), while the band itself has
 ~R/d grains (N^0.5). This script measures the search's part band by band: the nodes it
 expanded, their distance (in grains) to the band it found, and how that distance grows with
 R/d. If the search only looked near the band, the expanded nodes per band grain and their

@@ -17,7 +17,7 @@ H/R 0.7, lam 1, f64, after `burn_in` bands), with scipy's Dijkstra on the refere
 
 * `floor`: nodes with g + h_rep <= C* (the A* floor over the repaired exact field), and
   `floor_strict`, those with g + h_rep < C*: every exact method that certifies the band with
-  a kept lower bound must raise its bound on them (benchmarks/engine.md, session 11);
+  a kept lower bound must raise its bound on them (benchmarks/engine.md);
 * `engine_set`: nodes with g + h <= C* for the engine's own h, and `expanded`, what its search
   did expand (the two agree up to ties: a check that the set is the right one), and
   `lowered`, the nodes its repair lowered after the band;

@@ -1,4 +1,4 @@
-"""The choice of P(mu_eff), measured against the free-surface laws (issue 5, "P(mu_eff)").
+"""The choice of P(mu_eff), measured against the free-surface laws.
 
     python benchmarks/strength_study.py [--quick] [--stencil 32] [--R-over-d 100]
         [--move-cost grains] --out benchmarks/strength_study.json

@@ -1,4 +1,4 @@
-"""Speed for accuracy, measured (issue 10): each numerical knob's error against its cost.
+"""Speed for accuracy, measured: each numerical knob's error against its cost.
 
     python benchmarks/tradeoff.py [--json benchmarks/tradeoff.json] [--plot renders/tradeoff.png]
 

@@ -1,4 +1,4 @@
-"""Stencil convergence of the *fluctuating* zone (issue 12): R_H, W_H and the open fraction.
+"""Stencil convergence of the *fluctuating* zone: R_H, W_H and the open fraction.
 
     python benchmarks/zone_convergence.py [--bands N] [--replicas B] [--json OUT]
 

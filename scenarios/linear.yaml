@@ -1,4 +1,4 @@
-# The linear split-bottom cell (issue 20): a trough whose bottom is split along a straight
+# The linear split-bottom cell: a trough whose bottom is split along a straight
 # line, the half x < 0 sliding. Translation invariance along the split: a band costs
 # int p mu ds (no r^2), and its continuum narrow band is the vertical line above the split.
 # R is the length of the reference pressure P0 = rho g_earth 0.1 R, so at R/d = 40 lam = 1 is

@@ -1,4 +1,4 @@
-"""The linear cell's width law W_H/d = A (H/d)^beta (issue 20), fitted per lam.
+"""The linear cell's width law W_H/d = A (H/d)^beta, fitted per lam.
 
     from taichi_shear.study.linear_width import fit_power_law, fit_summary
     fit_power_law(H_over_d, W_H_over_d, stderr)   # one lam's points

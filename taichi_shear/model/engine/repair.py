@@ -14,7 +14,7 @@ Nodes are flat indices of the padded lattice (layout.py): no move here is bounds
 into the pad fails on its infinite h, one from the pad or from a target on `stop` (a target's
 h stays 0). In `lower` a move is costed only where h at its end is below h at its start (a
 cost is >= 0, so it could not lower h otherwise); `lower_own` takes the least over the grain's
-moves without a branch. Both choices were measured (benchmarks/engine.md, session 9).
+moves without a branch. Both choices were measured (benchmarks/engine.md).
 
 Built per precision by `repair_funcs`, from the heap's and the stencil's functions.
 """

@@ -23,7 +23,7 @@ it, its cost while it is open, -infinity once it is expanded (its cost is kept i
 cannot win, and no other test of a node's state is needed. Every move is costed and one
 branch decides it: on this flat landscape a test per move that could skip the cost (a lower
 bound of it, or g(v) <= g(x)) mispredicts about as often as it passes, and costs more than
-the sum it would save (benchmarks/engine.md, session 9). Each search leaves g infinite again
+the sum it would save (benchmarks/engine.md). Each search leaves g infinite again
 on what it touched (`update` does the expanded nodes and the goal). Nodes are flat indices
 of the padded lattice (layout.py): a move is `x + moff[m]`, and a move into the pad loses on
 its infinite h, so no bounds are tested.

@@ -9,9 +9,9 @@ The repair also needs, for a grain, every move that crosses it between its ends:
 table of interior crossers (`crossers`), every (move, cell strictly between its ends) pair in
 the order (move, then cell along it) of the nested loop it replaces (`xm`, `xcell`).
 
-Session 9 removed two lower bounds of a move's cost that were tested before its grains were
-summed (benchmarks/engine.md): with the end grains at hand the sum itself is about as cheap
-as the bounds, and the bounds cost more than they saved.
+No lower bound of a move's cost is tested before its grains are summed (benchmarks/engine.md):
+with the end grains at hand the sum itself is about as cheap as the bounds, and the bounds
+cost more than they saved.
 """
 import numpy as np
 import taichi as ti
