@@ -2,7 +2,7 @@
 
 Both drive a BandEngine of commit c9a9ed6, the engine that kept the exact cost-to-go and
 reset it after each refresh, phase by phase, and compare it with plain-Python move costs.
-Run them with that checkout first on the path (their docstrings say how); against today's
+Run them with that checkout first on the path (their docstrings say how); against the current
 engine they stop with one line.
 """
 import os
