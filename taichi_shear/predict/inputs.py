@@ -119,7 +119,9 @@ def _dimensionless_point(given, rd) -> Point:
             raise InputError("--g and --P are both 0: give g~ > 0 or P~ > 0") from None
     else:
         raise InputError("--lam is required with --H-over-R (or --g and --P as g~, P~)")
-    inputs = {k: given[k] for k in ("H_over_R", "lam", "g", "P", "R_over_d") if k in given}
+    checked = {"H_over_R": h, "lam": "inf" if math.isinf(lam) else lam,
+               "g": _as_given(given, "g", gt), "P": pt, "R_over_d": rd}
+    inputs = {k: checked[k] for k in ("H_over_R", "lam", "g", "P", "R_over_d") if k in given}
     return Point(h, lam, rd, "dimensionless", inputs, gt, pt)
 
 
@@ -144,10 +146,20 @@ def _si_point(given, rd) -> Point:
     except ValueError:
         raise InputError("--g and --P are both 0: give g > 0 or P > 0") from None
     P0 = units.reference_pressure(rho, R)
-    inputs = {k: given[k] for k in ("H", "R", "g", "P", "density", "d", "R_over_d")
+    checked = {"H": H, "R": R, "g": _as_given(given, "g", g), "P": P, "density": rho,
+               "d": R / rd if "d" in given else None, "R_over_d": rd}
+    inputs = {k: checked[k] for k in ("H", "R", "g", "P", "density", "d", "R_over_d")
               if k in given}
     return Point(h, lam, rd, "SI", inputs, g / units.G_EARTH, P / P0,
                  {"H": H, "R": R, "g": g, "P": P, "density": rho, "P0": P0})
+
+
+def _as_given(given, key, value):
+    """A body's name as given (lower case), else the checked number."""
+    v = given.get(key)
+    if isinstance(v, str) and v.strip().lower() in units.BODIES:
+        return v.strip().lower()
+    return value
 
 
 def check_confidence(value) -> float:

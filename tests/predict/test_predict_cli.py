@@ -65,7 +65,8 @@ def test_json_shape(capsys):
     assert d["SI"]["R_H_m"]["value"] == pytest.approx(0.1 * d["R_H_over_R"]["value"])
     assert d["SI"]["P0_Pa"] == pytest.approx(1500 * 9.80665 * 0.01)
     assert d["R_over_d"] == pytest.approx(100)
-    assert d["inputs"]["g"] == "moon"
+    assert d["inputs"] == {"H": 0.04, "R": 0.1, "g": "moon", "P": 50.0, "density": 1500.0,
+                           "d": pytest.approx(1e-3)}
     # a free surface: lam = inf, written as "inf"
     assert main(["predict", "--H-over-R", "0.3", "--lam", "inf", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
