@@ -19,7 +19,10 @@ Usage (resumable: each case is kept in --cache as it finishes; rerun to continue
     python benchmarks/predict_coverage.py --fits DIR/fits.json --R-over-d 50 \\
         --json benchmarks/grain_coverage_50.json --md benchmarks/grain_coverage_50.md
 
-The record (--json, --md) is dated and carries the commit.
+The record (--json, --md) is dated and carries the commit. R/d is passed to predict, so at
+another grain size predict's grain-size adjustment (taichi_shear/predict/grain.py) is part of
+what is checked; the simulations use the material the constants were fitted with (their
+provenance), and a cached case of another material is computed again.
 """
 from __future__ import annotations
 
@@ -96,6 +99,7 @@ def run_case(h, lam, seed, R_over_d, level, material, threads):
     res = simulate(case, threads=threads)
     est = lambda e: None if e is None else {"value": e.value, "stderr": e.stderr}  # noqa: E731
     out = {"H_over_R": h, "lam": lam, "seed": seed, "R_over_d": R_over_d, "accuracy": level,
+           "material": dict(material),
            "replicas": case.replicas, "bands": case.bands,
            "R_H_over_R": est(res.R_H), "W_H_over_R": est(res.W_H),
            "Omega_H0": est(res.Omega_H0), "fraction_open": res.fractions["open"].value,
@@ -294,8 +298,11 @@ def main(argv=None):
         path = os.path.join(args.cache, case_key(h, lam, seed, rd, args.level) + ".json")
         if os.path.exists(path):
             with open(path, encoding="utf-8") as fh:
-                records.append(json.load(fh))
-            continue
+                rec = json.load(fh)
+            if rec.get("material") == material:
+                records.append(rec)
+                continue
+            # a case of another material under the same key: computed again
         rec = run_case(h, lam, seed, rd, args.level, material, args.threads)
         tmp = path + ".tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
