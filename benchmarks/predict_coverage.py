@@ -206,7 +206,8 @@ def _commit():
 def markdown(record) -> str:
     t = record["table"]
     conf = record["confidence"]
-    lines = [f"# Coverage of `taichi-shear predict` on held-out simulations (R/d {record['R_over_d']})",
+    lines = [f"# Coverage of `taichi-shear predict` on held-out simulations "
+             f"(R/d {record['R_over_d']})",
              "",
              f"Run {record['date']} at commit {record['commit']}: `{record['command']}` "
              f"({record['n_cases']} cases, {record['level']} accuracy, seeds "
@@ -247,8 +248,9 @@ def markdown(record) -> str:
     lines += ["", "Per lam, the prediction interval's coverage (n):", "",
               "| lam | R_H/R | W_H/R | Omega_H(0)/Omega |", "|---|---|---|---|"]
     for lam, cov in record["by_lam"].items():
-        cell = lambda c: "-" if not c["n"] else f"{100 * c['prediction']:.0f} % ({c['n']})"  # noqa: E731
-        lines.append(f"| {lam} | " + " | ".join(cell(cov[n]) for n in OBSERVABLES) + " |")
+        cells = ["-" if not cov[n]["n"] else f"{100 * cov[n]['prediction']:.0f} % ({cov[n]['n']})"
+                 for n in OBSERVABLES]
+        lines.append(f"| {lam} | " + " | ".join(cells) + " |")
     e = record["erf"]
     if e["own_max_abs"]:
         lines += ["", f"Top profile against the error-function form (profile.py), over the "

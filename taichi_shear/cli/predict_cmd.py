@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 
-from .errors import Failed, UsageError
+from .errors import UsageError
 
 __all__ = ["add_predict_parser", "cmd_predict", "simulate_point"]
 
@@ -43,7 +43,8 @@ def add_predict_parser(sub):
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE", help="draw omega(r)/Omega at the top to FILE (PNG)")
     p.add_argument("--simulate", nargs="?", const="draft", choices=LEVELS, metavar="LEVEL",
-                   help="also run the model at this point (accuracy level, default draft)")
+                   help="also run the model at this point (accuracy level, default draft), "
+                        "at the given R/d or else the laws' own")
     p.set_defaults(func=cmd_predict)
     return p
 

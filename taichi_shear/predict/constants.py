@@ -216,7 +216,8 @@ def _read_json(path, what):
     except FileNotFoundError:
         raise ConstantsError(f"{what}: no such file {path}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConstantsError(f"{what}: {path} is not readable JSON ({type(exc).__name__})") from None
+        raise ConstantsError(f"{what}: {path} is not readable JSON "
+                             f"({type(exc).__name__})") from None
 
 
 def from_fits(path) -> Constants:

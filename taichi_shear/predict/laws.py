@@ -38,8 +38,8 @@ import numpy as np
 #: taichi_shear.study.laws.counts.PLATEAU_EDGE, not imported: that module loads scipy).
 PLATEAU_EDGE = 0.99
 
-__all__ = ["PLATEAU_EDGE", "logistic", "interp_weights", "t_quantile", "evaluate", "axial_u", "table_value",
-           "param_vector"]
+__all__ = ["PLATEAU_EDGE", "logistic", "interp_weights", "t_quantile", "evaluate", "axial_u",
+           "table_value", "param_vector"]
 
 
 def _expit(x: float) -> float:

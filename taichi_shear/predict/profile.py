@@ -1,4 +1,4 @@
-"""The surface profile omega(r)/Omega at the top, in closed form, and how close it is to the model's.
+"""The surface profile omega(r)/Omega at the top in closed form, and its distance from the model's.
 
 Fenistein and van Hecke (Nature 425, 256 (2003)) found the surface flow of a split-bottom cell to
 be an error function of r, centred on the zone and as wide as it. With the zone's centre R_H and
