@@ -65,4 +65,5 @@ nitpick_ignore = [("py:class", "numpy.ndarray"), ("py:class", "pathlib.Path"),
 
 html_theme = "furo"
 html_title = f"taichi_shear {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["reference.css"]

@@ -102,7 +102,7 @@ def level_rows():
 
 def _table(header, rows, widths, literal_columns=()):
     """A docutils table node with a header row; `literal_columns` are set as code."""
-    table = nodes.table(classes=["generated-reference"])
+    table = nodes.table(classes=["generated-reference", "colwidths-given"])
     group = nodes.tgroup(cols=len(header))
     table += group
     for width in widths:
@@ -136,7 +136,7 @@ class ScenarioKeys(Directive):
 
     def run(self):
         return [_table(("key", "type", "default", "allowed", "meaning"), schema_rows(),
-                       (18, 10, 12, 20, 40), literal_columns=(0, 2))]
+                       (23, 10, 15, 17, 35), literal_columns=(0, 2))]
 
 
 class CaseKeys(Directive):
