@@ -3,12 +3,11 @@ line before anything is built from them (scenario files, --set values, a handed-
 directory's scenario.yaml, strength tables), a scenario's cases are counted before they are
 built and refused past a limit the user can raise, and `validate` states the scenario's cost.
 
-The commands that could hang run in a subprocess with a generous timeout: a hang fails the test
-instead of stalling the suite (the timeout guards against a hang; it measures no speed).
+The commands that could hang run under an alarm of a generous HANG_GUARD_S: a hang fails the
+test instead of stalling the suite (the alarm guards against a hang; it measures no speed).
 """
 import json
-import subprocess
-import sys
+import signal
 
 import pytest
 
@@ -30,17 +29,26 @@ def alias_bomb(levels=9, wide=10) -> str:
     return "\n".join(lines) + "\n"
 
 
-def cli(*argv, cwd=None):
-    """taichi-shear in a subprocess: (exit status, stderr)."""
-    out = subprocess.run([sys.executable, "-m", "taichi_shear", *argv], capture_output=True,
-                         text=True, timeout=HANG_GUARD_S, cwd=cwd)
-    return out.returncode, out.stderr
+def cli(*argv, capsys):
+    """taichi-shear ARGV in this process under the hang guard: (exit status, stderr)."""
+    def hang(signum, frame):
+        raise TimeoutError(f"still busy after {HANG_GUARD_S} s")
+
+    capsys.readouterr()
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(HANG_GUARD_S)
+    try:
+        code = main(list(argv))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    return code, capsys.readouterr().err
 
 
-def test_an_alias_bomb_is_refused_by_validate(tmp_path):
+def test_an_alias_bomb_is_refused_by_validate(tmp_path, capsys):
     path = write(tmp_path, alias_bomb(), "bomb.yaml")
     assert path.stat().st_size < 1200
-    code, err = cli("validate", str(path))
+    code, err = cli("validate", str(path), capsys=capsys)
     assert code == 2
     line = one_line(err)
     assert str(path) in line and f"more than {MAX_NODES} values" in line and "aliases" in line
@@ -52,10 +60,10 @@ def test_an_alias_bomb_is_refused_by_validate(tmp_path):
      f"nested more than {MAX_DEPTH}"),
     ("name: rec\ndescription: &a [*a]\n", "recursive"),
     ("name: big\ndescription: '" + "x" * (1 << 20) + "'\n", "characters of YAML"),
-], ids=["brackets", "block", "recursive", "oversize"])   # short ids: the id goes into the env
-def test_deep_recursive_or_oversize_yaml_is_refused(tmp_path, text, says):
+], ids=["brackets", "block", "recursive", "oversize"])
+def test_deep_recursive_or_oversize_yaml_is_refused(tmp_path, capsys, text, says):
     path = write(tmp_path, text, "s.yaml")
-    code, err = cli("validate", str(path))
+    code, err = cli("validate", str(path), capsys=capsys)
     assert code == 2
     line = one_line(err)
     assert says in line and "the limit is" in line or "recursive" in line
@@ -83,7 +91,7 @@ def test_merge_keys_and_small_aliases_still_work(tmp_path, capsys):
         yaml_load(alias_bomb(levels=6))            # 10^6 values: past the limit
 
 
-def test_a_run_directory_whose_scenario_is_a_bomb_does_not_hang(tmp_path):
+def test_a_run_directory_whose_scenario_is_a_bomb_does_not_hang(tmp_path, capsys):
     """A handed-over directory's scenario.yaml is not trusted to be small: it reads as
     unreadable, and the run is refused in one line instead of expanding it."""
     scenario = write(tmp_path, "name: rd\nmodel: narrow\ncases: [{H_over_R: 0.4, lam: inf}]\n"
@@ -92,10 +100,10 @@ def test_a_run_directory_whose_scenario_is_a_bomb_does_not_hang(tmp_path):
     assert main(["run", str(scenario), "--out", str(out), "--quiet"]) == 0
     (out / "scenario.yaml").write_text(alias_bomb())
     (out / "provenance.json").write_text("{}")
-    code, err = cli("run", str(scenario), "--out", str(out), "--quiet")
+    code, err = cli("run", str(scenario), "--out", str(out), "--quiet", capsys=capsys)
     assert code == 2
     assert "scenario.yaml is missing or unreadable" in one_line(err)
-    code, err = cli("render", str(out))
+    code, err = cli("render", str(out), capsys=capsys)
     assert code == 2 and "scenario.yaml" in one_line(err)
 
 
@@ -118,9 +126,9 @@ def grid_file(tmp_path, n_h, n_lam):
     return write(tmp_path, f"name: grid\ngrid: {{H_over_R: [{hs}], lam: [{lams}]}}\nrenders: []\n")
 
 
-def test_a_million_cases_are_counted_and_refused_before_they_are_built(tmp_path):
+def test_a_million_cases_are_counted_and_refused_before_they_are_built(tmp_path, capsys):
     path = grid_file(tmp_path, 1000, 1000)
-    code, err = cli("validate", str(path))
+    code, err = cli("validate", str(path), capsys=capsys)
     assert code == 2
     line = one_line(err)
     assert f"{path}:" in line and "grid: 1000000 cases (grid: 1000 H_over_R x 1000 lam)" in line
