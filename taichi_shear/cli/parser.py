@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_narrow(sub):
     p = sub.add_parser("narrow", help="fluctuation-free band of the continuum model (no kernels)")
-    p.add_argument("--H-over-R", dest="H_over_R", type=_layer_height("--H-over-R"), required=True)
+    p.add_argument("--H-over-R", dest="H_over_R", type=_layer_height("--H-over-R"), required=True,
+                   help="layer height H/R, in (0, 10]")
     p.add_argument("--lam", type=_nonneg_float_or_inf("--lam"), required=True,
                    help="g~/P~ in [0, inf]; 'inf' is a free surface, 0 a weightless layer under a lid")
     p.add_argument("--json", action="store_true", help="print one JSON object")
