@@ -32,7 +32,23 @@ def reference(tmp_path_factory):
     return tmp / "out"
 
 
-# --- finding 8: an interrupted run keeps its work and resumes to the same numbers ----------
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """uninterrupted(**tiny_kwargs): the tiny scenario with these settings run once without
+    interruption (cached per settings), the run every resumed run must equal."""
+    done = {}
+
+    def run(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in done:
+            tmp = tmp_path_factory.mktemp("uninterrupted")
+            assert main(["run", str(tiny(tmp, **kw)), "--out", str(tmp / "out"), "--quiet"]) == 0
+            done[key] = tmp / "out"
+        return done[key]
+    return run
+
+
+# --- an interrupted run keeps its work and resumes to the same numbers ----------------------
 def test_sigkill_in_the_middle_of_a_case_resumes_to_identical_results(tmp_path, reference, capsys,
                                                                      monkeypatch):
     path = write(tmp_path, RESUME)
@@ -115,7 +131,7 @@ def test_ctrl_c_keeps_the_work_says_how_to_resume_and_resumes_identically(
 
 
 def test_a_case_interrupted_before_its_first_checkpoint_restarts_and_the_rest_is_kept(
-        tmp_path, monkeypatch, capsys):
+        tmp_path, monkeypatch, capsys, uninterrupted):
     import taichi_shear.runs.compute as run_module
 
     real = run_module.run_case
@@ -136,6 +152,7 @@ def test_a_case_interrupted_before_its_first_checkpoint_restarts_and_the_rest_is
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     assert calls == [0.4, 1.2, 1.2]
     assert len(json.loads((out / "summary.json").read_text())["cases"]) == 2
+    assert_same_results(uninterrupted(), out)
 
 
 def test_finished_run_is_not_recomputed(tmp_path, capsys, monkeypatch):
@@ -152,7 +169,7 @@ def test_finished_run_is_not_recomputed(tmp_path, capsys, monkeypatch):
     assert snapshot(out) == before
 
 
-# --- finding 1: no silent overwrite -------------------------------------------------------
+# --- no silent overwrite ----------------------------------------------------------------------
 def test_another_scenario_into_a_run_directory_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(tiny(tmp_path)), "--out", str(out), "--quiet"]) == 0
@@ -169,7 +186,7 @@ def test_another_scenario_into_a_run_directory_is_refused(tmp_path, capsys):
 
 
 def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_path, capsys,
-                                                                        monkeypatch):
+                                                                        monkeypatch, uninterrupted):
     out = tmp_path / "out"
     assert main(["run", str(tiny(tmp_path)), "--out", str(out), "--quiet"]) == 0
     (out / "fits.json").write_text("{}")                  # not the tool's: it must survive
@@ -189,6 +206,7 @@ def test_overwrite_keeps_the_old_results_until_the_new_run_has_completed(tmp_pat
     # the old run's figures are gone with their folder; the file the tool did not write stays
     assert (out / "fits.json").read_text() == "{}" and not (out / "renders").exists()
     assert not (out / ".partial").exists()
+    assert_same_results(uninterrupted(name="other", renders="[]"), out)
 
 
 def test_a_run_directory_being_written_is_refused(tmp_path):
@@ -209,7 +227,8 @@ def test_a_run_directory_being_written_is_refused(tmp_path):
     second.close()
 
 
-def test_a_kill_during_the_final_move_is_finished_by_the_next_run(tmp_path, monkeypatch):
+def test_a_kill_during_the_final_move_is_finished_by_the_next_run(tmp_path, monkeypatch,
+                                                                 uninterrupted):
     import taichi_shear.runs.rundir as cp
 
     path = tiny(tmp_path)
@@ -230,9 +249,14 @@ def test_a_kill_during_the_final_move_is_finished_by_the_next_run(tmp_path, monk
     for name in ("summary.json", "scenario.yaml", "provenance.json", "cases", "renders"):
         assert (out / name).exists(), name
     assert not (out / ".partial").exists()
+    ref = uninterrupted()
+    assert_same_results(ref, out)
+    assert sorted(p.name for p in (out / "renders").iterdir()) == \
+        sorted(p.name for p in (ref / "renders").iterdir())
 
 
-def test_a_run_interrupted_before_an_upgrade_resumes_after_it(tmp_path, capsys, monkeypatch):
+def test_a_run_interrupted_before_an_upgrade_resumes_after_it(tmp_path, capsys, monkeypatch,
+                                                              uninterrupted):
     """A stage written by a version without some of today's scenario keys (here: the strength
     family's `tail` and the `transitions` section, at their defaults) is the same run: it
     resumes, it is not refused as "other settings"."""
@@ -251,6 +275,7 @@ def test_a_run_interrupted_before_an_upgrade_resumes_after_it(tmp_path, capsys, 
     capsys.readouterr()
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     assert "1 of 2 cases done" in capsys.readouterr().err
+    assert_same_results(uninterrupted(renders="[]"), out)
     # a real difference is still refused
     other = tiny(tmp_path, renders="[]", bands=9, file="other.yaml")
     assert main(["run", str(other), "--out", str(out), "--quiet"]) == 2

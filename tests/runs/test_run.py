@@ -9,6 +9,7 @@ import pytest
 from taichi_shear.cli import main
 from taichi_shear.results import load_case
 from conftest import interrupt_case
+from helpers import assert_same_results
 
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
@@ -86,11 +87,10 @@ def test_render_redraws_the_same_images(tiny_run):
 
 def test_rerun_with_the_same_seed_is_identical(tiny_run, tmp_path):
     path = tmp_path / "tiny.yaml"
-    path.write_text(TINY.format(model="fluctuating", renders="[cases]", extra=""))
+    path.write_text(TINY.format(model="fluctuating", renders="[cases, animation]",
+                                extra="animation: {case: 0, bands: 12}"))
     assert main(["run", str(path), "--out", str(tmp_path / "again"), "--quiet"]) == 0
-    a, b = load_case(tiny_run / "cases" / "001.npz"), load_case(tmp_path / "again" / "cases" / "001.npz")
-    for key in ("records_end", "records_cost", "omega", "occurrence"):
-        np.testing.assert_array_equal(a[key], b[key])
+    assert_same_results(tiny_run, tmp_path / "again")        # summary.json and every case file
 
 
 def test_narrow_and_deterministic_models(tmp_path):

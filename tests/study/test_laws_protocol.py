@@ -67,11 +67,36 @@ def _check_protocol(out, summary, fits):
     return ax, w
 
 
+# The fast preset measured on seeds 6 (the scenario's, which this test runs), 1 and 2
+# (`taichi-shear run scenarios/laws.yaml --set preset=fast --set sampling.seed=S`):
+# parameter: value on seed 6 [its 95 % interval]; values on seeds 1, 2; interval widths
+#   alpha   2.520 [1.912, 3.129]; 3.160, 3.088; widths 1.22, 2.51, 2.43
+#   beta    0.646 [0.597, 0.695]; 0.648, 0.632; widths 0.098, 0.094, 0.085
+#   a       2.815 [1.972, 3.659]; 2.768, 2.657; widths 1.69, 1.28, 0.93
+#   b      -1.821 [-2.654, -0.987]; -1.770, -1.688; widths 1.67, 1.26, 0.92
+#   c       1.521 [0.588, 2.454]; 1.225, 1.158; widths 1.87, 1.91, 1.75
+# Each value must lie within the seeds' range widened by a quarter of seed 6's half-width,
+# inside its own interval, and the interval's width within half the narrowest and twice the
+# widest measured.
+FAST = {  # name: (law, lowest, highest value over the seeds, narrowest, widest interval)
+    "alpha": ("axial", 2.520, 3.160, 1.22, 2.51),
+    "beta": ("width", 0.632, 0.648, 0.085, 0.098),
+    "a": ("position", 2.657, 2.815, 0.93, 1.69),
+    "b": ("position", -1.821, -1.688, 0.92, 1.67),
+    "c": ("position", 1.158, 1.521, 1.75, 1.91),
+}
+
+
 def test_laws_fast_preset(tmp_path):
     out, summary, fits = _run(tmp_path, "preset=fast")
-    ax, w = _check_protocol(out, summary, fits)
-    assert 1.5 < ax["params"]["alpha"] < 6.0
-    assert 0.3 < w["params"]["beta"] < 1.0
+    _check_protocol(out, summary, fits)
+    for name, (law, lowest, highest, narrowest, widest) in FAST.items():
+        value = fits[law]["params"][name]
+        lo, hi = fits[law]["intervals"][name]
+        slack = (hi - lo) / 8               # a quarter of the half-width
+        assert lowest - slack <= value <= highest + slack, (name, value, lowest, highest)
+        assert lo < value < hi, (name, lo, value, hi)
+        assert narrowest / 2 <= hi - lo <= 2 * widest, (name, lo, hi)
 
 
 @pytest.mark.slow
