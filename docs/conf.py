@@ -61,7 +61,8 @@ napoleon_custom_sections = [(name, "params_style") for name in
 # raised from inside the packages.
 nitpick_ignore = [("py:class", "numpy.ndarray"), ("py:class", "pathlib.Path"),
                   ("py:exc", "RunDirError"), ("py:exc", "FitError"),
-                  ("py:exc", "NPZ_DAMAGE")]
+                  ("py:exc", "NPZ_DAMAGE"), ("py:exc", "InputError"),
+                  ("py:exc", "ConstantsError")]
 
 html_theme = "furo"
 html_title = f"taichi_shear {release}"
