@@ -119,8 +119,10 @@ def test_error_bars_match_the_scatter_between_independent_runs():
 
     Measured (benchmarks/error_bars.py, the calibrated default, the smoothed peak): sd across 48
     seeds / rms stderr = 1.02 for R_H and 0.98 for W_H here (R/d 40, H/R 0.3, lam 1), 0.88 and
-    0.89 at H/R 0.5, lam 100, 0.81 and 0.94 at R/d 100. With 48 runs the sd is known to about
-    10 %, the jackknife of 6 replicas has heavier tails, hence the bounds.
+    0.89 at H/R 0.5, lam 100, 0.81 and 0.94 at R/d 100. The ratio's own spread, measured by
+    resampling these 48 runs (4000 bootstrap draws of 48 runs with replacement): sd 0.121 for
+    R_H, 0.090 for W_H. The bounds are 1 +- 2 of those sd: an error bar 25 % too small or too
+    large fails.
     """
     from taichi_shear import Case, simulate
 
@@ -130,7 +132,8 @@ def test_error_bars_match_the_scatter_between_independent_runs():
         values = np.array([getattr(r, name).value for r in runs])
         errors = np.array([getattr(r, name).stderr for r in runs])
         ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
-        assert 0.6 < ratio < 1.6, (name, ratio)
+        spread = {"R_H": 0.121, "W_H": 0.090}[name]
+        assert abs(ratio - 1) < 2 * spread, (name, ratio)
 
 
 @pytest.mark.slow
