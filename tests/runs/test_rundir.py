@@ -342,7 +342,10 @@ def test_damage_gives_identical_results_or_a_one_line_refusal(
         assert not (out / ".partial").exists()
     else:
         assert code == 2, err
-        one_line(err)
+        line = one_line(err)
+        # the user's own damaged run: the damaged file is named, not "another run"
+        assert f"{out / rel}: missing or changed since the run wrote it" in line, line
+        assert "another run" not in line, line
         assert before <= all_files(out), "a refusal deleted a file"
     # what must recover: everything staged, a lost manifest, a lost or changed figure
     if kind == "partial" or rel in ("manifest.json", "renders/case_002.png"):
