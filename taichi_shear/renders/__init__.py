@@ -33,6 +33,7 @@ from pathlib import Path
 from ..results import FIGURES, read_summary
 from ..texts import first_line
 from .common import load_cases
+from .jobs import plan, run_jobs
 from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
                    select_fig2, select_fig5b)
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
@@ -47,6 +48,10 @@ _FIGS = {"cases": (select_cases, draw_cases), "fig2": (select_fig2, draw_fig2),
          "fig5b": (select_fig5b, draw_fig5b), "animation": (select_animation, draw_animation),
          "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out)),
          "linear_law": (lambda cases, summary: select_law(summary), draw_law)}
+
+
+def _draws() -> dict:
+    return {name: draw for name, (_, draw) in _FIGS.items()}
 
 
 def _fig_laws(summary, out_dir: Path) -> list:
@@ -72,6 +77,11 @@ def _figures_from_scenario(run_dir: Path):
     return list(names)
 
 
+def _figure_names(run_dir: Path, figures) -> list:
+    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    return list(dict.fromkeys(names))       # a figure named twice is drawn once
+
+
 def _check_names(names, allowed, what="figure"):
     bad = [n for n in names if n not in allowed]
     if bad:
@@ -95,14 +105,16 @@ def check_figures(names, cases, summary):
         _FIGS[name][0](cases, summary)
 
 
-def render_run(run_dir, out_dir=None, figures=None) -> list:
+def render_run(run_dir, out_dir=None, figures=None, workers=None) -> list:
     """Draw a run's figures from its files.
 
     Args:
         run_dir: directory with summary.json and cases/NNN.npz.
         out_dir: where the files go (default run_dir/renders; created if needed).
-        figures: names from FIGURES; None reads the list under `renders` in
-            run_dir/scenario.yaml, or draws ["cases"] when there is none.
+        figures: names from FIGURES (each drawn once); None reads the list under `renders`
+            in run_dir/scenario.yaml, or draws ["cases"] when there is none.
+        workers: processes to draw in (jobs.py; default: the cores this process may use,
+            1: all here, in order). The files are the same either way.
     Returns:
         list of pathlib.Path of the files written, in the order of `figures`.
     Raises:
@@ -111,7 +123,7 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
         FileNotFoundError: no summary.json in run_dir.
     """
     run_dir = Path(run_dir)
-    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    names = _figure_names(run_dir, figures)
     _check_names(names, FIGURES)
     summary = _read_summary(run_dir)
     cases = load_cases(run_dir)
@@ -121,8 +133,10 @@ def render_run(run_dir, out_dir=None, figures=None) -> list:
     # is written.
     selected = [(name, _FIGS[name][0](cases, summary)) for name in names]
     paths = []
-    for name, sel in selected:
-        paths += _FIGS[name][1](sel, out_dir)
+    for got, err in run_jobs(plan(selected, _draws()), out_dir, workers):
+        if err is not None:
+            raise err
+        paths += got
     return paths
 
 
@@ -139,8 +153,10 @@ def _read_summary(run_dir: Path) -> dict:
     return summary
 
 
-def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
+def draw_figures(run_dir, out_dir=None, figures=None, workers=None) -> tuple[list, dict]:
     """Draw each figure that can be drawn; one that cannot does not stop the others.
+
+    Args: as render_run's.
 
     Returns:
         (paths written, {figure: one-line reason} of those not drawn). A damaged case file
@@ -149,7 +165,7 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
         ValueError: an unknown figure name, or no readable summary.json (named).
     """
     run_dir = Path(run_dir)
-    names = _figures_from_scenario(run_dir) if figures is None else list(figures)
+    names = _figure_names(run_dir, figures)
     _check_names(names, FIGURES)
     summary = _read_summary(run_dir)
     unreadable = {}
@@ -162,13 +178,26 @@ def draw_figures(run_dir, out_dir=None, figures=None) -> tuple[list, dict]:
     damaged = "; ".join(f"{p}: {why}" for p, why in unreadable.items())
     out_dir = run_dir / "renders" if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths, errors = [], {}
+    failed, selected = {}, []
     for name in names:
         try:
-            paths += _FIGS[name][1](_FIGS[name][0](cases, summary), out_dir)
+            selected.append((name, _FIGS[name][0](cases, summary)))
         except Exception as err:        # noqa: BLE001 - one line per figure, the rest go on
+            failed[name] = err
+    jobs = plan(selected, _draws())
+    drawn = {name: [] for name in names}
+    for job, (got, err) in zip(jobs, run_jobs(jobs, out_dir, workers)):
+        if err is not None:
+            failed.setdefault(job.figure, err)
+        drawn[job.figure] += got
+    paths, errors = [], {}
+    for name in names:
+        if name in failed:              # a figure is drawn whole or named: none of its files
+            err = failed[name]
             text = f"{type(err).__name__}: {first_line(err)}"
             errors[name] = text + (f" ({damaged})" if damaged else "")
+        else:
+            paths += drawn[name]
     if damaged and "cases" in names and "cases" not in errors:
         # the per-case figure draws the readable cases; the others are named, not skipped
         errors["cases"] = f"not drawn for {damaged}"

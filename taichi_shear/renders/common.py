@@ -6,15 +6,9 @@ import functools
 import math
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib import colors, patheffects  # noqa: E402
-
-from ..model.narrow.band import narrow_band  # noqa: E402
-from ..results import NPZ_DAMAGE, load_case  # noqa: E402
+from ..results import NPZ_DAMAGE, load_case
 
 #: Matching tolerance for the controls a figure asks for (H/R, g~, P~, lam).
 TOL = 1e-9
@@ -25,8 +19,25 @@ DPI = 120
 _OCC_GAMMA = 0.5
 OCC_CMAP = "magma"
 OCC_LABEL = "occurrence probability"
-# A white halo keeps a thin line readable on any colour of a map.
-HALO = [patheffects.withStroke(linewidth=3.5, foreground="w")]
+
+
+@functools.cache
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, imported on the first drawing: choosing a
+    figure's cases (all that `validate` asks of the renders) needs none of matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot
+
+    return matplotlib.pyplot
+
+
+def halo() -> list:
+    """A white halo: keeps a thin line readable on any colour of a map."""
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=3.5, foreground="w")]
 
 
 def lam_value(lam) -> float:
@@ -85,6 +96,8 @@ def estimate_of(obs):
 
 @functools.lru_cache(maxsize=64)
 def _narrow_profile(H_over_R: float, lam: float, layers: tuple = ()) -> np.ndarray:
+    from ..model.narrow.band import narrow_band   # scipy: only for a figure that draws it
+
     return narrow_band(H_over_R, lam, [dict(layer) for layer in layers]).profile
 
 
@@ -146,6 +159,8 @@ def extent(arrays):
 
 
 def occ_norm(vmax: float):
+    from matplotlib import colors
+
     return colors.PowerNorm(gamma=_OCC_GAMMA, vmin=0.0, vmax=max(vmax, 1e-12))
 
 
@@ -166,8 +181,62 @@ def draw_occurrence(ax, arrays, norm, labels=True):
 def save_png(fig, path: Path) -> Path:
     # Fixed metadata keeps the bytes of a redraw identical (no software/date stamp).
     fig.savefig(path, dpi=DPI, metadata={"Software": None})
-    plt.close(fig)
+    pyplot().close(fig)
     return path
+
+
+class FigureSlot:
+    """One figure drawn on again and again, for a series of pictures of one size.
+
+    `subplots` clears it and lays out new axes, `save` writes a PNG without closing it. A
+    picture comes out as it would on a figure of its own (the figure is cleared of every
+    axes, text and title first; the layout is computed again for each picture), but the
+    canvas and its renderer are kept, and with them matplotlib's caches of text metrics and
+    glyphs, which are most of the cost of a figure after the first.
+    """
+
+    def __init__(self, figsize):
+        self.figsize = tuple(figsize)
+        self._fig = None
+
+    @property
+    def fig(self):
+        if self._fig is None:
+            self._fig = pyplot().figure(figsize=self.figsize, layout="constrained")
+        return self._fig
+
+    def subplots(self, *args, **kwargs):
+        """The figure cleared, with fresh axes as `Figure.subplots` gives them."""
+        self.fig.clear()
+        return self.fig.subplots(*args, **kwargs)
+
+    def save(self, path: Path) -> Path:
+        # Fixed metadata keeps the bytes of a redraw identical (no software/date stamp).
+        self.fig.savefig(path, dpi=DPI, metadata={"Software": None})
+        return path
+
+    def close(self):
+        if self._fig is not None:
+            pyplot().close(self._fig)
+            self._fig = None
+
+
+_SLOTS: dict = {}
+
+
+def figure_slot(figsize) -> FigureSlot:
+    """This process's FigureSlot of that size (one per size, kept until close_figure_slots)."""
+    key = tuple(figsize)
+    if key not in _SLOTS:
+        _SLOTS[key] = FigureSlot(key)
+    return _SLOTS[key]
+
+
+def close_figure_slots():
+    """Close every figure figure_slot kept (after a run's figures are drawn)."""
+    for slot in _SLOTS.values():
+        slot.close()
+    _SLOTS.clear()
 
 
 def draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib import ticker
 
 from ..results import read_summary
-from .common import same_value, estimate_of, fmt, lam_value, save_png, plt
+from .common import same_value, estimate_of, fmt, lam_value, save_png, pyplot
 
 __all__ = ["render_fits", "draw_fits"]
 
@@ -51,7 +51,8 @@ def _plain_log_ticks(ax, which="xy"):
 
 def _lam_colours(lams):
     ls = sorted(set(lams))
-    return {l: plt.get_cmap("plasma")(0.85 * i / max(1, len(ls) - 1)) for i, l in enumerate(ls)}
+    cmap = pyplot().get_cmap("plasma")
+    return {l: cmap(0.85 * i / max(1, len(ls) - 1)) for i, l in enumerate(ls)}
 
 
 def _ln_lam_axis(ins, lams, curve=None):
@@ -99,7 +100,7 @@ def _fig4c(rows, fits, out_dir):
     data = _open_points(rows, "R_H_over_R", MIN_OPEN_FRACTION)
     lams = [lam_value(c["lam"]) for c, _, _ in data]
     col = _lam_colours(lams)
-    fig, ax = plt.subplots(figsize=(9, 7.5), layout="constrained")
+    fig, ax = pyplot().subplots(figsize=(9, 7.5), layout="constrained")
     for l in sorted(set(lams)):
         sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
         f = logistic_f(l, a, b, c_)
@@ -164,8 +165,8 @@ def _fig4d(rows, fits, out_dir):
     col = _lam_colours(lams)
     left = _width_kept(fits)
     # the collapse (the paper's inset) is a panel of its own: inside it would cover points
-    fig, (ax, ins) = plt.subplots(1, 2, figsize=(13, 6.5), layout="constrained",
-                                  gridspec_kw={"width_ratios": [1.25, 1]})
+    fig, (ax, ins) = pyplot().subplots(1, 2, figsize=(13, 6.5), layout="constrained",
+                                       gridspec_kw={"width_ratios": [1.25, 1]})
     for l in sorted(set(lams)):
         sel = [(c, v, e) for (c, v, e), lv in zip(data, lams) if lv == l]
         H = np.array([c["H_over_R"] for c, _, _ in sel])
@@ -236,8 +237,8 @@ def _fig4e(summary, fits, out_dir):
     pts = _axial_points(summary)
     col = _lam_colours(pts)
     # the H_c(lam) "inset" is a panel of its own: inside the axes it would cover the curves
-    fig, (ax, ins) = plt.subplots(1, 2, figsize=(12, 6.5), layout="constrained",
-                                  gridspec_kw={"width_ratios": [2.3, 1]})
+    fig, (ax, ins) = pyplot().subplots(1, 2, figsize=(12, 6.5), layout="constrained",
+                                       gridspec_kw={"width_ratios": [2.3, 1]})
     for l in sorted(pts):
         H, k, n, src = pts[l]
         ax.plot(H, k / n, "o-", ms=4, lw=1.0, color=col[l],
@@ -269,7 +270,7 @@ def _fig4f(summary, fits, out_dir):
     alpha, sigma, Hc = ax_p["alpha"], ax_p["sigma"], ax_p["H_c"]
     pts = _axial_points(summary)
     col = _lam_colours(pts)
-    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
+    fig, ax = pyplot().subplots(figsize=(9, 7), layout="constrained")
     xmax, ymin = sigma, 1.0
     for l in sorted(pts):
         hc = _key_lookup(Hc, l)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..study.linear_width import DPRM, MIN_HEIGHTS, fit_power_law, law_points
-from .common import OCC_CMAP, OCC_LABEL, fmt, lam_value, occ_norm, plt, save_png
+from .common import OCC_CMAP, OCC_LABEL, FigureSlot, fmt, lam_value, occ_norm, pyplot, save_png
 
 
 def label(meta: dict) -> str:
@@ -29,14 +29,28 @@ def _extent(x, h):
     return [x[0] - dx / 2, x[-1] + dx / 2, -dh / 2, h[-1] + dh / 2]
 
 
-def draw_case(stem: str, arr: dict, out_dir: Path) -> Path:
+def draw_case(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
     """One case: occurrence map P(x, h) and the profiles X_h, X_h ± W_h (lengths in d, the
-    grains a user of the linear cell counts in)."""
+    grains a user of the linear cell counts in).
+
+    Args:
+        slot: a common.FigureSlot of size (11, 6) to draw on (one of its own if None).
+    """
+    own = slot is None
+    slot = FigureSlot((11, 6)) if own else slot
+    try:
+        return _draw_case(stem, arr, out_dir, slot)
+    finally:
+        if own:
+            slot.close()
+
+
+def _draw_case(stem, arr, out_dir, slot):
     meta = arr["meta"]
     Rd = float(meta["R_over_d"])
     x, h = arr["x_over_R"] * Rd, arr["h_over_R"] * Rd
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 6), layout="constrained",
-                                   gridspec_kw={"width_ratios": [1.3, 1]})
+    fig = slot.fig
+    ax0, ax1 = slot.subplots(1, 2, gridspec_kw={"width_ratios": [1.3, 1]})
     occ = arr.get("occurrence")
     if occ is None:
         ax0.text(0.5, 0.5, "occurrence not accumulated", ha="center", va="center",
@@ -82,7 +96,7 @@ def draw_case(stem: str, arr: dict, out_dir: Path) -> Path:
     ax1.grid(alpha=0.3)
     ax1.legend(loc="lower right", fontsize=8)
     fig.suptitle(f"case {stem}: {label(meta)}")
-    return save_png(fig, out_dir / f"case_{stem}.png")
+    return slot.save(out_dir / f"case_{stem}.png")
 
 
 def _lam(key: str) -> float:
@@ -118,7 +132,7 @@ def draw_law(groups, out_dir: Path) -> list:
             fits[k] = fit_power_law(*(tuple(zip(*d["points"])) or ((), (), ())))
         except ValueError as err:
             raise ValueError(f"linear_law, lam {fmt(_lam(k))}: {err}") from None
-    fig, ax = plt.subplots(figsize=(8.5, 6.5), layout="constrained")
+    fig, ax = pyplot().subplots(figsize=(8.5, 6.5), layout="constrained")
     allH, allW, handles = [], [], []
     for i, (k, d) in enumerate(groups.items()):
         H, W, e = (np.array(v) for v in zip(*d["points"]))

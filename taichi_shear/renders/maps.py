@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import (OCC_CMAP, OCC_LABEL, case_label, same_value, draw_interfaces,
-                     draw_occurrence, draw_profile, extent, fmt, lam_value, mirror, occ_norm,
-                     save_png, plt)
+from .common import (OCC_CMAP, OCC_LABEL, FigureSlot, case_label, draw_interfaces,
+                     draw_occurrence, draw_profile, extent, figure_slot, fmt, lam_value, mirror,
+                     occ_norm, pyplot, same_value, save_png)
 
 #: The paper's Fig. 2 grid (P~ = 1).
 FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
@@ -27,16 +27,33 @@ def select_cases(cases, summary):
 
 
 def draw_cases(cases, out_dir: Path) -> list:
+    """One PNG per case (case_NNN.png), each cell's kind drawn on one figure of this process
+    (common.figure_slot), cleared and drawn again per case: matplotlib's text metrics and
+    glyphs are computed once for the scenario, not once per case."""
     paths = []
     for stem, arr in cases:
-        meta = arr["meta"]
-        if meta.get("geometry") == "linear":      # x, not r: both sides, nothing mirrored
+        if arr["meta"].get("geometry") == "linear":   # x, not r: nothing mirrored
             from .linear import draw_case
 
-            paths.append(draw_case(stem, arr, out_dir))
-            continue
-        fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 5.2), layout="constrained",
-                                       gridspec_kw={"width_ratios": [2.2, 1]})
+            paths.append(draw_case(stem, arr, out_dir, figure_slot((11, 6))))
+        else:
+            paths.append(draw_case_panel(stem, arr, out_dir, figure_slot((13, 5.2))))
+    return paths
+
+
+def draw_case_panel(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
+    """A disk case: the mirrored occurrence map and the profile R_h(h) with the continuum
+    narrow band, as case_STEM.png.
+
+    Args:
+        slot: a FigureSlot of size (13, 5.2) to draw on (one of its own if None).
+    """
+    own = slot is None
+    slot = FigureSlot((13, 5.2)) if own else slot
+    try:
+        meta = arr["meta"]
+        fig = slot.fig
+        ax0, ax1 = slot.subplots(1, 2, gridspec_kw={"width_ratios": [2.2, 1]})
         occ = arr.get("occurrence")
         im = draw_occurrence(ax0, arr, occ_norm(1.0 if occ is None else float(occ.max())))
         if im is not None:
@@ -58,8 +75,10 @@ def draw_cases(cases, out_dir: Path) -> list:
         ax1.grid(alpha=0.3)
         ax1.legend(loc="best", fontsize=9)
         fig.suptitle(f"case {stem}: {case_label(meta)}")
-        paths.append(save_png(fig, out_dir / f"case_{stem}.png"))
-    return paths
+        return slot.save(out_dir / f"case_{stem}.png")
+    finally:
+        if own:
+            slot.close()
 
 
 def _find(cases, H=None, g=None, lam=None, P=None):
@@ -107,9 +126,9 @@ def draw_fig2(grid, out_dir: Path) -> list:
     # aspect="equal": size the figure so the panels fill it (panel ~3.6 in wide for 2 r_max).
     scale = 3.6 / (2 * r_max + dh)
     height = scale * sum(h + dh for h in h_tops) + 0.3 * len(rows) + 1.2
-    fig, axes = plt.subplots(len(rows), len(FIG2_G), figsize=(13, height), layout="constrained",
-                             sharex=True,
-                             gridspec_kw={"height_ratios": [h + dh for h in h_tops]})
+    fig, axes = pyplot().subplots(len(rows), len(FIG2_G), figsize=(13, height),
+                                  layout="constrained", sharex=True,
+                                  gridspec_kw={"height_ratios": [h + dh for h in h_tops]})
     im = None
     for i, H in enumerate(rows):
         for k, g in enumerate(FIG2_G):
@@ -145,7 +164,7 @@ def select_fig5b(cases, summary):
 
 
 def draw_fig5b(picked, out_dir: Path) -> list:
-    fig, ax = plt.subplots(figsize=(8.5, 7), layout="constrained")
+    fig, ax = pyplot().subplots(figsize=(8.5, 7), layout="constrained")
     for i, (lam, (stem, arr)) in enumerate(picked):
         draw_profile(ax, arr, arr["meta"], color=f"C{i}", label=f"λ = {fmt(lam)}",
                       narrow_label=f"λ = {fmt(lam)}, narrow band (continuum)")
@@ -167,9 +186,25 @@ def select_animation(cases, summary):
     return hit
 
 
-def draw_animation(hit, out_dir: Path) -> list:
-    import imageio.v3 as iio
+def animation_frames(hit, whole: bool = False):
+    """The animation's frames: each kept band of replica 0 over the occurrence map accumulated
+    so far.
 
+    The first frame is a whole draw, which lays the figure out; the layout of the next draw
+    is kept (constrained layout keeps moving the panel on later draws, by less than a
+    millionth of the figure: a frame drawn whole differs from these by at most 1 of 255 in
+    a few antialiased pixels of the band), the axes, colour bar, labels and legend are drawn
+    once as the background, and each later frame restores that background and draws only
+    what changes (the map, the band, the frame and legend over them, the title) in the
+    order a whole draw would.
+
+    Args:
+        hit: (stem, arrays) of the case, as select_animation gives it.
+        whole: draw every frame as a whole figure, laid out afresh (the plain way, many
+            times slower: what the frames drawn here are checked against).
+    Returns:
+        (n_frames, height, width, 3) uint8 RGB.
+    """
     stem, arr = hit
     sample = arr["bands_sample"]
     R_over_d = int(arr["meta"]["R_over_d"])
@@ -179,8 +214,8 @@ def draw_animation(hit, out_dir: Path) -> list:
     counts = np.zeros((n_r, n_h))
     ext = extent(arr)
     # Size the frame to the section (aspect="equal") plus room for the title and labels.
-    fig, ax = plt.subplots(figsize=(10, 8.2 * (ext[3] - ext[2]) / (ext[1] - ext[0]) + 1.8),
-                           layout="constrained")
+    fig, ax = pyplot().subplots(figsize=(10, 8.2 * (ext[3] - ext[2]) / (ext[1] - ext[0]) + 1.8),
+                                layout="constrained")
     norm = occ_norm(1.0)
     im = ax.imshow(mirror(counts), origin="lower", extent=ext, aspect="equal",
                    cmap=OCC_CMAP, norm=norm, interpolation="nearest")
@@ -190,9 +225,13 @@ def draw_animation(hit, out_dir: Path) -> list:
     left, = ax.plot([], [], color="cyan", lw=2.0)
     ax.set_xlabel("r/R")
     ax.set_ylabel("h/R")
-    ax.legend(loc="upper right", fontsize=9)
+    legend = ax.legend(loc="upper right", fontsize=9)
     title = ax.set_title("")
-    frames = []
+    label = case_label(arr["meta"])
+    # What changes from frame to frame, in the order of a whole draw (by zorder: map, band,
+    # frame, title, legend); the rest is the background.
+    changing = [im, right, left, *ax.spines.values(), title, legend]
+    frames, background = [], None
     nxt = 0
     for k in range(K):
         path = sample[k]
@@ -204,11 +243,28 @@ def draw_animation(hit, out_dir: Path) -> list:
             r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
             right.set_data(r, h)
             left.set_data(-r, h)
-            title.set_text(f"case {stem}: {case_label(arr['meta'])}\nband {k + 1} of {K} "
-                           "(replica 0)")
-            fig.canvas.draw()
+            title.set_text(f"case {stem}: {label}\nband {k + 1} of {K} (replica 0)")
+            if whole or not frames:
+                fig.canvas.draw()
+            else:
+                if background is None:
+                    fig.canvas.draw()                   # the settled layout, kept
+                    fig.set_layout_engine("none")
+                    for artist in changing:
+                        artist.set_animated(True)
+                    fig.canvas.draw()
+                    background = fig.canvas.copy_from_bbox(fig.bbox)
+                fig.canvas.restore_region(background)
+                for artist in changing:
+                    ax.draw_artist(artist)
             frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    plt.close(fig)
+    pyplot().close(fig)
+    return np.stack(frames)
+
+
+def draw_animation(hit, out_dir: Path) -> list:
+    import imageio.v3 as iio
+
     out = out_dir / "animation.gif"
-    iio.imwrite(out, np.stack(frames), extension=".gif", duration=int(1000 / FPS), loop=0)
+    iio.imwrite(out, animation_frames(hit), extension=".gif", duration=int(1000 / FPS), loop=0)
     return [out]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import HALO, same_value, estimate_of, fmt, lam_value, save_png, plt
+from .common import halo, same_value, estimate_of, fmt, lam_value, save_png, pyplot
 
 def _summary_cases(summary) -> list:
     return list(summary.get("cases", []))
@@ -69,7 +69,7 @@ def _draw_thresholds(ax, refined, line, Ps, P_main):
         if not np.isfinite(Hl).any():
             continue
         main_lid = same_value(P, P_main)
-        ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=HALO,
+        ax.plot(gl, Hl, "k--" if main_lid else "k:", lw=1.6, path_effects=halo(),
                 label=rf"open/closed, $\tilde P$ = {P:g}")
         if not main_lid:
             # each dotted line says its lid where it lies farthest from the dashed one: the
@@ -82,7 +82,7 @@ def _draw_thresholds(ax, refined, line, Ps, P_main):
                                          main[1][finite])
                 at, up = ok[int(np.argmax(np.abs(gap)))], bool(gap[np.argmax(np.abs(gap))] >= 0)
             ax.annotate(rf"$\tilde P$={P:g}", (gl[at], Hl[at]), xytext=(-8, 6 if up else -11),
-                        textcoords="offset points", fontsize=7, path_effects=HALO)
+                        textcoords="offset points", fontsize=7, path_effects=halo())
 
 
 def select_fig3(cases, summary):
@@ -123,10 +123,10 @@ def draw_fig3(sel, out_dir: Path) -> list:
     titles = ((r"a   $R_H/R$", "R_H_over_R", "viridis"),
               (r"b   $W_H/R$", "W_H_over_R", "plasma"),
               (r"c   $1 - \Omega_H(0)/\Omega$", "Omega_H0", "cividis"))
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), layout="constrained", sharey=True)
+    fig, axes = pyplot().subplots(1, 3, figsize=(16, 5.2), layout="constrained", sharey=True)
     for ax, (title, key, cmap) in zip(axes, titles):
         data = np.ma.masked_invalid(maps[key])
-        cm = plt.get_cmap(cmap).with_extremes(bad="0.85")
+        cm = pyplot().get_cmap(cmap).with_extremes(bad="0.85")
         mesh = ax.pcolormesh(ge, He, data, cmap=cm, shading="flat")
         fig.colorbar(mesh, ax=ax, label=title.split("   ")[1], shrink=0.9)
         _draw_thresholds(ax, refined, line, Ps, P_main)
@@ -205,10 +205,10 @@ def select_fig4(cases, summary):
 
 
 def draw_fig4(rows, out_dir: Path) -> list:
-    fig, axes = plt.subplots(2, 2, figsize=(13, 10), layout="constrained")
+    fig, axes = pyplot().subplots(2, 2, figsize=(13, 10), layout="constrained")
     (ax_a, ax_b), (ax_d, ax_e) = axes
     by_H = _groups(rows, lambda c: float(c["H_over_R"]))
-    Hcol = {H: plt.get_cmap("viridis")(i / max(1, len(by_H) - 1)) for i, H in enumerate(by_H)}
+    Hcol = {H: pyplot().get_cmap("viridis")(i / max(1, len(by_H) - 1)) for i, H in enumerate(by_H)}
     markers = "osD^vP*X"
     Ps = sorted({float(c["P"]) for c in rows if c.get("P") is not None})
 
@@ -245,7 +245,7 @@ def draw_fig4(rows, out_dir: Path) -> list:
                                   r"$\Omega_H(0)/\Omega$")):
         any_p = False
         for i, (lam, grp) in enumerate(by_lam.items()):
-            col = plt.get_cmap("plasma")(0.85 * i / max(1, n - 1))
+            col = pyplot().get_cmap("plasma")(0.85 * i / max(1, n - 1))
             by_g = _groups(grp, lambda c: -1.0 if c.get("g") is None else float(c["g"]))
             for k, (g, sub) in enumerate(by_g.items()):
                 any_p |= _errline(ax, [c["H_over_R"] for c in sub], sub, obs, color=col,

@@ -377,3 +377,93 @@ def test_fig3_threshold_lines_under_other_lids_follow_from_lam(tmp_path):
     sel = renders._FIGS["fig3"][0]([], summary)
     (path,) = renders._FIGS["fig3"][1](sel, tmp_path)
     assert iio.imread(path).shape[0] > 100
+
+
+def test_case_panels_on_one_figure_are_the_panels_drawn_alone(runs, tmp_path):
+    """The cases of a run drawn on one reused figure give the bytes each case gives on a
+    figure of its own (nothing of one case is left on the next)."""
+    from taichi_shear.renders.common import close_figure_slots, load_cases
+    from taichi_shear.renders.maps import draw_case_panel, draw_cases
+
+    cases = load_cases(runs[0])
+    picked = [cases[0], cases[14], cases[3]]       # a shallow, a deep, a shallow case again
+    (tmp_path / "together").mkdir()
+    (tmp_path / "alone").mkdir()
+    together = draw_cases(picked, tmp_path / "together")
+    close_figure_slots()
+    for (stem, arr), path in zip(picked, together):
+        alone = draw_case_panel(stem, arr, tmp_path / "alone")
+        assert alone.name == path.name
+        assert alone.read_bytes() == path.read_bytes(), path.name
+
+
+def test_animation_frames_are_the_whole_figure_drawn_per_band(runs):
+    """Each frame drawn over the kept background is the figure drawn whole at that band, but
+    for antialiasing of the band's edge (at most 1 of 255, in a few pixels); the frames
+    follow the bands (the map accumulates, the title counts)."""
+    from taichi_shear.renders.common import load_cases
+    from taichi_shear.renders.maps import animation_frames, select_animation
+
+    hit = select_animation(load_cases(runs[0]), None)
+    fast, whole = animation_frames(hit), animation_frames(hit, whole=True)
+    assert fast.shape == whole.shape and fast.shape[0] == 30 and fast.dtype == np.uint8
+    diff = np.abs(fast.astype(int) - whole.astype(int))
+    assert np.array_equal(fast[0], whole[0])           # the first frame is a whole draw
+    assert diff.max() <= 1
+    assert (diff.max(axis=-1) == 0).mean() > 0.999
+    # consecutive frames differ (a new band each), and not in the static parts of the figure
+    changed = [(np.abs(fast[i].astype(int) - fast[i + 1]).max(axis=-1) > 0)
+               for i in range(len(fast) - 1)]
+    assert all(c.any() for c in changed)
+    assert not any(c[-5:, :].any() for c in changed)   # the x label's margin stays
+
+
+def test_figures_drawn_in_worker_processes_are_those_drawn_here(runs, tmp_path):
+    """The same files (byte for byte), listed in the same order, whether the figures are
+    drawn here one after the other or spread over worker processes."""
+    figs = ["fig2", "cases", "fig5b", "animation"]
+    here = render_run(runs[0], out_dir=tmp_path / "here", figures=figs, workers=1)
+    pool = render_run(runs[0], out_dir=tmp_path / "pool", figures=figs, workers=2)
+    assert [p.name for p in here] == [p.name for p in pool]
+    assert [p.name for p in here][:2] == ["fig2.png", "case_000.png"]
+    for a, b in zip(here, pool):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_a_figure_failing_in_a_worker_is_named_and_the_others_are_drawn(runs, tmp_path,
+                                                                       monkeypatch):
+    """One figure raising while drawn in a worker process: draw_figures names it with its
+    reason and lists none of its files; the other figures are drawn (and render_run raises
+    the figure's own error)."""
+    from taichi_shear.renders import draw_figures
+
+    def broken(picked, out_dir):
+        raise RuntimeError("fig5b broke\nsecond line")
+
+    # the forked workers inherit the patch
+    monkeypatch.setitem(renders._FIGS, "fig5b", (renders._FIGS["fig5b"][0], broken))
+    paths, errors = draw_figures(runs[0], out_dir=tmp_path, figures=["fig5b", "fig2", "fig4"],
+                                 workers=2)
+    assert errors == {"fig5b": "RuntimeError: fig5b broke"}
+    assert [p.name for p in paths] == ["fig2.png", "fig4.png"]
+    with pytest.raises(RuntimeError, match="fig5b broke"):
+        render_run(runs[0], out_dir=tmp_path / "r", figures=["fig2", "fig5b"], workers=2)
+
+
+def test_choosing_the_cases_of_figures_imports_no_matplotlib_nor_scipy():
+    """What `validate` asks of the renders (each figure's case selection) loads neither
+    matplotlib nor scipy: a fresh interpreter checks every figure of a scenario."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from taichi_shear.runs.scenario import load_scenario\n"
+            "from taichi_shear.runs.preflight import check_figures\n"
+            "print(check_figures(load_scenario('scenarios/quickstart.yaml')))\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'matplotlib', 'scipy'}))\n")
+    from pathlib import Path
+
+    root = Path(renders.__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    assert out == ["['cases', 'animation']", "[]"]
