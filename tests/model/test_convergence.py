@@ -1,4 +1,4 @@
-"""Convergence of the lattice narrow band (mu = 1) to the continuum narrow band (issue 3).
+"""Convergence of the lattice narrow band (mu = 1) to the continuum narrow band.
 
 Uses benchmarks/convergence.py (one BandEngine step per band; every lattice band here takes
 milliseconds to a tenth of a second, so the "full" checks run in CI too).
@@ -158,7 +158,7 @@ def _zone_R_H(R_over_d, bands, replicas, seed):
     return R_H
 
 
-def _check_zone_convergence(R_H, tol_48):
+def _check_zone_convergence(R_H, tol_48, sigmas=0):
     (v32, e32), (v48, e48), (v16, e16) = R_H(32), R_H(48), R_H(16)
     (v32_end, e32_end) = R_H(32, "endpoints")
     # 16 neighbours and the endpoint costs are off by several hundredths ...
@@ -166,21 +166,26 @@ def _check_zone_convergence(R_H, tol_48):
     assert v32 - v32_end > 3 * np.hypot(e32, e32_end), (v32_end, e32_end, v32, e32)
     # ... 32 and 48 agree (at R/d 100 within 0.0013 R on three seeds with the smoothed peak,
     # benchmarks/convergence.md; the raw argmax's jumps had put 48 0.006-0.010 below 32 here)
-    assert abs(v48 - v32) < tol_48 + 3 * np.hypot(e48, e32), (v32, e32, v48, e48)
+    assert abs(v48 - v32) < tol_48 + sigmas * np.hypot(e48, e32), (v32, e32, v48, e48)
 
 
 @pytest.mark.usefixtures("taichi_cpu")
 def test_fluctuating_zone_converges_in_the_stencil_with_grain_costs():
-    """Issue 12, the fast version (R/d = 40, 8 x 1000 bands), free surface at H/R = 0.6 with
+    """The fast version (R/d = 40, 8 x 1000 bands), free surface at H/R = 0.6 with
     the default P(mu_eff): with chain-of-grains costs 32 and 48 neighbours agree within 0.012,
     while 16 neighbours are 0.04 below and endpoint costs at 32 neighbours 0.045 below (the
     long moves skipped the grains between their ends). R/d is the grain size, so this is a
-    coarser layer than the paper's; the paper-size check is the slow test below."""
-    _check_zone_convergence(_zone_R_H(40, 1000, 8, seed=4), tol_48=0.012)
+    coarser layer than the paper's; the paper-size check is the slow test below.
+
+    The bound on |R_H(48) - R_H(32)| is the spread measured over seeds 4, 1, 2, 3 (this
+    test's setting, _zone_R_H(40, 1000, 8, seed)): the differences were -0.0045, +0.0015,
+    -0.0001, -0.0032 R (sd 0.0027 R, jackknife errors of the difference 0.0026-0.0040 R);
+    the bound is 3 sd, 0.008 R."""
+    _check_zone_convergence(_zone_R_H(40, 1000, 8, seed=4), tol_48=0.008)
 
 
 @pytest.mark.slow
 @pytest.mark.usefixtures("taichi_cpu")
 def test_fluctuating_zone_converges_in_the_stencil_at_the_papers_grain_size():
     """The same at R/d = 100 with 16 x 4000 bands (benchmarks/zone_convergence.py's setting)."""
-    _check_zone_convergence(_zone_R_H(100, 4000, 16, seed=1), tol_48=0.010)
+    _check_zone_convergence(_zone_R_H(100, 4000, 16, seed=1), tol_48=0.010, sigmas=3)

@@ -304,3 +304,116 @@ def test_results_written_before_the_smoothed_peak_are_another_run(tmp_path, caps
     assert "other settings (sampling.peak)" in err and "--overwrite" in err, err
     assert main(["run", str(path), "--out", str(out), "--quiet", "--overwrite"]) == 0
     assert yaml.safe_load((out / "scenario.yaml").read_text())["sampling"]["peak"] == "smoothed"
+
+
+# --- SIGTERM, a second Ctrl-C, a kill inside an atomic write ----------------------------------
+def test_sigterm_stops_like_ctrl_c_and_the_run_resumes_identically(tmp_path, reference):
+    """SIGTERM (what a batch scheduler or `kill` sends) from another process: the running
+    case saves a checkpoint, the run exits 130 with the one-line resume message, and the
+    next run finishes it to the uninterrupted run's numbers."""
+    path = write(tmp_path, RESUME)
+    out = tmp_path / "out"
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear", "run", str(path), "--out",
+                             str(out), "--quiet", "--checkpoint-seconds", "0"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    info_path = out / ".partial" / "checkpoint.json"
+    deadline = time.monotonic() + 180
+    sent = False
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            seen = json.loads(info_path.read_text())
+        except (OSError, ValueError):
+            seen = None
+        if seen and seen["case"] == 1 and seen["steps"] >= 100:
+            proc.send_signal(signal.SIGTERM)
+            sent = True
+            break
+        time.sleep(0.005)
+    _, err = proc.communicate(timeout=300)
+    assert sent, f"the run ended (status {proc.returncode}) before SIGTERM: {err[-2000:]}"
+    assert proc.returncode == 130, err
+    line = one_line(err)
+    assert "1 of 3 cases are kept" in line and "run the same command again to resume" in line
+    info = json.loads(info_path.read_text())
+    assert info["case"] == 1 and 100 <= info["steps"] < info["total_steps"]
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert_same_results(reference, out)
+
+
+def test_a_second_ctrl_c_stops_at_once(tmp_path, reference, capsys, monkeypatch):
+    """The first Ctrl-C asks the running case to finish its chunk and save a checkpoint; a
+    second one stops at once: no chunk after it is computed and no checkpoint is saved at
+    it. What was saved before is kept, and the rerun is identical."""
+    import taichi_shear.runs.compute as run_module
+    from taichi_shear.runs.checkpoint import CaseCheckpoint
+
+    real = run_module.run_case
+    at, after = [], []
+
+    def two_ctrl_c_inside_case_1(case, progress=None, **kw):
+        def progress2(steps):
+            if at:
+                after.append(steps)              # a chunk computed after the second Ctrl-C
+            progress(steps)
+            if case.H_over_R == 1.5 and steps >= 150 and not at:
+                at.append(steps)
+                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGINT)
+        return real(case, progress=progress2, **kw)
+
+    saves = []
+    real_save = CaseCheckpoint.save
+    monkeypatch.setattr(CaseCheckpoint, "save",
+                        lambda self, state: (saves.append(int(state["engine"]["steps"])),
+                                             real_save(self, state))[1])
+    monkeypatch.setattr(run_module, "run_case", two_ctrl_c_inside_case_1)
+    path = write(tmp_path, RESUME)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 130
+    line = one_line(capsys.readouterr().err)
+    assert "1 of 3 cases are kept" in line and "run the same command again to resume" in line
+    assert at and not after                          # stopped inside the chunk's callback
+    assert at[0] not in saves                        # no checkpoint saved at the stop
+    monkeypatch.setattr(run_module, "run_case", real)
+    monkeypatch.setattr(CaseCheckpoint, "save", real_save)
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert_same_results(reference, out)
+
+
+_DIE_WRITING = """
+import os, signal, sys
+import taichi_shear.results as results
+real = results.atomic_write
+
+def atomic_write(path, write):
+    if path.name == "001.npz":                 # killed with the case file half written
+        def half(f):
+            f.write(b"PK\\x03\\x04 half a zip")
+            f.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(path, half)
+    return real(path, write)
+
+results.atomic_write = atomic_write
+from taichi_shear.cli import main
+sys.exit(main(["run", sys.argv[1], "--out", sys.argv[2], "--quiet"]))
+"""
+
+
+def test_a_kill_inside_an_atomic_write_leaves_no_half_file(tmp_path, uninterrupted):
+    """SIGKILL while a case file is being written: only its temporary twin exists, never a
+    half-written cases/001.npz; the rerun computes the case again and is identical to an
+    uninterrupted run, with no temporary file left behind."""
+    path = tiny(tmp_path)
+    out = tmp_path / "out"
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    proc = subprocess.run([sys.executable, "-c", _DIE_WRITING, str(path), str(out)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    stage = out / ".partial"
+    assert (stage / "cases" / "000.npz").exists() and not (stage / "cases" / "001.npz").exists()
+    assert [p.name for p in (stage / "cases").glob(".001.npz.tmp-*")]     # the half file
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert_same_results(uninterrupted(), out)
+    assert not list(out.rglob("*.tmp-*")), list(out.rglob("*.tmp-*"))
