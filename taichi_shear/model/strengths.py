@@ -173,16 +173,21 @@ class Strengths:
             tail = (1.0 + w) + np.clip((u - (1.0 - t)) / t, 0.0, 1.0) if t > 0 else 0.0
             return _unit_mean(np.where(u <= 1.0 - t, core, tail))
         if d in ("lognormal", "gamma", "weibull"):
-            from scipy import stats
-
             v = TRUNCATION + (1.0 - 2.0 * TRUNCATION) * u
             if d == "lognormal":
+                # ndtri is what scipy.stats.norm.ppf computes (the same bits), without the
+                # second or so of importing scipy.stats before the default case's first band
+                from scipy.special import ndtri
+
                 s = math.sqrt(math.log1p(w * w))
-                q = np.exp(-0.5 * s * s + s * stats.norm.ppf(v))
-            elif d == "gamma":
-                q = stats.gamma.ppf(v, 1.0 / (w * w))
+                q = np.exp(-0.5 * s * s + s * ndtri(v))
             else:
-                q = stats.weibull_min.ppf(v, _weibull_shape(w))
+                from scipy import stats
+
+                if d == "gamma":
+                    q = stats.gamma.ppf(v, 1.0 / (w * w))
+                else:
+                    q = stats.weibull_min.ppf(v, _weibull_shape(w))
             return _unit_mean(q)
         vals = np.sort(np.asarray(self.values, dtype=float))
         return np.quantile(vals, u)

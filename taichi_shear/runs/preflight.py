@@ -171,10 +171,7 @@ def check_memory(scenario: Scenario, available: int | None = None) -> dict:
     """
     if scenario.model == "narrow":
         return {"largest_case": None, "available_bytes": None}
-    from ..model.engine.runtime import import_taichi
-
-    import_taichi()
-    from ..model.engine.band_engine import memory_estimate
+    from ..model.engine.sizes import memory_estimate      # no taichi: validate stays quick
 
     if available is None:
         available = available_memory()

@@ -19,9 +19,13 @@ plain (n_r, n_h) grids: `interior` and `embed` convert.
 """
 import numpy as np
 
-from .stencil import MAX_CELLS
+__all__ = ["Layout", "MAX_CELLS"]
 
-__all__ = ["Layout"]
+#: The most grains one move of any stencil pays for (48 neighbours: 8). The device's move
+#: tables are flat, a row of MAX_CELLS per move (`mcoff`, `mcw`), so a row starts at a
+#: compile-time multiple of m: no stride is loaded per move. (Here, not in stencil.py, so
+#: that the layout and the memory estimate need no taichi.)
+MAX_CELLS = 8
 
 
 class Layout:

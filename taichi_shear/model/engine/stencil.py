@@ -16,12 +16,9 @@ cost more than they saved.
 import numpy as np
 import taichi as ti
 
-__all__ = ["stencil_funcs", "crossers", "MAX_CELLS"]
+from .layout import MAX_CELLS
 
-#: The most grains one move of any stencil pays for (48 neighbours: 8). The device's move
-#: tables are flat, a row of MAX_CELLS per move (`mcoff`, `mcw`), so a row starts at a
-#: compile-time multiple of m: no stride is loaded per move.
-MAX_CELLS = 8
+__all__ = ["stencil_funcs", "crossers", "MAX_CELLS"]
 
 
 def crossers(lattice):
