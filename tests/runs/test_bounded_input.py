@@ -66,7 +66,8 @@ def test_deep_recursive_or_oversize_yaml_is_refused(tmp_path, capsys, text, says
     code, err = cli("validate", str(path), capsys=capsys)
     assert code == 2
     line = one_line(err)
-    assert says in line and "the limit is" in line or "recursive" in line
+    assert says in line, line
+    assert "the limit is" in line or says == "recursive", line
 
 
 def test_a_bomb_in_a_set_value_is_refused(tmp_path, capsys):
