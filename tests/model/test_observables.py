@@ -153,3 +153,60 @@ def test_error_bars_are_honest_on_a_broad_zone_at_the_papers_grain_size():
         errors = np.array([getattr(r, name).stderr for r in runs])
         ratio = values.std(ddof=1) / np.sqrt(np.mean(errors ** 2))
         assert 0.7 < ratio < 1.45, (name, ratio)
+
+
+# --- the small contracts: each stated in a docstring, each checked against its definition ----
+def test_an_estimate_is_frozen_and_prints_its_error_to_two_digits():
+    import dataclasses
+
+    from taichi_shear.model.observables import Estimate
+
+    e = Estimate(0.123456, 0.012345)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        e.value = 1.0
+    assert hash(e) == hash(Estimate(0.123456, 0.012345))
+    assert str(e) == "0.1235 ± 0.012"
+    assert str(Estimate(0.5, None)) == "0.5 (no error estimate)"
+
+
+def test_the_smoothing_kernel_is_a_gaussian_of_half_the_zones_width():
+    """smoothed_profile is s convolved with a unit-area Gaussian of sigma = max(1, sd / 2),
+    sd the standard deviation of s itself, renormalised at the edges: computed here by the
+    definition, sample by sample."""
+    s = np.exp(-0.5 * ((np.arange(60) + 0.5 - 27.0) / 6.0) ** 2)
+    s[40] += 0.3                                        # not a Gaussian: the width matters
+    xs = np.arange(60) + 0.5
+    sd = np.sqrt(np.sum(s * (xs - np.sum(s * xs) / s.sum()) ** 2) / s.sum())
+    sigma = max(1.0, sd / 2)
+    k = np.exp(-0.5 * ((xs[:, None] - xs[None, :]) / sigma) ** 2)
+    k[np.abs(xs[:, None] - xs[None, :]) > np.ceil(4 * sigma)] = 0.0
+    want = (k @ s) / k.sum(axis=1)
+    np.testing.assert_allclose(smoothed_profile(s), want, rtol=1e-12)
+
+
+def test_an_unknown_peak_is_refused():
+    from taichi_shear.model.observables import _peak_and_width
+
+    with pytest.raises(ValueError, match=r"peak must be one of \('smoothed', 'raw'\) \(got 'max'\)"):
+        _peak_and_width(np.ones(10), "max")
+
+
+def test_three_replicas_of_one_band_keep_a_width_error():
+    """Only where every leave-one-out subset is a single band (2 replicas of 1 band) is W's
+    error dropped; with 3 replicas each subset holds two bands, whose spread is an error."""
+    om = omega_rows([[5], [7], [9]])
+    _, W = band_center_width(om, n_bands=1, R_over_d=10, j=0)
+    assert W.stderr is not None and W.stderr > 0
+    _, W2 = band_center_width(omega_rows([[5], [7]]), n_bands=1, R_over_d=10, j=0)
+    assert W2.stderr is None
+
+
+def test_axis_height_is_the_mean_height_of_the_closed_bands():
+    from taichi_shear.model.observables import KIND_CLOSED, KIND_OPEN, axis_height
+
+    kinds = np.array([[KIND_CLOSED, KIND_OPEN, KIND_CLOSED], [KIND_CLOSED, KIND_CLOSED, KIND_OPEN]])
+    ends = np.zeros((2, 3, 2), dtype=np.int64)
+    ends[..., 1] = [[4, 99, 6], [8, 10, 99]]            # the open bands' heights do not count
+    est = axis_height(kinds, ends, R_over_d=10)
+    assert est.value == pytest.approx((0.5 + 0.9) / 2)   # per replica 5/10 and 9/10, pooled 28/4
+    assert axis_height(np.full((2, 3), KIND_OPEN), ends, 10) is None

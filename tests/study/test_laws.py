@@ -679,3 +679,106 @@ def test_axial_shape_comes_from_the_resolved_lams():
     # without the rule (every lam fixes the shape) the result is the joint fit
     joint = fit_axial(cases, pos, transitions=trans, min_decaying_rows=1, min_decades=0.0)
     assert all(v["shape"] for v in joint.extra["per_lambda"].values())
+
+
+# --- the position fit against an independent least squares, and its small contracts ------------
+def _noisy_unequal(seed=11):
+    """Position data with noise and unequal stderrs (weights that matter)."""
+    rng = np.random.default_rng(seed)
+    cases = make_cases()
+    for case in cases:
+        se = float(rng.uniform(0.001, 0.01))
+        case["R_H_over_R"] = {"value": case["R_H_over_R"]["value"] + se * rng.normal(),
+                              "stderr": se}
+    return cases
+
+
+def test_position_fit_equals_scipys_curve_fit_with_the_same_weights():
+    """a, b, c, their stderrs and intervals are scipy.optimize.curve_fit's on 1 - R_H/R =
+    f(lam) (H/R)^(5/2) with sigma = the stderrs (covariance scaled by max(1, reduced chi2)),
+    with Student-t intervals; f fitted freely per lam is the weighted slope through 0."""
+    from scipy import stats
+
+    from taichi_shear.study.laws.logistic import parse_lam
+
+    cases = _noisy_unequal()
+    res = fit_position(cases)
+    lam = np.array([parse_lam(c["lam"]) for c in cases])
+    H = np.array([c["H_over_R"] for c in cases])
+    y = np.array([1.0 - c["R_H_over_R"]["value"] for c in cases])
+    se = np.array([c["R_H_over_R"]["stderr"] for c in cases])
+    popt, pcov = optimize.curve_fit(lambda X, a, b, c: logistic_f(X[0], a, b, c) * X[1] ** 2.5,
+                                    np.vstack([lam, H]), y, p0=[2.5, -1.5, 1.0], sigma=se,
+                                    absolute_sigma=True, check_finite=False)
+    dof = len(y) - 3
+    red = float(np.sum(((logistic_f(lam, *popt) * H ** 2.5 - y) / se) ** 2) / dof)
+    assert res.reduced_chi2 == pytest.approx(red, rel=1e-6)
+    err = np.sqrt(np.diag(pcov) * max(1.0, red))
+    q = stats.t.ppf(0.975, dof)
+    for k, name in enumerate("abc"):
+        assert res.params[name] == pytest.approx(popt[k], rel=1e-6)
+        assert res.stderr[name] == pytest.approx(err[k], rel=1e-4)
+        lo, hi = res.intervals[name]
+        assert (lo, hi) == pytest.approx((popt[k] - q * err[k], popt[k] + q * err[k]), rel=1e-4)
+    for key, free in res.extra["f_free_per_lambda"].items():
+        idx = [i for i, c in enumerate(cases) if str(c["lam"]) == key or
+               (key != "inf" and c["lam"] != "inf" and float(key) == float(c["lam"]))]
+        x, w = H[idx] ** 2.5, 1.0 / se[idx]
+        assert free["value"] == pytest.approx(np.sum(x * y[idx] * w ** 2) / np.sum((x * w) ** 2),
+                                              rel=1e-12)
+        assert free["stderr"] == pytest.approx(1.0 / np.sqrt(np.sum((x * w) ** 2)), rel=1e-12)
+        assert free["n_points"] == len(idx) == len(HS)
+
+
+def test_position_refusals_name_what_is_missing():
+    with pytest.raises(FitError, match=r"all 6 open cases are at one lam = 1\.0; b and c of "
+                                       r"f\(lam\) are not identifiable"):
+        fit_position(make_cases(lams=[1.0]))
+    # every lam on the upper plateau of the logistic: c is not fixed by the data
+    with pytest.raises(FitError, match=r"the data do not constrain c .*nearly flat over the "
+                                       r"data's lam = 1e\+07|10000000"):
+        fit_position(make_cases(lams=[1e7, 1e8, 1e9, "inf"]))
+
+
+def test_least_squares_contracts():
+    from taichi_shear.study.laws.least_squares import (check_confidence, finish_fit, need_points,
+                                                       raw_covariance)
+
+    need_points(4, 3, "w")                                # one degree of freedom is enough
+    with pytest.raises(FitError, match=r"w: 3 usable point\(s\) for 3 parameter\(s\); need at least 4"):
+        need_points(3, 3, "w")
+    for bad in (0.0, 1.0, -0.5, 1.5):
+        with pytest.raises(FitError, match=r"confidence must be in \(0, 1\)"):
+            check_confidence(bad)
+    check_confidence(0.5)
+    J = np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 1.0], [3.0, 3.0, 0.0], [1.0, 1.0, 2.0]])
+    with pytest.raises(FitError, match=r"w: the data do not constrain a, b \(rank-deficient"):
+        raw_covariance(J, ["a", "b", "c"], "w")
+    J = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 2.0]])
+    np.testing.assert_allclose(raw_covariance(J, ["a", "b"], "w"), np.linalg.inv(J.T @ J))
+    resid = np.array([1.0, -1.0, 2.0])
+    with pytest.raises(FitError, match="non-finite parameters or covariance"):
+        finish_fit("w", ["a"], np.array([1.0]), np.array([[np.nan]]), resid, resid,
+                   confidence=0.95)
+    with pytest.raises(FitError, match="non-finite parameters or covariance"):
+        finish_fit("w", ["a"], np.array([np.inf]), np.array([[1.0]]), resid, resid,
+                   confidence=0.95)
+
+
+def test_logistic_contracts():
+    from taichi_shear.study.laws.logistic import c_grid, parse_lam
+
+    for text in ("inf", "+inf", "Infinity", " +infinity "):
+        assert parse_lam(text) == math.inf
+    for bad in (True, False, None, "x", -1.0, float("nan"), [1]):
+        with pytest.raises(FitError, match=r"^lam must be a number >= 0 or 'inf' \(got .*\)$"):
+            parse_lam(bad)
+    with pytest.raises(FitError, match=r"logistic_f: c must be finite \(got nan\)"):
+        logistic_f(1.0, 1.0, 1.0, float("nan"))
+    with pytest.raises(FitError, match=r"^logistic_f: lam must be >= 0 \(got NaN or a negative"):
+        logistic_f(np.array([1.0, -1.0]), 1.0, 1.0, 1.0)
+    # the grid of c: the data's ln lam range plus 4 e-folds each side, 241 points
+    grid = c_grid(np.array([0.0, 0.01, 1.0, 100.0, math.inf]))
+    assert len(grid) == 241
+    assert grid[0] == pytest.approx(-math.log(100.0) - 4.0) and \
+        grid[-1] == pytest.approx(-math.log(0.01) + 4.0)
