@@ -165,7 +165,7 @@ def _check_zone_convergence(R_H, tol_48, sigmas=0):
     assert v32 - v16 > 0.01 + 3 * np.hypot(e16, e32), (v16, e16, v32, e32)
     assert v32 - v32_end > 3 * np.hypot(e32, e32_end), (v32_end, e32_end, v32, e32)
     # ... 32 and 48 agree (at R/d 100 within 0.0013 R on three seeds with the smoothed peak,
-    # benchmarks/convergence.md; the raw argmax's jumps had put 48 0.006-0.010 below 32 here)
+    # benchmarks/convergence.md; the raw argmax's jumps put 48 0.006-0.010 below 32 here)
     assert abs(v48 - v32) < tol_48 + sigmas * np.hypot(e48, e32), (v32, e32, v48, e48)
 
 

@@ -247,7 +247,7 @@ print(r.R_H.value)
 
 def test_single_precision_compiles_without_warnings():
     """f32 kernels are cast throughout: compiling them (no offline cache) prints no Taichi
-    'Assign may lose precision' warning (it used to flood stderr)."""
+    'Assign may lose precision' warning (one per cast would flood stderr)."""
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", TI_OFFLINE_CACHE="0")
     proc = subprocess.run([sys.executable, "-c", _F32_SCRIPT], env=env, capture_output=True,
                           text=True, timeout=300)
@@ -277,7 +277,7 @@ def test_steps_one_at_a_time_are_the_fused_band(move_cost):
 
 def test_importing_the_engine_prints_nothing_on_stdout():
     """stdout belongs to --json output: whichever module imports Taichi first, its banner
-    stays off it (it used to lead the JSON of `bench engine --breakdown --json`)."""
+    stays off it (it would lead the JSON of `bench engine --breakdown --json`)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("ENABLE_TAICHI_HEADER_PRINT", "TI_SKIP_VERSION_CHECK")}
     out = subprocess.run([sys.executable, "-c", "import taichi_shear.model.engine"], env=env,

@@ -1,4 +1,4 @@
-"""The linear split-bottom cell (issue 20): its exact references and what a valid run needs.
+"""The linear split-bottom cell: its exact references and what a valid run needs.
 
 The continuum narrow band is the vertical line above the split for any p(h); the lattice's
 fluctuation-free band is that column exactly; the engine is the scipy minimum band after

@@ -20,7 +20,7 @@ from helpers import RESUME, TINY, assert_same_results, one_line, snapshot, tiny,
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 
-# --- finding 4: the narrow solver at extreme inputs --------------------------------------
+# --- the narrow solver at extreme inputs -------------------------------------------------
 @pytest.mark.parametrize("H, lam", [(1e-9, 1e300), (1e-300, 0.0), (1e-6, 1e3), (1e-12, math.inf),
                                     (3e-6, 1e-300), (9.9e-6, 1.0)])
 def test_narrow_band_of_a_thin_layer_is_finite(H, lam):

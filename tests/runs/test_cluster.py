@@ -1,4 +1,4 @@
-"""The cases of a scenario on a Dask cluster (issue 11): the numbers are the serial run's.
+"""The cases of a scenario on a Dask cluster: the numbers are the serial run's.
 
 A LocalCluster of two spawned workers (`taichi-shear run --workers 2`), a scheduler and two
 workers started here as separate processes on 127.0.0.1 (`--scheduler ADDRESS`, and
@@ -263,7 +263,7 @@ def test_simulate_many_on_a_cluster_equals_simulate_here(scheduler):
         assert there.summary() | {"seconds": 0} == here.summary() | {"seconds": 0}
 
 
-# --- the transitions: one task per lam (issue 18) -------------------------------------------
+# --- the transitions: one task per lam -------------------------------------------------------
 TRANSITIONS = """\
 name: trans
 lattice: {R_over_d: 16, stencil: 16}

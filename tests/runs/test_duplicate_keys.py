@@ -20,7 +20,7 @@ from helpers import RESUME, TINY, assert_same_results, one_line, snapshot, tiny,
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 
-# --- finding 6: duplicate keys -----------------------------------------------------------
+# --- duplicate keys ----------------------------------------------------------------------
 @pytest.mark.parametrize("text, line, key", [
     ("name: a\nname: b\ncases: [{H_over_R: 0.5, g: 1, P: 1}]\n", 2, "name"),
     ("name: a\nsampling:\n  bands: 5\n  seed: 2\n  bands: 6\ncases: [{H_over_R: 0.5, g: 1, P: 1}]\n",

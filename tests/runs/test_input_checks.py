@@ -1,4 +1,4 @@
-"""Issue 16, findings 7-10: targets and errors, --set values, unreadable inputs, Case fields.
+"""Targets and errors, --set values, unreadable inputs, Case fields.
 
 Each bad input is refused in one line naming where it came from (FILE:LINE or --set KEY), the
 key and what is allowed, with exit status 2; an error that cannot be estimated is None/null

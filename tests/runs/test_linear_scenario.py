@@ -1,4 +1,4 @@
-"""geometry: linear from a scenario file (issue 20): what it runs and writes, and what it
+"""geometry: linear from a scenario file: what it runs and writes, and what it
 refuses in the house style (one line naming the key, exit status 2, nothing written)."""
 import json
 

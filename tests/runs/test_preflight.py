@@ -20,7 +20,7 @@ from helpers import RESUME, TINY, assert_same_results, one_line, snapshot, tiny,
 pytestmark = pytest.mark.usefixtures("taichi_cpu")
 
 
-# --- finding 2: renders are checked first; a failing one keeps the numbers ----------------
+# --- renders are checked first; a failing one keeps the numbers ----------------
 def test_figure_requirements_are_checked_at_validation(tmp_path, capsys):
     text = TINY.format(name="f3", bands=20, renders="[fig3]")
     path = write(tmp_path, text)
@@ -70,7 +70,7 @@ def test_a_failing_render_keeps_the_numbers_and_exits_3(tmp_path, capsys, monkey
     assert not (out / ".partial").exists()
 
 
-# --- finding 3: memory and index range are checked before the compute --------------------
+# --- memory and index range are checked before the compute --------------------
 BIG = """\
 name: big
 lattice: {R_over_d: 2000}
@@ -113,7 +113,7 @@ def test_memory_estimate_every_accepted_size_fits_32_bits():
     assert memory_estimate(small.lattice(), 8, 500)["max_elements"] < INDEX_LIMIT
 
 
-# --- finding 5: arch ---------------------------------------------------------------------
+# --- arch ------------------------------------------------------------------------------
 def test_cuda_without_cuda_is_refused_before_anything_runs(tmp_path, capsys):
     from taichi_shear.model.engine.runtime import cuda_available
 

@@ -137,7 +137,7 @@ def test_fit_command_writes_fits_and_collapse_plots(tmp_path, capsys):
                 "fraction_bottom": 0.0, "seconds": 0.0})
     write_json(tmp_path / "summary.json", {"scenario": "synthetic", "cases": cases})
     # the coarse grid does not resolve the axial decay: fits.json is written and the exit
-    # status says that not every law could be fitted (issue 16: it was 0)
+    # status says that not every law could be fitted (3, not 0)
     assert main(["fit", str(tmp_path), "--json"]) == 3
     fits = _no_nan((tmp_path / "fits.json").read_text())
     captured = capsys.readouterr()

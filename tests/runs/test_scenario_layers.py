@@ -1,4 +1,4 @@
-"""The `layers:` key of a scenario (issue 20): read, checked at its line, run; one plain layer
+"""The `layers:` key of a scenario: read, checked at its line, run; one plain layer
 is the scenario without layers, byte for byte."""
 import json
 

@@ -3,7 +3,7 @@ runs the grid, refines each lam's transition to one row, fits the laws and draws
 
 CI runs the fast preset (R/d = 30: coarser grains, so other numbers; it checks the protocol and
 the physics' direction); `pytest -m slow` runs it at the paper's R/d = 100 on two lam, where
-the issue's criterion for the axial law (six decaying rows per lam over two decades) applies.
+the criterion for the axial law (six decaying rows per lam over two decades) applies.
 """
 import json
 import math
