@@ -6,10 +6,12 @@ R/d is the grain size (physics, not resolution). Per R/d (25, 50, 100, 200, 400)
 ``scenarios/grain_size.yaml`` with its preset (``taichi-shear run ... --set preset=rdN --out
 ROOT/rdN``): the same heights H/R (multiples of 0.04, whole rows at every R/d) and lam (0.01,
 0.1, 1, inf) at every R/d, and each lam's transition refined to one row (the `transitions`
-section). R/d 400 costs ~20x R/d 100 per band: fewer heights there, each with twice the bands,
-and its transition only at lam = 0.01, run apart with the others' sampling (``taichi-shear
-threshold ... --set preset=rd400_transition``). Each command resumes where a killed run stopped
-(a finished one is skipped), so rerunning this script after a kill loses at most a case.
+section). R/d 400 costs ~20x R/d 100 per band: its heights get twice the bands, in two runs
+(preset rd400, then ``scenarios/grain_size_400.yaml`` for the rest of the heights), and its
+transitions are run apart with the others' sampling, only at lam = 0.01 and inf (``taichi-shear
+threshold``: preset rd400_transition, and grain_size_400.yaml's preset transition_inf). Each
+command resumes where a killed run stopped (a finished one is skipped), so rerunning this script
+after a kill loses at most a case.
 
 Then, with the project's own fits (taichi_shear.study.laws.fit_laws, as ``taichi-shear fit``):
 the laws at each R/d with intervals, and with taichi_shear.study.grain_size the dependence on
@@ -41,7 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from taichi_shear.study import grain_size as gs  # noqa: E402
-from taichi_shear.study.laws import fit_laws  # noqa: E402
+from taichi_shear.study.laws import fit_laws, fit_width  # noqa: E402
 from taichi_shear.study.laws.result import jsonable  # noqa: E402
 
 from grain_size_report import draw, tables  # noqa: E402  (its sibling in benchmarks/)
@@ -49,8 +51,11 @@ from grain_size_report import draw, tables  # noqa: E402  (its sibling in benchm
 SCENARIO = "scenarios/grain_size.yaml"
 #: preset -> R/d, in the order they run (the cheap ones first)
 PRESETS = {"rd25": 25, "rd50": 50, "rd100": 100, "rd200": 200, "rd400": 400}
-#: R/d whose transitions are run apart (preset of the threshold command)
-APART = {400: "rd400_transition"}
+#: R/d whose transitions are run apart: (folder, scenario, preset) of each threshold command
+APART = {400: [("rd400_transition", SCENARIO, "rd400_transition"),
+               ("rd400_transition_inf", "scenarios/grain_size_400.yaml", "transition_inf")]}
+#: R/d with a second run of more heights: (folder, scenario), merged with the preset's cases
+MORE = {400: [("rd400_more", "scenarios/grain_size_400.yaml")]}
 KAPPA = 0.8          # the width law's exclusion: H/R <= KAPPA H*(lam)
 SPAN = 3             # R/d per sliding window
 REF_WIDTH = (0.32, "inf")   # the zone whose width sigma and the decay are compared with
@@ -69,10 +74,13 @@ def run_commands(root: Path, nice: int):
     for preset, rd in PRESETS.items():
         out.append((preset, rd, pre + ["taichi-shear", "run", SCENARIO, "--set", f"preset={preset}",
                                        "--out", str(root / preset), "--quiet"]))
-        if rd in APART:
-            p = APART[rd]
-            out.append((p, rd, pre + ["taichi-shear", "threshold", SCENARIO, "--set",
-                                      f"preset={p}", "--out", str(root / p), "--quiet"]))
+        for folder, scenario, p in APART.get(rd, []):
+            out.append((folder, rd, pre + ["taichi-shear", "threshold", scenario, "--set",
+                                           f"preset={p}", "--out", str(root / folder),
+                                           "--quiet"]))
+        for folder, scenario in MORE.get(rd, []):
+            out.append((folder, rd, pre + ["taichi-shear", "run", scenario, "--out",
+                                           str(root / folder), "--quiet"]))
     return out
 
 
@@ -96,22 +104,58 @@ def load_runs(root: Path) -> dict:
             print(f"no {root / preset / 'summary.json'}: R/d {rd} left out", flush=True)
             continue
         summary = json.loads((root / preset / "summary.json").read_text())
-        apart = root / APART.get(rd, "-") / "transitions.json"
-        if apart.exists():
-            tr = json.loads(apart.read_text())
-            summary["transitions"] = tr.get("transitions", tr)
-        fits = fit_laws(summary)
-        (root / preset / "fits.json").write_text(json.dumps(fits, indent=2) + "\n")
-        cost = sum(c["seconds"] for c in summary["cases"])
+        for folder, scenario in MORE.get(rd, []):
+            more = root / folder / "summary.json"
+            if more.exists():
+                summary["cases"] += json.loads(more.read_text())["cases"]
+            else:
+                print(f"no {more}: its heights left out at R/d {rd}", flush=True)
+        lams = []
+        for folder, _, _ in APART.get(rd, []):
+            apart = root / folder / "transitions.json"
+            if apart.exists():
+                tr = json.loads(apart.read_text())
+                lams += tr.get("transitions", tr)["lams"]
+            else:
+                print(f"no {apart}: its transitions left out at R/d {rd}", flush=True)
+        if lams:
+            summary["transitions"] = {"lams": lams}
         rows = [r for l in (summary.get("transitions") or {}).get("lams", []) for r in l["rows"]]
-        runs[rd] = {"summary": summary, "fits": fits,
+        runs[rd] = {"summary": summary, "preset": preset,
                     "compute_seconds": {
-                        "cases": round(cost, 1),
+                        "cases": round(sum(c["seconds"] for c in summary["cases"]), 1),
                         "transition_rows": round(sum(r["seconds"] for r in rows), 1)},
                     "n_cases": len(summary["cases"]), "n_rows": len(rows),
                     "bands": {"cases": sum(c["bands"] * c["replicas"] for c in summary["cases"]),
                               "rows": sum(r["bands_computed"] for r in rows)}}
     return runs
+
+
+def fit_runs(runs, hs, root: Path):
+    """The laws at each R/d (fit_laws, as ``taichi-shear fit``), written to its fits.json.
+
+    Where an R/d has no transition at some lam (R/d 400 at lam 0.1 and 1), the width law's cut
+    H/R <= 0.8 H*(lam) takes H* from the nearest R/d that has it (H* moves by ~0.01 R over the
+    study) rather than dropping the cut, which would let the points near the transition in and
+    steepen beta; the record says which H* were borrowed."""
+    for rd, run in runs.items():
+        summary = run["summary"]
+        fits = fit_laws(summary)
+        have = {lam_key(e["lam"]) for e in (summary.get("transitions") or {}).get("lams", [])}
+        borrowed = []
+        for lam in sorted({lam_key(c["lam"]) for c in summary["cases"]} - have):
+            near = sorted((abs(math.log(r / rd)), r) for r, l in hs if l == lam)
+            if near:
+                src = near[0][1]
+                borrowed.append({"lam": lam if lam == "inf" else float(lam), "H_star": {"value": hs[(src, lam)]["value"]},
+                                 "rows": [], "from_R_over_d": src})
+        if borrowed:
+            tr = {"lams": list((summary.get("transitions") or {}).get("lams", [])) + borrowed}
+            fits["width"] = fit_width(summary["cases"], transitions=tr).to_json()
+            fits["width"]["extra"]["H_star_borrowed"] = {b["lam"]: b["from_R_over_d"]
+                                                         for b in borrowed}
+        (root / run["preset"] / "fits.json").write_text(json.dumps(fits, indent=2) + "\n")
+        run["fits"] = fits
 
 
 def h_stars(runs) -> dict:
@@ -298,6 +342,7 @@ def main(argv=None):
     walls = [] if args.no_run else run_all(root, args.nice)
     runs = load_runs(root)
     hs = h_stars(runs)
+    fit_runs(runs, hs, root)
     series_w = observable_series(runs, hs, "W_H_over_R", cut=True)
     series_rh = observable_series(runs, hs, "R_H_over_R", cut=False)
     width = width_study(series_w)
@@ -308,7 +353,7 @@ def main(argv=None):
         "command": "python benchmarks/grain_size.py " + " ".join(argv or sys.argv[1:]),
         "commands": [" ".join(a) for _, _, a in run_commands(Path(args.root), args.nice)],
         "walls": walls, "kappa": KAPPA, "span": SPAN,
-        "runs": {str(rd): {k: v for k, v in r.items() if k not in ("summary", "fits")}
+        "runs": {str(rd): {k: v for k, v in r.items() if k not in ("summary", "fits", "preset")}
                  | {"fits": {law: r["fits"][law] for law in ("position", "width", "axial")}}
                  for rd, r in sorted(runs.items())},
         "width": width, "constants": table,
