@@ -107,3 +107,24 @@ def test_shipped_scenarios_validate(path, capsys):
     assert main(["validate", str(path)]) == 0
     if "presets:" in path.read_text():
         assert main(["validate", str(path), "--set", "preset=fast"]) == 0
+
+
+def test_absent_optional_sections_and_the_edges_of_ranges(tmp_path):
+    """An absent animation or transitions section is none (not its defaults); a margin of 0
+    (the automatic one) and precision: null (the accuracy level's) are accepted."""
+    minimal = "name: m\ncases: [{H_over_R: 0.5, lam: 1}]\n"
+    sc = load_scenario(write(tmp_path, minimal))
+    assert sc.animation is None and sc.transitions is None
+    assert sc.settings["animation"] is None and sc.settings["transitions"] is None
+    sc = load_scenario(write(tmp_path, minimal + "lattice: {margin: 0}\n"
+                             "numerics: {precision: null}\n", "edge.yaml"))
+    assert sc.lattice.margin == 0 and sc.numerics.precision == "f64"
+    with pytest.raises(ScenarioError, match=r"lattice\.margin: must be in \[0, 10000\] \(got -1\)"):
+        load_scenario(write(tmp_path, minimal + "lattice: {margin: -1}\n", "neg.yaml"))
+
+
+def test_a_preset_may_not_set_the_name(tmp_path):
+    text = GOOD + "presets: {quick: {name: other}}\n"
+    with pytest.raises(ScenarioError, match=r":\d+: presets\.quick\.name: unknown or not "
+                                            r"overridable key; allowed: description, model, "):
+        load_scenario(write(tmp_path, text))
