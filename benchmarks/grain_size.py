@@ -316,6 +316,23 @@ def position_spread(series_rh) -> dict:
     return out
 
 
+def coverage_compare(cache: Path, rd: int) -> dict:
+    """predict's coverage on the held-out simulations of benchmarks/predict_coverage.py at R/d
+    ``rd`` (its cached cases in ``cache``), with the measured grain-size dependence applied and
+    without it (the laws at their own R/d 100): what the dependence changes."""
+    import predict_coverage as pc
+    from taichi_shear.predict import load_constants
+
+    c = load_constants()
+    records = [json.loads(f.read_text()) for f in sorted(cache.glob("*.json"))]
+    records = [r for r in records if r.get("R_over_d") == rd]
+    out = {"R_over_d": rd, "n_cases": len(records), "cache": str(cache)}
+    for label, at in (("with_dependence", rd), ("without", 100)):
+        scored = pc.score(c, records, 0.95, at)
+        out[label] = scored["table"]
+    return out
+
+
 def git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
@@ -332,6 +349,9 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/grain_size", help="record OUT.json")
     ap.add_argument("--data", default="taichi_shear/predict/grain_size.json",
                     help="the dependence for predict")
+    ap.add_argument("--coverage", nargs=2, action="append", metavar=("R_OVER_D", "CACHE"),
+                    default=[], help="also score predict_coverage.py's cached cases at this R/d "
+                    "with and without the dependence (repeatable)")
     ap.add_argument("--tables", action="store_true",
                     help="print the record's tables (Markdown) and exit")
     args = ap.parse_args(argv)
@@ -376,6 +396,10 @@ def main(argv=None):
     data = gs.dependence_table(fac, sl[0], sl[-1], extra=extra,
                                position=(pf["factors"], psl[0], psl[-1]))
     (REPO / args.data).write_text(json.dumps(jsonable(data, "dependence"), indent=1) + "\n")
+    if args.coverage:
+        record["coverage"] = [coverage_compare(REPO / cache, int(rd))
+                              for rd, cache in args.coverage]
+        out.write_text(json.dumps(jsonable(record, "grain_size"), indent=1) + "\n")
     draw(record, REPO / "renders")
     print(f"wrote {out}, {args.data}, renders/grain_size_width.png, "
           f"renders/grain_size_transition.png")

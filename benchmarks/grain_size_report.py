@@ -189,4 +189,15 @@ def tables(record) -> str:
         if "gamma" in fit:
             lines.append(f"| {n} | {_iv(fit['gamma'], fit['interval'])} | "
                          f"{fit['reduced_chi2']:.2f} |")
+    for cov in record.get("coverage", []):
+        lines += ["", f"predict's coverage at R/d {cov['R_over_d']} ({cov['n_cases']} held-out "
+                  "cases): share inside the 95 % prediction interval (fit interval), median "
+                  "abs error", "", "| observable | n | with the dependence | without (the laws "
+                  "at R/d 100) |", "|---|---|---|---|"]
+        for name, w in cov["with_dependence"].items():
+            o = cov["without"].get(name, {})
+            lines.append(f"| {name} | {w['n']} | {100 * w['prediction']:.0f} % "
+                         f"({100 * w['fit']:.0f} %), {w['median_abs_error']:.4f} | "
+                         f"{100 * o.get('prediction', 0):.0f} % ({100 * o.get('fit', 0):.0f} %), "
+                         f"{o.get('median_abs_error', 0):.4f} |")
     return "\n".join(lines)
