@@ -33,7 +33,7 @@ from pathlib import Path
 from ..results import FIGURES, read_summary
 from ..texts import first_line
 from .common import load_cases
-from .jobs import plan, run_jobs
+from .jobs import collect, default_workers, plan, run_jobs
 from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
                    select_fig2, select_fig5b)
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
@@ -42,24 +42,24 @@ from .linear import draw_law, select_law
 __all__ = ["FIGURES", "render_run", "draw_figures", "check_figures"]
 
 
-# name -> (select: picks the cases or raises ValueError saying what is missing, draw)
-_FIGS = {"cases": (select_cases, draw_cases), "fig2": (select_fig2, draw_fig2),
-         "fig3": (select_fig3, draw_fig3), "fig4": (select_fig4, draw_fig4),
-         "fig5b": (select_fig5b, draw_fig5b), "animation": (select_animation, draw_animation),
-         "laws": (lambda cases, summary: summary, lambda summary, out: _fig_laws(summary, out)),
-         "linear_law": (lambda cases, summary: select_law(summary), draw_law)}
-
-
-def _draws() -> dict:
-    return {name: draw for name, (_, draw) in _FIGS.items()}
-
-
 def _fig_laws(summary, out_dir: Path) -> list:
     # fitted here from the summary (a run also writes them to fits.json: the same numbers)
     from .laws import draw_fits
     from ..study.laws import fit_laws
 
     return draw_fits(summary, fit_laws(summary), out_dir)
+
+
+# name -> (select: picks the cases or raises ValueError saying what is missing, draw)
+_FIGS = {"cases": (select_cases, draw_cases), "fig2": (select_fig2, draw_fig2),
+         "fig3": (select_fig3, draw_fig3), "fig4": (select_fig4, draw_fig4),
+         "fig5b": (select_fig5b, draw_fig5b), "animation": (select_animation, draw_animation),
+         "laws": (lambda cases, summary: summary, _fig_laws),
+         "linear_law": (lambda cases, summary: select_law(summary), draw_law)}
+
+
+def _draws() -> dict:
+    return {name: draw for name, (_, draw) in _FIGS.items()}
 
 
 def _figures_from_scenario(run_dir: Path):
@@ -132,12 +132,21 @@ def render_run(run_dir, out_dir=None, figures=None, workers=None) -> list:
     # Every figure picks its cases first, so a missing case stops the call before any file
     # is written.
     selected = [(name, _FIGS[name][0](cases, summary)) for name in names]
+    drawn = _draw_all(selected, out_dir, workers)
     paths = []
-    for got, err in run_jobs(plan(selected, _draws()), out_dir, workers):
+    for name in names:
+        got, err = drawn[name]
         if err is not None:
             raise err
         paths += got
     return paths
+
+
+def _draw_all(selected, out_dir: Path, workers) -> dict:
+    """{figure: (paths, None) or ([], exception)} of the selected figures (jobs.py)."""
+    workers = default_workers() if workers is None else max(1, int(workers))
+    jobs = plan(selected, _draws(), parts=workers)
+    return collect(jobs, run_jobs(jobs, out_dir, workers), out_dir)
 
 
 def _read_summary(run_dir: Path) -> dict:
@@ -184,20 +193,15 @@ def draw_figures(run_dir, out_dir=None, figures=None, workers=None) -> tuple[lis
             selected.append((name, _FIGS[name][0](cases, summary)))
         except Exception as err:        # noqa: BLE001 - one line per figure, the rest go on
             failed[name] = err
-    jobs = plan(selected, _draws())
-    drawn = {name: [] for name in names}
-    for job, (got, err) in zip(jobs, run_jobs(jobs, out_dir, workers)):
-        if err is not None:
-            failed.setdefault(job.figure, err)
-        drawn[job.figure] += got
+    drawn = _draw_all(selected, out_dir, workers)
     paths, errors = [], {}
     for name in names:
-        if name in failed:              # a figure is drawn whole or named: none of its files
-            err = failed[name]
+        got, err = drawn.get(name, ([], failed.get(name)))
+        if err is not None:             # a figure is drawn whole or named: none of its files
             text = f"{type(err).__name__}: {first_line(err)}"
             errors[name] = text + (f" ({damaged})" if damaged else "")
         else:
-            paths += drawn[name]
+            paths += got
     if damaged and "cases" in names and "cases" not in errors:
         # the per-case figure draws the readable cases; the others are named, not skipped
         errors["cases"] = f"not drawn for {damaged}"

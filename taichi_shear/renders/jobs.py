@@ -1,8 +1,10 @@
 """A run's figures as jobs, drawn side by side in worker processes when there are several.
 
-Each figure is one job, except "cases", which is one job per case; the jobs go to as many
-worker processes as this process may use cores (forked, so they start with what this process
-has imported and read, and nothing is pickled but the paths coming back), longest first.
+Each figure is one job, except "cases", one job per case, and "animation", one job per worker
+for a range of its frames (each reduced to the GIF's palette where it is drawn; the GIF is
+written here from them); the jobs go to as many worker processes as this process may use
+cores (forked, so they start with what this process has imported and read, and nothing is
+pickled but what comes back), longest first.
 Each process keeps one figure per size for the case panels (common.figure_slot), so the
 cases it draws share matplotlib's text and glyph caches. A job draws what it would draw
 alone: the files are the same whichever process draws them, and in whatever order.
@@ -16,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-__all__ = ["Job", "plan", "run_jobs", "default_workers"]
+__all__ = ["Job", "plan", "run_jobs", "collect", "default_workers"]
 
 # Rough cost of each figure at the shipped scenarios' sizes, to start the longest first (the
 # order in which jobs finish does not change what they write).
@@ -25,33 +27,73 @@ _COST = {"laws": 6, "animation": 5, "fig2": 4, "fig3": 3, "fig4": 3, "fig5b": 3,
 
 
 class Job:
-    """One figure (or one case of "cases"): `draw(selection, out_dir)` -> [paths]."""
+    """One figure, or a part of one: `draw(selection, out_dir)` -> [paths] (or, for a part
+    that `merge` puts together, what the merge takes)."""
 
-    def __init__(self, figure: str, draw, selection, part: int = 0):
-        self.figure, self.draw, self.selection, self.part = figure, draw, selection, part
+    def __init__(self, figure: str, draw, selection, merge=None):
+        self.figure, self.draw, self.selection, self.merge = figure, draw, selection, merge
 
     def run(self, out_dir: Path):
-        """(paths, None) or ([], the exception) when the drawing raised."""
+        """(what draw gave, None) or (None, the exception) when the drawing raised."""
         try:
             return list(self.draw(self.selection, out_dir)), None
         except Exception as err:       # noqa: BLE001 - one line per figure, the rest go on
-            return [], err
+            return None, err
 
 
-def plan(selected, draws) -> list:
+def plan(selected, draws, parts: int = 1) -> list:
     """[Job] of the selected figures, in the order their files are listed.
 
     Args:
         selected: [(figure name, its selection)] as the figures' select functions gave them.
         draws: {figure name: draw function}.
+        parts: how many parts the animation's frames are drawn in (the workers).
     """
+    from . import maps
+
     jobs = []
     for name, sel in selected:
         if name == "cases":
-            jobs += [Job(name, draws[name], [case], k) for k, case in enumerate(sel)]
+            jobs += [Job(name, draws[name], [case]) for case in sel]
+        elif name == "animation" and draws[name] is maps.draw_animation and parts > 1:
+            n = maps.frame_bands(sel).size
+            cuts = [round(n * i / parts) for i in range(parts + 1)]
+            jobs += [Job(name, _frames_of, (sel, range(lo, hi)), merge=maps.write_gif)
+                     for lo, hi in zip(cuts, cuts[1:]) if hi > lo]
         else:
             jobs.append(Job(name, draws[name], sel))
     return jobs
+
+
+def _frames_of(selection, out_dir):
+    from .maps import gif_frames
+
+    hit, frames = selection
+    return gif_frames(hit, frames)
+
+
+def collect(jobs, results, out_dir: Path) -> dict:
+    """{figure: (paths, None) or ([], the first exception)} from run_jobs' results, the
+    parts of a figure put together (its merge: the GIF written from the animation's frames)."""
+    got, failed, merge = {}, {}, {}
+    for job, (value, err) in zip(jobs, results):
+        got.setdefault(job.figure, [])
+        if err is not None:
+            failed.setdefault(job.figure, err)
+        else:
+            got[job.figure] += value
+        if job.merge is not None:
+            merge[job.figure] = job.merge
+    out = {}
+    for name, values in got.items():
+        if name in failed:
+            out[name] = ([], failed[name])
+            continue
+        try:
+            out[name] = (list(merge[name](values, out_dir)) if name in merge else values, None)
+        except Exception as err:          # noqa: BLE001 - as if the drawing had raised
+            out[name] = ([], err)
+    return out
 
 
 def default_workers() -> int:
@@ -65,7 +107,7 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-# The jobs of the pool being run: forked workers find them here by index.
+# The jobs of the pool being run: workers forked for them find them here by index.
 _JOBS: list = []
 _OUT: list = []
 
@@ -75,7 +117,8 @@ def _run_index(i: int):
 
 
 def run_jobs(jobs, out_dir: Path, workers: int | None = None) -> list:
-    """Draw every job; returns [(paths, None) or ([], exception)] in the order of `jobs`.
+    """Draw every job; returns [(what it drew, None) or (None, exception)] in the order of
+    `jobs`.
 
     Args:
         workers: processes to draw in (default: default_workers()); 1 draws here, in order.
@@ -90,7 +133,7 @@ def run_jobs(jobs, out_dir: Path, workers: int | None = None) -> list:
         finally:
             close_figure_slots()
     _prepare(jobs)
-    order = sorted(range(len(jobs)), key=lambda i: -_COST.get(jobs[i].figure, 1))
+    order = _longest_first(jobs)
     results = [None] * len(jobs)
     _JOBS[:] = jobs
     _OUT[:] = [out_dir]
@@ -101,12 +144,16 @@ def run_jobs(jobs, out_dir: Path, workers: int | None = None) -> list:
                 try:
                     results[i] = future.result()
                 except BrokenProcessPool:
-                    results[i] = ([], RuntimeError("the process drawing it ended without a "
-                                                   "result (killed, or out of memory)"))
+                    results[i] = (None, RuntimeError("the process drawing it ended without a "
+                                                     "result (killed, or out of memory)"))
     finally:
         _JOBS.clear()
         _OUT.clear()
     return results
+
+
+def _longest_first(jobs) -> list:
+    return sorted(range(len(jobs)), key=lambda i: -_COST.get(jobs[i].figure, 1))
 
 
 def _prepare(jobs):

@@ -186,7 +186,13 @@ def select_animation(cases, summary):
     return hit
 
 
-def animation_frames(hit, whole: bool = False):
+def frame_bands(hit) -> np.ndarray:
+    """The kept bands the animation shows, one per frame (at most MAX_FRAMES, evenly)."""
+    K = hit[1]["bands_sample"].shape[0]
+    return np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int))
+
+
+def animation_frames(hit, whole: bool = False, frames=None):
     """The animation's frames: each kept band of replica 0 over the occurrence map accumulated
     so far.
 
@@ -198,10 +204,15 @@ def animation_frames(hit, whole: bool = False):
     what changes (the map, the band, the frame and legend over them, the title) in the
     order a whole draw would.
 
+    A range of the frames (`frames`) is drawn as the whole animation would draw them (each
+    after its own first frame is laid out as the first frame is), so the animation may be
+    drawn in parts, in several processes, and put together.
+
     Args:
         hit: (stem, arrays) of the case, as select_animation gives it.
         whole: draw every frame as a whole figure, laid out afresh (the plain way, many
             times slower: what the frames drawn here are checked against).
+        frames: the frame numbers to draw, a range (default: all, range(len(frame_bands))).
     Returns:
         (n_frames, height, width, 3) uint8 RGB.
     """
@@ -210,7 +221,8 @@ def animation_frames(hit, whole: bool = False):
     R_over_d = int(arr["meta"]["R_over_d"])
     n_r, n_h = arr["r_over_R"].size, arr["h_over_R"].size
     K = sample.shape[0]
-    frames_at = np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int))
+    frames_at = frame_bands(hit)
+    wanted = range(frames_at.size) if frames is None else frames
     counts = np.zeros((n_r, n_h))
     ext = extent(arr)
     # Size the frame to the section (aspect="equal") plus room for the title and labels.
@@ -231,40 +243,57 @@ def animation_frames(hit, whole: bool = False):
     # What changes from frame to frame, in the order of a whole draw (by zorder: map, band,
     # frame, title, legend); the rest is the background.
     changing = [im, right, left, *ax.spines.values(), title, legend]
-    frames, background = [], None
-    nxt = 0
-    for k in range(K):
+    out, background = [], None
+    last = frames_at[wanted[-1]] if len(wanted) else -1
+    for k in range(last + 1):
         path = sample[k]
         path = path[path[:, 0] >= 0]
         counts[path[:, 0], path[:, 1]] += 1      # a path visits each node at most once
-        if nxt < frames_at.size and k == frames_at[nxt]:
-            nxt += 1
-            im.set_data(mirror(counts / (k + 1)))
-            r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
-            right.set_data(r, h)
-            left.set_data(-r, h)
-            title.set_text(f"case {stem}: {label}\nband {k + 1} of {K} (replica 0)")
-            if whole or not frames:
-                fig.canvas.draw()
-            else:
-                if background is None:
-                    fig.canvas.draw()                   # the settled layout, kept
-                    fig.set_layout_engine("none")
-                    for artist in changing:
-                        artist.set_animated(True)
-                    fig.canvas.draw()
-                    background = fig.canvas.copy_from_bbox(fig.bbox)
-                fig.canvas.restore_region(background)
+        i = int(np.searchsorted(frames_at, k))
+        if i >= frames_at.size or frames_at[i] != k or i not in wanted:
+            continue
+        im.set_data(mirror(counts / (k + 1)))
+        r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
+        right.set_data(r, h)
+        left.set_data(-r, h)
+        title.set_text(f"case {stem}: {label}\nband {k + 1} of {K} (replica 0)")
+        if whole or i == 0:
+            fig.canvas.draw()
+        else:
+            if background is None:
+                if not out:
+                    fig.canvas.draw()               # the first frame's layout, as frame 0's
+                fig.canvas.draw()                   # the next one, kept
+                fig.set_layout_engine("none")
                 for artist in changing:
-                    ax.draw_artist(artist)
-            frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+                    artist.set_animated(True)
+                fig.canvas.draw()
+                background = fig.canvas.copy_from_bbox(fig.bbox)
+            fig.canvas.restore_region(background)
+            for artist in changing:
+                ax.draw_artist(artist)
+        out.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     pyplot().close(fig)
-    return np.stack(frames)
+    return np.stack(out) if out else np.zeros((0, 0, 0, 3), np.uint8)
+
+
+def gif_frames(hit, frames=None) -> list:
+    """animation_frames as the GIF holds them: each reduced to its own palette of 256 colours
+    (what the GIF writer does to an RGB frame; done here, the parts of an animation are
+    reduced where they are drawn)."""
+    from PIL import Image
+
+    return [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE)
+            for f in animation_frames(hit, frames=frames)]
+
+
+def write_gif(images, out_dir: Path) -> list:
+    """animation.gif of gif_frames' images, FPS frames a second, looping."""
+    out = out_dir / "animation.gif"
+    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
+                   duration=int(1000 / FPS), loop=0)
+    return [out]
 
 
 def draw_animation(hit, out_dir: Path) -> list:
-    import imageio.v3 as iio
-
-    out = out_dir / "animation.gif"
-    iio.imwrite(out, animation_frames(hit), extension=".gif", duration=int(1000 / FPS), loop=0)
-    return [out]
+    return write_gif(gif_frames(hit), out_dir)

@@ -416,6 +416,9 @@ def test_animation_frames_are_the_whole_figure_drawn_per_band(runs):
                for i in range(len(fast) - 1)]
     assert all(c.any() for c in changed)
     assert not any(c[-5:, :].any() for c in changed)   # the x label's margin stays
+    # drawn in parts (as worker processes draw them), the frames are the same
+    parts = [animation_frames(hit, frames=range(lo, hi)) for lo, hi in ((0, 11), (11, 30))]
+    assert np.array_equal(np.concatenate(parts), fast)
 
 
 def test_figures_drawn_in_worker_processes_are_those_drawn_here(runs, tmp_path):
