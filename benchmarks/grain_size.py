@@ -268,6 +268,10 @@ def constants_table(runs, hs) -> dict:
         if None not in h["decay"]:
             add(f"decay_width[{lam}]", rd, h["decay"][1] - h["decay"][0], None, None)
     for name, t in table.items():
+        # f_free's stderr is the per-lam slope's, not scaled by the law's misfit: a chi^2 of
+        # one value over it would call every lam "moving"; the position factor answers that
+        if name.startswith("f_free["):
+            continue
         if t["stderr"][0] is not None and len(set(t["R_over_d"])) >= 3:
             t["trend"] = _try(gs.trend, t["R_over_d"], t["value"],
                               [max(s, 1e-6) for s in t["stderr"]])

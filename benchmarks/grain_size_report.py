@@ -62,7 +62,7 @@ def draw(record, out_dir: Path):
     plt.close(fig)
 
     table = record["constants"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.4))
     ax = axes[0]
     for lam, mk in zip(lams, "osD^"):
         t = table.get(f"H_star[{lam}]")
@@ -99,7 +99,8 @@ def draw(record, out_dir: Path):
     ax.set_yscale("log")
     ax.set_xlabel("R/d")
     ax.set_title("The axial decay's scale against the zone's width")
-    ax.legend(fontsize=7), ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
+    ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(out_dir / "grain_size_transition.png", dpi=110)
     plt.close(fig)
