@@ -6,6 +6,7 @@ truth; one test runs the deterministic lattice model against the continuum thres
 """
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -247,3 +248,31 @@ def test_threshold_command_interrupted_says_how_to_resume(tmp_path, capsys, monk
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "run the same command again to resume" in err[0]
     assert not (out / "transitions.json").exists()
+
+
+def test_finder_defaults_are_the_schemas_and_bad_settings_are_named():
+    """One set of defaults: the finder's are the scenario's transitions section's."""
+    import dataclasses
+    import hashlib
+    import json as _json
+
+    from taichi_shear.model.case import Case as _Case
+    from taichi_shear.runs.schema import SCHEMA
+    from taichi_shear.study.transition import FinderSettings, row_key
+
+    keys = SCHEMA["transitions"]["keys"]
+    for f in dataclasses.fields(FinderSettings):
+        if f.name in keys:
+            assert f.default == keys[f.name]["default"], f.name
+    for key, bad, allowed in (("plateau", 0.5, "in (0.5, 1)"), ("floor", 0.5, "in (0, 0.5)"),
+                              ("min_open_bands", 0, "an integer >= 1"),
+                              ("max_bands", 2.5, "an integer >= 1"),
+                              ("confidence", 1.0, "in (0, 1)")):
+        with pytest.raises(ValueError, match=rf"^transitions\.{key} must be {re.escape(allowed)} "
+                                             rf"\(got {re.escape(repr(bad))}\)$"):
+            FinderSettings(**{key: bad})
+    # a row's cache key is the digest of its case's JSON with sorted keys (caches on disk
+    # outlive the process that wrote them, so the key may not depend on dict order)
+    case = _Case(H_over_R=0.5, lam=1.0, R_over_d=20, replicas=2, bands=10, burn_in=1)
+    want = hashlib.sha256(_json.dumps(case.to_json(), sort_keys=True).encode()).hexdigest()[:24]
+    assert row_key(case) == want
