@@ -397,8 +397,10 @@ def main(argv=None):
              if "sigma" in table else None}
     pf = record["position_factors"]
     psl = [w for w in pf["pooled_sliding"] if "gamma" in w]
+    cur = width.get("pooled_curvature")
     data = gs.dependence_table(fac, sl[0], sl[-1], extra=extra,
-                               position=(pf["factors"], psl[0], psl[-1]))
+                               position=(pf["factors"], psl[0], psl[-1]),
+                               curvature=cur if cur and "gamma" in cur else None)
     (REPO / args.data).write_text(json.dumps(jsonable(data, "dependence"), indent=1) + "\n")
     if args.coverage:
         record["coverage"] = [coverage_compare(REPO / cache, int(rd))

@@ -13,8 +13,9 @@ answer at their R/d:
 
 Inside the measured range the factors are interpolated between the measured grain sizes;
 beyond it they are extrapolated with the exponent fitted over the end window of three R/d, and
-their interval grows with that exponent's uncertainty (taichi_shear.study.grain_size.dependence);
-the answer then says that it extrapolates. Omega_H(0)/Omega is not adjusted: the transition
+their interval grows with that exponent's uncertainty and holds a drift of the exponent as
+large as the measured R/d allow (taichi_shear.study.grain_size.dependence); the answer then says
+that it extrapolates. Omega_H(0)/Omega is not adjusted: the transition
 H*(lam) moves by about a grain over the measured range, and a warning says how far.
 """
 from __future__ import annotations
@@ -112,7 +113,9 @@ def grain_size_adjustment(R_over_d, observables, fitted_R_over_d=100):
                         f"extrapolated with W_H ~ (R/d)^{win['gamma']:.3f} "
                         f"[{win['interval'][0]:.3f}, {win['interval'][1]:.3f}] (fitted over "
                         f"R/d {win['R_over_d'][0]:g}-{win['R_over_d'][1]:g}); the interval "
-                        "grows with the exponent's uncertainty")
+                        "grows with the exponent's uncertainty"
+                        + (", and holds a drift of the exponent as large as the measured R/d "
+                           "allow" if "curvature" in table["width"] else ""))
     hs = _h_star_spread(table)
     if hs is not None and adjusted.get("Omega_H0") is not None:
         warnings.append(f"Omega_H(0)/Omega is the laws' at R/d {fitted_R_over_d:g}: over R/d "

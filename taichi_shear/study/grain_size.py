@@ -329,7 +329,9 @@ def pooled_curvature(series: Sequence[dict], *, confidence: float = CONFIDENCE,
                                              <= local["interval"][1]),
             "drift_significant": bool(not (delta["interval"][0] <= 0.0
                                            <= delta["interval"][1])),
-            "reduced_chi2": red, "n_points": int(n), "n_series": len(pts)}
+            "covariance": [[float(cov[-2, -2]), float(cov[-2, -1])],
+                           [float(cov[-1, -2]), float(cov[-1, -1])]],
+            "t_quantile": q, "reduced_chi2": red, "n_points": int(n), "n_series": len(pts)}
 
 
 def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,
@@ -376,7 +378,8 @@ def trend(R_over_d, values, stderr, *, confidence: float = CONFIDENCE,
 # --------------------------------------------------------------------------------------------
 
 def dependence_table(factors: dict, low_window: dict, high_window: dict, *,
-                     position: Optional[tuple] = None, extra=None) -> dict:
+                     position: Optional[tuple] = None, curvature: Optional[dict] = None,
+                     extra=None) -> dict:
     """The data file's content: a factor per measured R/d and the end windows' exponents.
 
     Args:
@@ -386,6 +389,9 @@ def dependence_table(factors: dict, low_window: dict, high_window: dict, *,
             measured range).
         position: optionally (factors, low_window, high_window) of 1 - R_H/R, the position
             law's scale f(lam) (H/R)^(5/2), in the same form.
+        curvature: optionally the width's ``pooled_curvature``: an extrapolation's interval
+            then also holds the quadratic's (a drift of the exponent as large as the data
+            allow), not only the end window's straight line.
         extra: anything else to record (the transition's measured spread, provenance),
             copied as is.
     Returns:
@@ -399,6 +405,10 @@ def dependence_table(factors: dict, low_window: dict, high_window: dict, *,
 
     out = {"reference_R_over_d": REFERENCE_R_OVER_D, "confidence": CONFIDENCE,
            "width": record(factors, low_window, high_window)}
+    if curvature is not None:
+        out["width"]["curvature"] = {k: curvature[k] for k in ("covariance", "t_quantile")}
+        out["width"]["curvature"].update(gamma=curvature["gamma"]["value"],
+                                         delta=curvature["delta"]["value"])
     if position is not None:
         out["position"] = record(*position)
     if extra:
@@ -413,14 +423,15 @@ def load_dependence(path=None) -> dict:
 
 
 def _factor_at(rec: dict, R_over_d: float, z: float, what: str):
-    """(ln factor, half-width of its interval in ln, extrapolated, note) of one record."""
+    """(ln factor, ln low, ln high of its interval, extrapolated, note) of one record."""
     u = np.log(np.asarray(rec["R_over_d"], float))
     lnf = np.asarray(rec["ln_factor"], float)
     lse = np.asarray(rec["ln_stderr"], float)
     ux = math.log(R_over_d)
     lo_rd, hi_rd = float(np.exp(u[0])), float(np.exp(u[-1]))
     if u[0] - 1e-12 <= ux <= u[-1] + 1e-12:
-        return (float(np.interp(ux, u, lnf)), z * float(np.interp(ux, u, lse)), False,
+        val, half = float(np.interp(ux, u, lnf)), z * float(np.interp(ux, u, lse))
+        return (val, val - half, val + half, False,
                 f"{what}: R/d {R_over_d:g} is inside the measured range {lo_rd:g}-{hi_rd:g}, "
                 f"interpolated between the measured grain sizes")
     end = "above" if ux > u[-1] else "below"
@@ -428,11 +439,23 @@ def _factor_at(rec: dict, R_over_d: float, z: float, what: str):
     win = rec[end]
     du = ux - u[k]
     g_half = 0.5 * (win["interval"][1] - win["interval"][0])
-    return (float(lnf[k] + win["gamma"] * du), z * float(lse[k]) + g_half * abs(du), True,
-            f"{what}: R/d {R_over_d:g} is outside the measured range {lo_rd:g}-{hi_rd:g}, "
+    val = float(lnf[k] + win["gamma"] * du)
+    half = z * float(lse[k]) + g_half * abs(du)
+    note = (f"{what}: R/d {R_over_d:g} is outside the measured range {lo_rd:g}-{hi_rd:g}, "
             f"extrapolated as (R/d)^{win['gamma']:.3f} [{win['interval'][0]:.3f}, "
             f"{win['interval'][1]:.3f}] (fitted over R/d {win['R_over_d'][0]:g}-"
             f"{win['R_over_d'][1]:g}); the interval grows with the exponent's uncertainty")
+    lo, hi = val - half, val + half
+    cur = rec.get("curvature")
+    if cur is not None:
+        # ln f = gamma u + delta u^2 about the reference; its interval joins the line's
+        uq = ux - math.log(REFERENCE_R_OVER_D)
+        g = np.array([uq, uq * uq])
+        mid = float(cur["gamma"] * uq + cur["delta"] * uq * uq)
+        hq = float(cur["t_quantile"]) * math.sqrt(float(g @ np.asarray(cur["covariance"]) @ g))
+        lo, hi = min(lo, mid - hq), max(hi, mid + hq)
+        note += ", and it holds a drift of the exponent as large as the measured R/d allow"
+    return val, lo, hi, True, note
 
 
 def dependence(R_over_d, table: Optional[dict] = None) -> dict:
@@ -443,7 +466,9 @@ def dependence(R_over_d, table: Optional[dict] = None) -> dict:
     factor, and its stderr, are interpolated linearly in ln(R/d) between the measured R/d;
     beyond it the end point is carried with the end window's exponent, ln f = ln f_end +
     gamma ln(R/d / R/d_end), and the interval's half-width grows by the exponent's half-width
-    times |ln(R/d / R/d_end)|: an extrapolation is only as good as the exponent.
+    times |ln(R/d / R/d_end)|: an extrapolation is only as good as the exponent. Where the
+    record holds the pooled curvature, the interval also holds the quadratic's, ln f = gamma u
+    + delta u^2 with its own interval: a drift of the exponent as large as the data allow.
 
     Args:
         R_over_d: the grain size, a finite number > 0.
@@ -472,9 +497,9 @@ def dependence(R_over_d, table: Optional[dict] = None) -> dict:
         if key not in table:
             out[f"{key}_factor"] = out[f"{key}_interval"] = None
             continue
-        val, half, extra_, note = _factor_at(table[key], float(R_over_d), z, what)
+        val, lo, hi, extra_, note = _factor_at(table[key], float(R_over_d), z, what)
         out[f"{key}_factor"] = math.exp(val)
-        out[f"{key}_interval"] = [math.exp(val - half), math.exp(val + half)]
+        out[f"{key}_interval"] = [math.exp(lo), math.exp(hi)]
         out["extrapolated"] = out["extrapolated"] or extra_
         out["notes"].append(note)
     for key, value in table.items():

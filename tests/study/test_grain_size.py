@@ -233,3 +233,31 @@ def test_predict_applies_the_measured_factors(tmp_path, monkeypatch):
                                                        / fac["factor"][-2])
     unknown, said = grain.grain_size_adjustment(400, obs, None)
     assert unknown == obs and "unknown" in said[0]
+
+
+def test_an_extrapolation_holds_the_drift_the_data_allow():
+    rng = np.random.default_rng(8)
+    series = []
+    for A in (0.02, 0.03, 0.05):
+        W, se = _series(-0.42, 0.02, rng, W100=A)
+        series.append({"R_over_d": RD, "W": W, "stderr": se})
+    fac = gs.grain_factors(series)
+    low = gs.pooled_power_law(series, window=(25, 100))
+    high = gs.pooled_power_law(series, window=(100, 400))
+    cur = gs.pooled_curvature(series)
+    line = gs.dependence_table(fac, low, high)
+    both = gs.dependence_table(fac, low, high, curvature=cur)
+    for rd in (1e3, 1e4):
+        a, b = gs.dependence(rd, line), gs.dependence(rd, both)
+        assert b["width_factor"] == pytest.approx(a["width_factor"])
+        assert b["width_interval"][0] <= a["width_interval"][0]
+        assert b["width_interval"][1] >= a["width_interval"][1]
+        # the quadratic's interval is in it: a drift as large as delta's bound
+        u = math.log(rd / 100.0)
+        g = np.array([u, u * u])
+        half = cur["t_quantile"] * math.sqrt(g @ np.asarray(cur["covariance"]) @ g)
+        mid = cur["gamma"]["value"] * u + cur["delta"]["value"] * u * u
+        assert b["width_interval"][0] <= math.exp(mid - half) * (1 + 1e-12)
+        assert b["width_interval"][1] >= math.exp(mid + half) * (1 - 1e-12)
+    inside = gs.dependence(200.0, both)
+    assert inside["width_interval"] == gs.dependence(200.0, line)["width_interval"]
