@@ -14,13 +14,13 @@ command resumes where a killed run stopped (a finished one is skipped), so rerun
 after a kill loses at most a case.
 
 Then, with the project's own fits (taichi_shear.study.laws.fit_laws, as ``taichi-shear fit``):
-the laws at each R/d with intervals, and with taichi_shear.study.grain_size the dependence on
-R/d: the width exponent gamma (W_H/R ~ (R/d)^gamma) per H/R and lam, over all R/d and over
-sliding windows of three R/d, with the curvature test of a drift towards -1/3; one gamma for
-all series (per-series prefactors) over the same windows; the common width factor W(R/d)/W(100);
-every constant's trend in ln(R/d) (does it move, within its intervals?); sigma and the axial
-decay's width against the zone's width. A width point enters where its case is open and
-H/R <= 0.8 H*(lam) at that R/d (the width law's rule).
+the laws at each R/d with intervals, and with taichi_shear.study.grain_size (and grain_drift)
+the dependence on R/d: the width exponent gamma (W_H/R ~ (R/d)^gamma) per H/R and lam, over all
+R/d and over sliding windows of three R/d, with the curvature test of a drift towards -1/3; one
+gamma for all series (per-series prefactors) over the same windows; the common width factor
+W(R/d)/W(100); every constant's trend in ln(R/d) (does it move, within its intervals?); sigma
+and the axial decay's width against the zone's width. A width point enters where its case is
+open and H/R <= 0.8 H*(lam) at that R/d (the width law's rule).
 
 Writes ROOT/rdN/fits.json, OUT.json (dated, with the commit and the commands), the measured
 dependence for predict (taichi_shear/study/grain_size.json) and the figures
@@ -42,6 +42,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from taichi_shear.study import grain_drift as gd  # noqa: E402
 from taichi_shear.study import grain_size as gs  # noqa: E402
 from taichi_shear.study.laws import fit_laws, fit_width  # noqa: E402
 from taichi_shear.study.laws.result import jsonable  # noqa: E402
@@ -147,7 +148,8 @@ def fit_runs(runs, hs, root: Path):
             near = sorted((abs(math.log(r / rd)), r) for r, l in hs if l == lam)
             if near:
                 src = near[0][1]
-                borrowed.append({"lam": lam if lam == "inf" else float(lam), "H_star": {"value": hs[(src, lam)]["value"]},
+                borrowed.append({"lam": lam if lam == "inf" else float(lam),
+                                 "H_star": {"value": hs[(src, lam)]["value"]},
                                  "rows": [], "from_R_over_d": src})
         if borrowed:
             tr = {"lams": list((summary.get("transitions") or {}).get("lams", [])) + borrowed}
@@ -217,9 +219,10 @@ def width_study(series) -> dict:
         args = (s["R_over_d"], s["W"], s["stderr"])
         per[f"H={h:g},lam={lam}"] = {
             "H_over_R": h, "lam": lam, "points": s, "fit": gs.power_law(*args),
-            "sliding": _try(gs.sliding_exponents, *args, span=SPAN) if len(args[0]) >= SPAN else [],
-            "local_slopes": gs.local_slopes(*args),
-            "curvature": _try(gs.curvature, *args) if len(args[0]) >= 4 else None}
+            "sliding": (_try(gd.sliding_exponents, *args, span=SPAN)
+                        if len(args[0]) >= SPAN else []),
+            "local_slopes": gd.local_slopes(*args),
+            "curvature": _try(gd.curvature, *args) if len(args[0]) >= 4 else None}
     full = [s for s in series.values() if len(s["R_over_d"]) >= 2]
     rds = sorted(PRESETS.values())
     windows = [(rds[i], rds[i + SPAN - 1]) for i in range(len(rds) - SPAN + 1)]
@@ -229,7 +232,7 @@ def width_study(series) -> dict:
             "pooled": gs.pooled_power_law(full),
             "pooled_sliding": [_try(gs.pooled_power_law, full, window=w) for w in windows],
             "pooled_pairs": [_try(gs.pooled_power_law, full, window=w) for w in pairs],
-            "pooled_curvature": _try(gs.pooled_curvature, full),
+            "pooled_curvature": _try(gd.pooled_curvature, full),
             "factors": gs.grain_factors(with_ref)}
 
 

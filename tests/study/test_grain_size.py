@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from taichi_shear.study import grain_drift as gd
 from taichi_shear.study import grain_size as gs
 
 RD = np.array([25.0, 50.0, 100.0, 200.0, 400.0])
@@ -49,7 +50,7 @@ def test_power_law_two_points_is_the_line_through_them():
 def test_sliding_windows_agree_on_a_pure_power_law_and_follow_a_drift():
     rng = np.random.default_rng(2)
     W, se = _series(-0.4, 0.005, rng)
-    windows = gs.sliding_exponents(RD, W, se, span=3)
+    windows = gd.sliding_exponents(RD, W, se, span=3)
     assert [w["R_over_d"] for w in windows] == [[25, 100], [50, 200], [100, 400]]
     for w in windows:
         assert w["interval"][0] <= -0.4 <= w["interval"][1]
@@ -57,7 +58,7 @@ def test_sliding_windows_agree_on_a_pure_power_law_and_follow_a_drift():
     u = np.log(RD / 100.0)
     d = (-1 / 3 + 0.45) / (2 * u[-1])
     W = 0.03 * np.exp(-0.45 * u + d * u ** 2)
-    windows = gs.sliding_exponents(RD, W, W * 1e-3, span=3)
+    windows = gd.sliding_exponents(RD, W, W * 1e-3, span=3)
     slopes = [w["gamma"] for w in windows]
     assert slopes == sorted(slopes) and slopes[-1] - slopes[0] > 0.05
 
@@ -67,13 +68,13 @@ def test_curvature_finds_a_built_in_drift_and_none_in_a_power_law():
     u = np.log(RD / 100.0)
     d = (-1 / 3 + 0.45) / (2 * u[-1])
     W = 0.03 * np.exp(-0.45 * u + d * u ** 2)
-    cur = gs.curvature(RD, W, W * 1e-3)
+    cur = gd.curvature(RD, W, W * 1e-3)
     assert cur["drift_significant"]
     assert cur["delta"]["value"] == pytest.approx(d, rel=1e-3)
     assert cur["local_exponent_at_max"]["value"] == pytest.approx(-1 / 3, abs=1e-3)
     assert cur["target_in_local_interval"]
     W, se = _series(-0.41, 1e-3, rng)
-    cur = gs.curvature(RD, W, se)
+    cur = gd.curvature(RD, W, se)
     assert not cur["drift_significant"]
     assert not cur["target_in_local_interval"]   # -0.41 +- ~0.01 excludes -1/3
 
@@ -103,7 +104,7 @@ def test_pooled_curvature_sees_a_shared_drift():
     d = (-1 / 3 + 0.45) / (2 * u[-1])
     series = [{"R_over_d": RD, "W": A * np.exp(-0.45 * u + d * u ** 2),
                "stderr": A * np.exp(-0.45 * u + d * u ** 2) * 1e-3} for A in (0.02, 0.05)]
-    cur = gs.pooled_curvature(series)
+    cur = gd.pooled_curvature(series)
     assert cur["drift_significant"] and cur["n_series"] == 2
     assert cur["local_exponent_at_max"]["value"] == pytest.approx(-1 / 3, abs=1e-3)
     rng = np.random.default_rng(7)
@@ -111,7 +112,7 @@ def test_pooled_curvature_sees_a_shared_drift():
     for A in (0.02, 0.05):
         W, se = _series(-0.41, 0.01, rng, W100=A)
         flat.append({"R_over_d": RD, "W": W, "stderr": se})
-    cur = gs.pooled_curvature(flat)
+    cur = gd.pooled_curvature(flat)
     assert not cur["drift_significant"]
     assert cur["gamma"]["interval"][0] <= -0.41 <= cur["gamma"]["interval"][1]
 
@@ -195,7 +196,7 @@ def test_bad_series_are_refused():
     with pytest.raises(gs.GrainSizeError, match="2 distinct"):
         gs.power_law([50, 50], [0.05, 0.04], [1e-3, 1e-3])
     with pytest.raises(gs.GrainSizeError, match="4 distinct"):
-        gs.curvature([25, 50, 100], [0.05, 0.04, 0.03], [1e-3] * 3)
+        gd.curvature([25, 50, 100], [0.05, 0.04, 0.03], [1e-3] * 3)
 
 
 def test_predict_applies_the_measured_factors(tmp_path, monkeypatch):
@@ -244,7 +245,7 @@ def test_an_extrapolation_holds_the_drift_the_data_allow():
     fac = gs.grain_factors(series)
     low = gs.pooled_power_law(series, window=(25, 100))
     high = gs.pooled_power_law(series, window=(100, 400))
-    cur = gs.pooled_curvature(series)
+    cur = gd.pooled_curvature(series)
     line = gs.dependence_table(fac, low, high)
     both = gs.dependence_table(fac, low, high, curvature=cur)
     for rd in (1e3, 1e4):
