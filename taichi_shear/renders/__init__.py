@@ -24,7 +24,8 @@ Figures (the paper's numbering):
 
 Modules: common (reading, shared drawing), maps (cases, fig2, fig5b, animation: from the
 saved arrays), phase (fig3, fig4: from summary.json), laws (Fig. 4c-f: from the fits), linear
-(the linear cell's case panel and linear_law).
+(the linear cell's case panel and linear_law), jobs (the figures drawn side by side in worker
+processes, one per core: the same files as drawn one after the other, `workers=1`).
 """
 from __future__ import annotations
 
