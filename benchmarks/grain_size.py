@@ -23,7 +23,7 @@ and the axial decay's width against the zone's width. A width point enters where
 open and H/R <= 0.8 H*(lam) at that R/d (the width law's rule).
 
 Writes ROOT/rdN/fits.json, OUT.json (dated, with the commit and the commands), the measured
-dependence for predict (taichi_shear/study/grain_size.json) and the figures
+dependence for predict (taichi_shear/predict/data/grain_size.json) and the figures
 renders/grain_size_width.png and renders/grain_size_transition.png.
 """
 from __future__ import annotations
@@ -354,7 +354,7 @@ def main(argv=None):
     ap.add_argument("--nice", type=int, default=10, help="niceness of the runs (0: none)")
     ap.add_argument("--no-run", action="store_true", help="only fit and draw the runs there")
     ap.add_argument("--out", default="benchmarks/grain_size", help="record OUT.json")
-    ap.add_argument("--data", default="taichi_shear/predict/grain_size.json",
+    ap.add_argument("--data", default="taichi_shear/predict/data/grain_size.json",
                     help="the dependence for predict")
     ap.add_argument("--coverage", nargs=2, action="append", metavar=("R_OVER_D", "CACHE"),
                     default=[], help="also score predict_coverage.py's cached cases at this R/d "

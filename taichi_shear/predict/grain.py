@@ -4,7 +4,7 @@ The laws are fitted at one grain size (R/d = 100 for the shipped constants, the 
 physics, not resolution: it is the grain size of another material, and the zone's width in
 particular is made of grains. The grain-size study (benchmarks/grain_size.py, the laws' protocol
 at R/d 25, 50, 100, 200, 400) measured how the zone at the top changes with R/d; its result is
-shipped beside this module (grain_size.json) and applied here as two factors on the laws' own
+shipped with the package (data/grain_size.json) and applied here as two factors on the laws' own
 answer at their R/d:
 
 * the width W_H/R times W(R/d)/W(fitted R/d), a factor common to every H/R and lam (the width
@@ -28,7 +28,7 @@ from ..study import grain_size as _gs
 __all__ = ["grain_size_adjustment", "DATA_FILE"]
 
 #: The measured dependence (written by benchmarks/grain_size.py).
-DATA_FILE = Path(__file__).with_name("grain_size.json")
+DATA_FILE = Path(__file__).with_name("data") / "grain_size.json"
 
 
 def _scaled(obs, factor, lo, hi, transform):

@@ -43,7 +43,7 @@ REFERENCE_R_OVER_D = 100.0
 DIRECTED_POLYMER = -1.0 / 3.0
 #: The measured dependence, written by the study (dependence_table) and read by dependence():
 #: shipped with predict, its user (taichi_shear/predict/grain.py).
-DATA_FILE = Path(__file__).resolve().parents[1] / "predict" / "grain_size.json"
+DATA_FILE = Path(__file__).resolve().parents[1] / "predict" / "data" / "grain_size.json"
 
 
 class GrainSizeError(ValueError):

@@ -104,9 +104,12 @@ def test_set_overrides_and_presets(tmp_path, capsys):
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")), ids=lambda p: p.stem)
 def test_shipped_scenarios_validate(path, capsys):
+    """Every shipped scenario validates, and so does each of its presets."""
+    import yaml
+
     assert main(["validate", str(path)]) == 0
-    if "presets:" in path.read_text():
-        assert main(["validate", str(path), "--set", "preset=fast"]) == 0
+    for preset in (yaml.safe_load(path.read_text()).get("presets") or {}):
+        assert main(["validate", str(path), "--set", f"preset={preset}"]) == 0, preset
 
 
 def test_absent_optional_sections_and_the_edges_of_ranges(tmp_path):
