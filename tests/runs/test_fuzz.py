@@ -104,9 +104,9 @@ def _grid(rng):
 
 
 def _renders(rng):
-    if rng.random() < 0.4:
+    if rng.random() < 0.25:
         return rng.choice([[], ["cases"]])
-    return rng.sample(FIGURES, rng.randint(1, 2))
+    return rng.sample(FIGURES, rng.randint(1, 3))
 
 
 BAD_CASES = [{"H_over_R": 0, "lam": 1}, {"H_over_R": 10.5, "lam": 1}, {"g": 1, "P": 1},
@@ -120,7 +120,7 @@ KEYS = {
     "name": (pick("fz", "a-b.c", "run_1"), [".hidden", "x y", "", 3, None]),
     "description": (pick("", "a run", "fz: ü"), [5, [1], {"a": 1}]),
     "model": (pick("narrow", "deterministic", "fluctuating", "fluctuating"), ["fluid", 1, None]),
-    "geometry": (pick(*["disk"] * 5, "linear"), ["sphere", 0]),
+    "geometry": (pick(*["disk"] * 4, "linear"), ["sphere", 0]),
     "accuracy": (pick("draft", "standard", "paper"), ["exact", 2, None]),
     "layers": (pick(None, [{"thickness": 0.05, "strength": 2.0}, {}],
                     [{"thickness": 0.1, "density": 2.0}, {"strength": 0.5}]),
@@ -202,7 +202,7 @@ def build_scenario(seed):
         if "animation" in renders and "animation" not in bad:
             raw["animation"] = {"case": 0, "bands": 10}
         if raw.get("geometry") == "linear":
-            raw["renders"] = [r for r in renders if r in ("cases", "linear_law")]
+            raw["renders"] = rng.choice([[], ["cases"], ["linear_law"], ["cases", "linear_law"]])
             if "transitions" not in bad:
                 raw.pop("transitions", None)
     return raw, bad
