@@ -746,10 +746,10 @@ def test_least_squares_contracts():
                                                        raw_covariance)
 
     need_points(4, 3, "w")                                # one degree of freedom is enough
-    with pytest.raises(FitError, match=r"w: 3 usable point\(s\) for 3 parameter\(s\); need at least 4"):
+    with pytest.raises(FitError, match=r"^w: 3 usable point\(s\) for 3 parameter\(s\); need at least 4$"):
         need_points(3, 3, "w")
     for bad in (0.0, 1.0, -0.5, 1.5):
-        with pytest.raises(FitError, match=r"confidence must be in \(0, 1\)"):
+        with pytest.raises(FitError, match=r"^confidence must be in \(0, 1\) \(got "):
             check_confidence(bad)
     check_confidence(0.5)
     J = np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 1.0], [3.0, 3.0, 0.0], [1.0, 1.0, 2.0]])
