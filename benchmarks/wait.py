@@ -218,7 +218,8 @@ def _print(rec):
     print("|---|---|---|---|")
     for label, by in rec["startup"].items():
         for name, e in by.items():
-            print(f"| {label} | {name} | {e['warm_s']:.2f} | {e.get('cold_s', float('nan')):.2f} |")
+            cold = f"{e['cold_s']:.2f}" if "cold_s" in e else "not measured (--no-cold)"
+            print(f"| {label} | {name} | {e['warm_s']:.2f} | {cold} |")
     print("\n| code | run:figure | files | draw wall s | draw CPU s (all processes) | import s |")
     print("|---|---|---|---|---|---|")
     for label, by in rec["drawing"].items():
