@@ -1,6 +1,6 @@
-"""The run directory deletes only what it wrote and verifies what it keeps (issue 16).
+"""The run directory deletes only what it wrote and verifies what it keeps.
 
-One test per finding of the issue (each failed before the fix), then a property test of damage:
+One test per guarantee, then a property test of damage:
 every kind of file of an interrupted and of a finished run, deleted, truncated or corrupted,
 must give either complete results identical to an undamaged run or a one-line refusal with
 nothing deleted; never exit 0 with a file missing, never a deleted file the tool did not write.
@@ -63,7 +63,7 @@ def reference(tmp_path_factory):
     return tmp / "out"
 
 
-# --- finding 1: '.' and '..' are not names; no run into the working directory or a parent ---
+# --- '.' and '..' are not names; no run into the working directory or a parent -----------
 @pytest.mark.parametrize("name", [".", ".."])
 def test_a_name_of_dots_is_refused_and_nothing_is_deleted(tmp_path, capsys, monkeypatch, name):
     monkeypatch.chdir(tmp_path)
@@ -100,7 +100,7 @@ def test_an_out_holding_another_run_is_refused(tmp_path, capsys):
     assert "holds the run directory first/" in one_line(capsys.readouterr().err)
 
 
-# --- finding 2: --overwrite removes only the files the tool wrote --------------------------
+# --- --overwrite removes only the files the tool wrote -------------------------------------
 def test_overwrite_removes_only_what_the_tool_wrote_and_says_so(tmp_path, capsys):
     out = tmp_path / "out"
     assert run(scen(tmp_path), out) == 0
@@ -133,7 +133,7 @@ def test_a_users_file_under_a_name_the_run_writes_is_moved_aside(tmp_path, capsy
     assert_manifest_holds(out)
 
 
-# --- findings 3-6: a kept case is verified; damage is recovered, never promoted ------------
+# --- a kept case is verified; damage is recovered, never promoted -------------------------
 def interrupted(tmp_path, monkeypatch):
     """A run of SCEN stopped before its third case: cases 0 and 1 kept."""
     out = tmp_path / "out"
@@ -169,7 +169,7 @@ def counting_runs(monkeypatch):
 
 
 @pytest.mark.parametrize("damage, says", [
-    (lambda p: p.unlink(), "are missing"),                                # finding 3
+    (lambda p: p.unlink(), "are missing"),
     (lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]), "are damaged"),   # 4
 ])
 def test_a_kept_case_with_missing_or_damaged_arrays_is_computed_again(
@@ -208,7 +208,7 @@ def test_damage_after_the_last_case_is_caught_before_the_results_move_in(
 
 
 def test_a_corrupt_entry_is_computed_again_and_the_run_finishes(tmp_path, capsys, monkeypatch,
-                                                                reference):       # finding 5
+                                                                reference):
     out = interrupted(tmp_path, monkeypatch)
     (out / ".partial" / "entries" / "001.json").write_text('{"entry": {"H_over')
     calls = counting_runs(monkeypatch)
@@ -221,7 +221,7 @@ def test_a_corrupt_entry_is_computed_again_and_the_run_finishes(tmp_path, capsys
 
 @pytest.mark.parametrize("also_scenario", [False, True])
 def test_a_missing_fingerprint_is_recovered_and_nothing_is_recomputed(
-        tmp_path, capsys, monkeypatch, reference, also_scenario):                 # finding 6
+        tmp_path, capsys, monkeypatch, reference, also_scenario):
     out = interrupted(tmp_path, monkeypatch)
     (out / ".partial" / "fingerprint").unlink()
     if also_scenario:              # then the entries still say whose they are
@@ -234,7 +234,7 @@ def test_a_missing_fingerprint_is_recovered_and_nothing_is_recomputed(
 
 
 def test_a_damaged_checkpoint_is_announced_as_a_restart(tmp_path, capsys, monkeypatch, reference):
-    """Finding 9: it was announced as 'continues from band N', then started over."""
+    """An unreadable checkpoint is announced as a restart, never as 'continues from band N'."""
     import taichi_shear.runs.compute as run_module
 
     monkeypatch.setattr(run_module, "run_case", ctrl_c_in_case_1(run_module.run_case))
@@ -250,7 +250,7 @@ def test_a_damaged_checkpoint_is_announced_as_a_restart(tmp_path, capsys, monkey
     assert_same_results(reference, out)
 
 
-# --- finding 9: render names what it cannot read and draws the rest ------------------------
+# --- render names what it cannot read and draws the rest ----------------------------------
 def test_render_names_a_damaged_case_draws_the_others_and_exits_3(tmp_path, capsys):
     out = tmp_path / "out"
     assert run(scen(tmp_path, renders="[cases, fig4]"), out) == 0
@@ -275,7 +275,7 @@ def test_render_names_an_unreadable_summary(tmp_path, capsys):
 
 
 def test_target_messages_count_cases_like_the_files(tmp_path, capsys):
-    """Finding 9: messages counted cases from 0, the progress bar from 1."""
+    """Messages count cases as the files do (from 0), as the progress bar's postfix does."""
     path = write(tmp_path, SCEN.format(name="t", bands=400, renders="[]").replace(
         "seed: 3}", "seed: 3, target_stderr: {R_H: 0.5}}"))
     assert run(path, tmp_path / "out") == 0
