@@ -11,7 +11,7 @@ os.environ.setdefault("TAICHI_SHEAR_CACHE", tempfile.mkdtemp(prefix="taichi_shea
 
 @pytest.fixture(scope="session")
 def taichi_cpu():
-    """One ti.init per test session (ti.init resets every field and kernel)."""
+    """One ti.init per pytest process (ti.init resets every field and kernel)."""
     from taichi_shear.model.engine.runtime import init_taichi
 
     return init_taichi("cpu")

@@ -97,15 +97,13 @@ def cmd_run(args):
         raise Failed(str(err)) from None
     summary = report.summary
     if report.status == "complete":
-        if report.redrawn:
-            print(f"{out}: already holds the complete results of scenario {sc.name!r} "
-                  f"({len(summary['cases'])} cases); drew the figures again, "
-                  f"{len(report.redrawn)} of them were missing, failed or changed "
-                  f"({', '.join(report.redrawn[:4])}{', ...' if len(report.redrawn) > 4 else ''})")
-        else:
-            print(f"{out}: already holds the complete results of scenario {sc.name!r} "
-                  f"({len(summary['cases'])} cases); nothing to run (redraw: taichi-shear "
-                  f"render {out}; recompute: --overwrite)")
+        redrawn = report.redrawn
+        done = (f"drew the figures again, {len(redrawn)} of them were missing, failed or "
+                f"changed ({', '.join(redrawn[:4])}{', ...' if len(redrawn) > 4 else ''})"
+                if redrawn else
+                f"nothing to run (redraw: taichi-shear render {out}; recompute: --overwrite)")
+        print(f"{out}: already holds the complete results of scenario {sc.name!r} "
+              f"({len(summary['cases'])} cases); {done}")
         if report.figure_errors:
             failed = "; ".join(f"{k}: {v}" for k, v in report.figure_errors.items())
             raise Failed(f"{len(report.figure_errors)} figure(s) of {out} could not be drawn "

@@ -84,7 +84,7 @@ def check_confined(run_dir):
     Raises:
         OutsideRunDir: one line naming the file and the entry (or the link).
     """
-    from .manifest import read_manifest
+    from .manifest import ManifestError, read_manifest
     from ..results import read_json
 
     run_dir = Path(run_dir)
@@ -93,9 +93,8 @@ def check_confined(run_dir):
     check_links(run_dir, _NAMED, _LISTED)
     try:
         read_manifest(run_dir)              # raises OutsideRunDir for an entry outside
-    except ValueError as err:
-        if isinstance(err, OutsideRunDir):
-            raise
+    except ManifestError:
+        pass                                # a damaged manifest: the run decides (rundir.py)
     complete = run_dir / STAGE / "COMPLETE"
     if complete.is_file():
         try:

@@ -74,15 +74,14 @@ def read_yaml(path: Path):
     """A YAML mapping from a file, or None (missing, unreadable, not a mapping, or past the
     limits of yamlcheck.bounded_compose: a run directory's scenario.yaml is not trusted to be
     small)."""
-    from .yamlcheck import MAX_BYTES, bounded_compose
+    from .yamlcheck import MAX_BYTES, bounded_compose, construct
 
     try:
         path = Path(path)
         if path.stat().st_size > MAX_BYTES:
             return None
         text = path.read_text()
-        bounded_compose(text)
-        doc = yaml.safe_load(text)
+        doc = construct(bounded_compose(text))
     except (OSError, yaml.YAMLError, UnicodeDecodeError):
         return None
     return doc if isinstance(doc, dict) else None

@@ -26,7 +26,7 @@ from .confine import check_entries
 from .identity import case_count, read_yaml
 from ..results import atomic_write
 
-__all__ = ["MANIFEST", "digest", "read_manifest", "write_manifest", "read_missing", "vouched", "install",
+__all__ = ["MANIFEST", "digest", "read_manifest", "write_manifest", "read_missing", "missing_names", "vouched", "install",
            "remove_files", "legacy_files", "add_to_run", "ManifestError"]
 
 MANIFEST = "manifest.json"
@@ -94,9 +94,12 @@ def read_missing(run_dir) -> list:
         missing = json.loads((Path(run_dir) / MANIFEST).read_text()).get("missing", [])
     except (OSError, ValueError, AttributeError, UnicodeDecodeError):
         return []
-    if not isinstance(missing, list):
-        return []
-    return [m for m in missing if isinstance(m, str)]
+    return missing_names(missing)
+
+
+def missing_names(value) -> list:
+    """The figure names of a `missing` list read from disk ([] for anything that is not one)."""
+    return [m for m in value if isinstance(m, str)] if isinstance(value, list) else []
 
 
 def vouched(run_dir, rel: str, files: dict) -> bool:

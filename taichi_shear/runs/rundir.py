@@ -37,7 +37,7 @@ from .folders import (STAGE, STAGE_FILES, RunDirError, check_confined, check_out
 from .identity import (case_count, differences, filled, fingerprint_of, identity, read_yaml,
                        table_digest)
 from .manifest import (ManifestError, digest, install, legacy_files, read_manifest,
-                       read_missing, remove_files, vouched, write_manifest)
+                       missing_names, read_missing, remove_files, vouched, write_manifest)
 from ..results import NPZ_DAMAGE, atomic_write, load_case, read_json, save_npz, write_json
 from ..texts import notice
 
@@ -98,7 +98,7 @@ class RunDir:
         self._lock()
         stage_fp = self._stage_fingerprint()
         if stage_fp == self.fingerprint and (self.stage / "COMPLETE").exists():
-            if self._complete_files() is not None:
+            if self._complete() is not None:
                 self._move_in()      # the previous run was killed while moving its results in
                 return "complete"
             notice(f"{self.stage / 'COMPLETE'}: damaged; the run is finished again from its "
@@ -422,25 +422,22 @@ class RunDir:
                                              "missing": sorted(missing)})
         self._move_in()
 
-    def _complete_files(self):
+    def _complete(self) -> dict | None:
+        """The stage's COMPLETE: {"files": {...}, "missing": [...]}, None if unreadable."""
         try:
-            files = read_json(self.stage / "COMPLETE")["files"]
-            return files if isinstance(files, dict) else None
-        except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+            doc = read_json(self.stage / "COMPLETE")
+        except (OSError, ValueError, UnicodeDecodeError):
             return None
-
-    def _complete_missing(self) -> list:
-        try:
-            missing = read_json(self.stage / "COMPLETE").get("missing", [])
-        except (OSError, ValueError, AttributeError, UnicodeDecodeError):
-            return []
-        return [m for m in missing if isinstance(m, str)] if isinstance(missing, list) else []
+        if not isinstance(doc, dict) or not isinstance(doc.get("files"), dict):
+            return None
+        return {"files": doc["files"], "missing": missing_names(doc.get("missing"))}
 
     def _move_in(self):
         # Repeatable after a kill at any point: a name still staged is moved in, one already
         # moved is skipped; the old results' files that this run does not provide are removed
         # only while the old manifest vouches for them; the new manifest is written last.
-        new = self._complete_files()
+        complete = self._complete()
+        new = complete["files"]
         old = self._old_files()
         removed, left = remove_files(self.out, old, keep=set(new))
         for rel in sorted(new):
@@ -450,7 +447,7 @@ class RunDir:
             moved = install(src, self.out, rel, old)
             if moved:
                 notice(moved)
-        write_manifest(self.out, new, missing=self._complete_missing())
+        write_manifest(self.out, new, missing=complete["missing"])
         remove_stage(self.stage)
         replaced = [r for r in old if r in new]
         if removed or replaced:

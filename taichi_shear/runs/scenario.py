@@ -19,12 +19,13 @@ from .schema import (EXTRA_KINDS, FIGURE_NAMES, KNOB_SECTIONS, MODELS, SCHEMA, S
                      WIDTH_UNUSED, AnimationSection, FluctuationsSection, LatticeSection,
                      NumericsSection, SamplingSection, TransitionsSection)
 from ..model.strengths import read_table
+from .identity import case_count
 from ..texts import first_line
 from .yamlcheck import (CheckError, Ctx, DuplicateKey, YamlTooBig, bounded_compose, check,
                         check_num, deep_merge, key_lines, yaml_load)
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "MAX_CASES", "count_cases", "figures_for", "case_path", "fail_at",
-           "MODELS", "FIGURE_NAMES", "SCHEMA"]
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "MAX_CASES", "figures_for", "case_path",
+           "fail_at", "MODELS", "FIGURE_NAMES", "SCHEMA"]
 
 
 #: The most cases a scenario may have unless the user raises it (--max-cases): the paper's
@@ -225,21 +226,8 @@ def _read_table(path) -> tuple:
         raise ScenarioError(f"fluctuations.table: {err}") from None
 
 
-def count_cases(settings: dict) -> int:
-    """The cases a checked scenario names (listed, plus the grid's product), counted without
-    building them."""
-    n = len(settings.get("cases") or [])
-    grid = settings.get("grid")
-    if grid:
-        n_grid = 1
-        for values in grid.values():
-            n_grid *= len(values)
-        n += n_grid
-    return n
-
-
 def _check_case_count(settings: dict, ctx, max_cases: int):
-    n = count_cases(settings)
+    n = case_count(settings)             # counted, not built
     if n <= max_cases:
         return
     grid = settings.get("grid") or {}
@@ -305,7 +293,7 @@ def _parse(path: Path, text: str):
     """(composed node for the lines, the mapping): YAML syntax and duplicate keys refused."""
     try:
         node = bounded_compose(text)
-        raw = yaml_load(text)
+        raw = yaml_load(text, node)
     except DuplicateKey as err:
         raise ScenarioError(f"{path}:{err.line}: {err}") from None
     except YamlTooBig as err:

@@ -16,7 +16,7 @@ from pathlib import Path
 import yaml
 
 __all__ = ["CheckError", "DuplicateKey", "YamlTooBig", "MAX_BYTES", "MAX_DEPTH", "MAX_NODES",
-           "bounded_compose", "yaml_load", "key_lines", "dotted", "Ctx", "num",
+           "bounded_compose", "construct", "yaml_load", "key_lines", "dotted", "Ctx", "num",
            "check_num", "range_text", "check", "deep_merge"]
 
 
@@ -153,11 +153,23 @@ def _expanded_size(root) -> int:
     return size[id(root)]
 
 
-def yaml_load(text):
+def construct(node, loader=yaml.SafeLoader):
+    """The Python value of a tree from bounded_compose, built by `loader` (a SafeLoader
+    class): the text is not parsed again."""
+    if node is None:
+        return None
+    built = loader("")
+    try:
+        return built.construct_document(node)
+    finally:
+        built.dispose()
+
+
+def yaml_load(text, node=None):
     """yaml.safe_load that refuses duplicate keys (raises DuplicateKey, a YAMLError) and YAML
-    past the limits (YamlTooBig, checked first by bounded_compose)."""
-    bounded_compose(text)
-    return yaml.load(text, Loader=UniqueKeyLoader)
+    past the limits (YamlTooBig, checked first by bounded_compose). `node`: the text's tree
+    from bounded_compose, when the caller has composed it already."""
+    return construct(bounded_compose(text) if node is None else node, UniqueKeyLoader)
 
 
 def key_lines(node, prefix=(), out=None):

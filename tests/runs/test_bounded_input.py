@@ -13,7 +13,8 @@ import pytest
 
 from taichi_shear.cli import main
 from taichi_shear.runs import cost
-from taichi_shear.runs.scenario import MAX_CASES, count_cases, load_scenario
+from taichi_shear.runs.identity import case_count
+from taichi_shear.runs.scenario import MAX_CASES, load_scenario
 from taichi_shear.runs.yamlcheck import MAX_DEPTH, MAX_NODES, YamlTooBig, yaml_load
 from helpers import one_line, write
 
@@ -142,7 +143,7 @@ def test_the_case_limit_is_the_users_to_raise(tmp_path, capsys):
     assert "25 cases" in one_line(capsys.readouterr().err)
     assert main(["validate", str(path), "--max-cases", "25"]) == 0
     assert "25 cases" in capsys.readouterr().out
-    assert count_cases(load_scenario(path, max_cases=25).settings) == 25
+    assert case_count(load_scenario(path, max_cases=25).settings) == 25
 
 
 def test_validate_states_the_cost_and_a_time_at_the_recorded_rate(tmp_path, capsys, monkeypatch):
