@@ -34,7 +34,7 @@ from pathlib import Path
 from ..results import FIGURES, read_summary
 from ..texts import first_line
 from .common import load_cases
-from .jobs import collect, default_workers, plan, run_jobs
+from .jobs import DrawingPool, collect, default_workers, plan, run_jobs
 from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
                    select_fig2, select_fig5b)
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
@@ -143,11 +143,50 @@ def render_run(run_dir, out_dir=None, figures=None, workers=None) -> list:
     return paths
 
 
-def _draw_all(selected, out_dir: Path, workers) -> dict:
+def _draw_all(selected, out_dir: Path, workers, pool=None) -> dict:
     """{figure: (paths, None) or ([], exception)} of the selected figures (jobs.py)."""
-    workers = default_workers() if workers is None else max(1, int(workers))
+    workers = pool.workers if pool is not None else (
+        default_workers() if workers is None else max(1, int(workers)))
     jobs = plan(selected, _draws(), parts=workers)
-    return collect(jobs, run_jobs(jobs, out_dir, workers), out_dir)
+    return collect(jobs, run_jobs(jobs, out_dir, workers, pool), out_dir)
+
+
+def start_pool(figures, cases_meta, workers=None):
+    """A DrawingPool (jobs.py) for a run that will draw `figures`, or None where there is
+    nothing to draw early or no second process to draw in.
+
+    Args:
+        cases_meta: the cases' controls (Case.to_json() of each: what their saved meta
+            holds), for the narrow bands that the case panels and fig5b draw.
+    """
+    workers = default_workers() if workers is None else max(1, int(workers))
+    if workers <= 1 or not figures:
+        return None
+    from .common import narrow_key
+
+    keys = [narrow_key(m) for m in cases_meta] if {"cases", "fig5b"} & set(figures) else []
+    return DrawingPool(workers, keys)
+
+
+def submit_case(pool, figures, stem: str, arrays: dict, banded: set, out_dir: Path):
+    """Give `pool` the figures of one case that can be drawn now that the case is kept: its
+    panel, and the animation if this is the case it shows (the first, by file name, saved
+    with its bands).
+
+    Args:
+        banded: the stems of the cases kept so far that hold bands (this one is added).
+    """
+    selected = []
+    if "cases" in figures:
+        selected.append(("cases", select_cases([(stem, arrays)], None)))
+    if "bands_sample" in arrays:
+        if "animation" in figures and not any(s < stem for s in banded):
+            selected.append(("animation", select_animation([(stem, arrays)], None)))
+        banded.add(stem)
+    if selected and pool.has_room():
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for job in plan(selected, _draws(), parts=pool.workers):
+            pool.submit(job, out_dir)
 
 
 def _read_summary(run_dir: Path) -> dict:
@@ -163,10 +202,13 @@ def _read_summary(run_dir: Path) -> dict:
     return summary
 
 
-def draw_figures(run_dir, out_dir=None, figures=None, workers=None) -> tuple[list, dict]:
+def draw_figures(run_dir, out_dir=None, figures=None, workers=None,
+                 pool=None) -> tuple[list, dict]:
     """Draw each figure that can be drawn; one that cannot does not stop the others.
 
-    Args: as render_run's.
+    Args: as render_run's, and
+        pool: a DrawingPool to draw in (start_pool), which may hold some of the figures
+            already (submit_case).
 
     Returns:
         (paths written, {figure: one-line reason} of those not drawn). A damaged case file
@@ -194,7 +236,7 @@ def draw_figures(run_dir, out_dir=None, figures=None, workers=None) -> tuple[lis
             selected.append((name, _FIGS[name][0](cases, summary)))
         except Exception as err:        # noqa: BLE001 - one line per figure, the rest go on
             failed[name] = err
-    drawn = _draw_all(selected, out_dir, workers)
+    drawn = _draw_all(selected, out_dir, workers, pool)
     paths, errors = [], {}
     for name in names:
         got, err = drawn.get(name, ([], failed.get(name)))

@@ -94,11 +94,29 @@ def estimate_of(obs):
     return float(obs), math.nan
 
 
-@functools.lru_cache(maxsize=64)
-def _narrow_profile(H_over_R: float, lam: float, layers: tuple = ()) -> np.ndarray:
-    from ..model.narrow.band import narrow_band   # scipy: only for a figure that draws it
+#: The continuum narrow bands this process has solved or been given: {narrow_key: (n, 2)
+#: profile (r/R, h/R), or None where the controls have no continuum band}.
+NARROW: dict = {}
 
-    return narrow_band(H_over_R, lam, [dict(layer) for layer in layers]).profile
+
+def narrow_key(meta: dict) -> tuple:
+    """What a case's narrow band depends on, (H/R, lam, layers), from its meta (or from a
+    Case's to_json(): the same keys)."""
+    return float(meta["H_over_R"]), lam_value(meta["lam"]), layers_of(meta)
+
+
+def narrow_profile(key: tuple):
+    """The narrow band's profile for narrow_key `key` (None: no continuum band for these
+    controls), solved once per process (a few tenths of a second each: scipy's shooting)."""
+    if key not in NARROW:
+        from ..model.narrow.band import narrow_band   # scipy: only for a figure that draws it
+
+        H_over_R, lam, layers = key
+        try:
+            NARROW[key] = narrow_band(H_over_R, lam, [dict(layer) for layer in layers]).profile
+        except (ValueError, RuntimeError):
+            NARROW[key] = None
+    return NARROW[key]
 
 
 def layers_of(meta: dict) -> tuple:
@@ -251,10 +269,8 @@ def draw_profile(ax, arrays, meta, color="C0", label=None, narrow_label=None):
         ax.fill_betweenx(h, np.clip(R - e0, 0.0, None), R + e0, where=np.isfinite(R),
                          color=color, alpha=0.25, lw=0)
         drew = bool(np.isfinite(R).any())
-    lam = lam_value(meta["lam"])
-    try:
-        prof = _narrow_profile(float(meta["H_over_R"]), lam, layers_of(meta))
-    except (ValueError, RuntimeError):   # no continuum band for these controls: draw none
+    prof = narrow_profile(narrow_key(meta))
+    if prof is None:                     # no continuum band for these controls: draw none
         return drew
     ax.plot(prof[:, 0], prof[:, 1], ls="--", color=color if label else "k", lw=1.3,
             label=narrow_label or "narrow band (continuum)")

@@ -11,6 +11,7 @@ alone: the files are the same whichever process draws them, and in whatever orde
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import sys
@@ -18,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-__all__ = ["Job", "plan", "run_jobs", "collect", "default_workers"]
+__all__ = ["Job", "plan", "run_jobs", "collect", "default_workers", "DrawingPool"]
 
 # Rough cost of each figure at the shipped scenarios' sizes, to start the longest first (the
 # order in which jobs finish does not change what they write).
@@ -28,10 +29,16 @@ _COST = {"laws": 6, "animation": 5, "fig2": 4, "fig3": 3, "fig4": 3, "fig5b": 3,
 
 class Job:
     """One figure, or a part of one: `draw(selection, out_dir)` -> [paths] (or, for a part
-    that `merge` puts together, what the merge takes)."""
+    that `merge` puts together, what the merge takes).
 
-    def __init__(self, figure: str, draw, selection, merge=None):
+    `key` names what it draws, the same for the same figure of the same cases: (figure,
+    case stem) for a case panel, (figure, stem, first frame, end) for a part of the
+    animation, (figure,) otherwise; a DrawingPool finds a job it was given early by it.
+    """
+
+    def __init__(self, figure: str, draw, selection, merge=None, key=None):
         self.figure, self.draw, self.selection, self.merge = figure, draw, selection, merge
+        self.key = (figure,) if key is None else key
 
     def run(self, out_dir: Path):
         """(what draw gave, None) or (None, the exception) when the drawing raised."""
@@ -54,11 +61,12 @@ def plan(selected, draws, parts: int = 1) -> list:
     jobs = []
     for name, sel in selected:
         if name == "cases":
-            jobs += [Job(name, draws[name], [case]) for case in sel]
+            jobs += [Job(name, draws[name], [case], key=(name, case[0])) for case in sel]
         elif name == "animation" and draws[name] is maps.draw_animation and parts > 1:
             n = maps.frame_bands(sel).size
             cuts = [round(n * i / parts) for i in range(parts + 1)]
-            jobs += [Job(name, _frames_of, (sel, range(lo, hi)), merge=maps.write_gif)
+            jobs += [Job(name, _frames_of, (sel, range(lo, hi)), merge=maps.write_gif,
+                         key=(name, sel[0], lo, hi))
                      for lo, hi in zip(cuts, cuts[1:]) if hi > lo]
         else:
             jobs.append(Job(name, draws[name], sel))
@@ -116,15 +124,19 @@ def _run_index(i: int):
     return _JOBS[i].run(_OUT[0])
 
 
-def run_jobs(jobs, out_dir: Path, workers: int | None = None) -> list:
+def run_jobs(jobs, out_dir: Path, workers: int | None = None, pool=None) -> list:
     """Draw every job; returns [(what it drew, None) or (None, exception)] in the order of
     `jobs`.
 
     Args:
         workers: processes to draw in (default: default_workers()); 1 draws here, in order.
+        pool: a DrawingPool: the jobs are drawn by its workers (those it was given early,
+            by key, are not drawn again), and `workers` is not used.
     """
     from .common import close_figure_slots
 
+    if pool is not None:
+        return pool.run(jobs, out_dir)
     workers = default_workers() if workers is None else max(1, int(workers))
     workers = min(workers, len(jobs))
     if workers <= 1:
@@ -163,3 +175,115 @@ def _prepare(jobs):
     pyplot()
     if any(job.figure in ("cases", "fig5b") for job in jobs):
         import taichi_shear.model.narrow.band  # noqa: F401 - scipy, for the narrow bands
+
+
+class DrawingPool:
+    """Worker processes that draw a run's figures while its cases are computed.
+
+    Started before the compute (before Taichi starts its threads: the workers are forked
+    then), each worker imports matplotlib and scipy and the pool solves the narrow band of
+    every case that will be drawn with one, on the cores the start-up and the engine leave
+    idle; a figure of one case (its panel, the animation) is given to the pool as soon as
+    its case is kept (`submit`), and the rest at the end (`run`, which reuses, by key, what
+    was submitted). The jobs are pickled to the workers (a worker was forked before the
+    cases existed); what they write is what `run_jobs` writes.
+
+    The workers ignore Ctrl-C (the run stops them, `close(kill=True)`) and die with the run
+    (Linux: the parent-death signal), so a kill leaves no worker behind; a figure they left
+    half written is drawn again by the next run, which draws all of its figures.
+    """
+
+    def __init__(self, workers: int, narrow_keys=()):
+        self.workers = workers
+        self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                                         initializer=_worker_start, initargs=(os.getpid(),))
+        # the first submit forks every worker (now, before any thread of the run starts);
+        # first in the queue: the narrow bands the figures will draw
+        self._pool.submit(int)
+        self._narrow = {key: self._pool.submit(_narrow_of, key)
+                        for key in dict.fromkeys(narrow_keys)}
+        self._early: dict = {}
+
+    def submit(self, job: Job, out_dir: Path):
+        """Draw `job` now; `run` takes its result by its key."""
+        self._early[job.key] = self._pool.submit(_run_given, job, out_dir, self._narrow_known())
+
+    def has_room(self) -> bool:
+        """Whether more early jobs may wait: a few per worker (each holds its case's arrays
+        until it is drawn; the others are drawn at the end, as `run` finds them missing)."""
+        return sum(not f.done() for f in self._early.values()) < 4 * self.workers
+
+    def forget(self, stems):
+        """The early figures of these cases are stale (the case was computed again): waited
+        for, so that no two workers write one file, and drawn again by `run`."""
+        stems = set(stems)
+        for key in [k for k in self._early if len(k) > 1 and k[1] in stems]:
+            _wait(self._early.pop(key))
+
+    def run(self, jobs, out_dir: Path) -> list:
+        """run_jobs' result for `jobs`, drawn in the pool."""
+        futures = []
+        for i in _longest_first(jobs):
+            if jobs[i].key not in self._early:
+                self.submit(jobs[i], out_dir)
+        for job in jobs:
+            futures.append(self._early.pop(job.key))
+        return [_wait(f) for f in futures]
+
+    def _narrow_known(self) -> dict:
+        return {key: f.result() for key, f in self._narrow.items()
+                if f.done() and not f.cancelled() and f.exception() is None}
+
+    def close(self, kill: bool = False):
+        """Wait for the workers to finish (kill: stop them now, leaving what they drew)."""
+        if kill:
+            for proc in list(getattr(self._pool, "_processes", {}).values()):
+                proc.terminate()
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            self._pool.shutdown(wait=True)
+
+
+def _wait(future):
+    try:
+        return future.result()
+    except BrokenProcessPool:
+        return None, RuntimeError("the process drawing it ended without a result (killed, or "
+                                  "out of memory)")
+
+
+def _worker_start(parent: int):
+    """A drawing worker: Ctrl-C is the run's to handle; it dies with the run; matplotlib and
+    scipy imported once, before the first job."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)      # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:                            # the run ended before prctl
+        os._exit(0)
+    # Drawing takes only what the engine leaves: the engine's threads meet at the end of
+    # every kernel, so a drawing process preempting one of them would stall them all.
+    with contextlib.suppress(OSError):
+        os.nice(19)
+    from .common import pyplot
+
+    pyplot()
+    import taichi_shear.model.narrow.band  # noqa: F401 - scipy, for the narrow bands
+
+
+def _narrow_of(key):
+    from .common import narrow_profile
+
+    return narrow_profile(key)
+
+
+def _run_given(job: Job, out_dir: Path, narrow: dict):
+    from .common import NARROW
+
+    NARROW.update(narrow)
+    return job.run(out_dir)

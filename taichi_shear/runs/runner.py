@@ -190,12 +190,15 @@ def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=Non
         notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
                + _checkpoint_text(rundir, cases, anim, checkpoint_seconds))
 
+    drawing = _Drawing(scenario, rundir, client)   # before the bar's thread and Taichi's
     bar = tqdm(total=sum(weight(c, model) for c in cases), unit="band", disable=not show_progress,
                file=sys.stderr, dynamic_ncols=True, desc=scenario.name)
     bar.update(sum(weight(cases[k], model) for k in kept))
     stop = {"requested": False}
     computed = []
     try:
+        for k in kept:
+            drawing.kept(k)
         with _deferred_stop(stop):
             while True:
                 if client is not None:       # on a Dask cluster; this process writes each case
@@ -210,10 +213,12 @@ def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=Non
                     _run_one(k, case, rundir, bar, stop, model, anim, threads,
                              checkpoint_seconds)
                     computed.append(k)
+                    drawing.kept(k)
                 # verified again before the results move in: a damaged case is computed again
                 again = rundir.reverify()
                 if not again:
                     break
+                drawing.forget(again)
                 bar.total += sum(weight(cases[k], model) for k in again)
             bar.close()
             transitions = None
@@ -221,13 +226,57 @@ def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=Non
                 transitions = _refine_transitions(scenario, rundir, stop, threads, show_progress,
                                                   client, worker_threads)
     except KeyboardInterrupt:
+        drawing.close(kill=True)
         raise _interrupted(rundir) from None
+    except BaseException:
+        drawing.close(kill=True)
+        raise
     finally:
         bar.close()        # before any message: the bar's line is not left half drawn
     try:
-        return _finish(scenario, rundir, status, kept, computed, transitions)
+        return _finish(scenario, rundir, status, kept, computed, transitions, drawing)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
+    finally:
+        drawing.close(kill=True)
+
+
+class _Drawing:
+    """The figures of a run drawn while it computes (renders.start_pool): the per-case
+    figures of each case as it is kept, the rest at the end; nothing without figures, on a
+    cluster (the cases arrive from it) or with one core."""
+
+    def __init__(self, scenario, rundir, client):
+        self.figures = figures_for(scenario.settings)
+        self.rundir = rundir
+        self.pool = None
+        self._banded = set()
+        if self.figures and client is None and scenario.model != "narrow":
+            from ..renders import start_pool
+
+            self.pool = start_pool(self.figures, [c.to_json() for c in scenario.cases()])
+
+    def kept(self, k: int):
+        if self.pool is None:
+            return
+        from ..renders import submit_case
+        from ..results import NPZ_DAMAGE, load_case
+
+        try:
+            arrays = load_case(self.rundir.case_path(k))
+        except NPZ_DAMAGE:           # verified before the end: computed again, drawn then
+            return
+        submit_case(self.pool, self.figures, f"{k:03d}", arrays, self._banded,
+                    self.rundir.stage / "renders")
+
+    def forget(self, ks):
+        if self.pool is not None:
+            self.pool.forget(f"{k:03d}" for k in ks)
+
+    def close(self, kill=False):
+        if self.pool is not None:
+            self.pool.close(kill=kill)
+            self.pool = None
 
 
 def _redraw(scenario, out_dir) -> dict:
@@ -323,7 +372,8 @@ def _refine_transitions(scenario, rundir, stop, threads, show_progress, client=N
         bar.close()
 
 
-def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunReport:
+def _finish(scenario, rundir, status, kept, computed, transitions=None,
+            drawing=None) -> RunReport:
     model = scenario.model
     records = [rundir.record(k) for k in range(rundir.n_cases)]
     summary = {"scenario": scenario.name, "model": model, "cases": [r["entry"] for r in records]}
@@ -349,7 +399,8 @@ def _finish(scenario, rundir, status, kept, computed, transitions=None) -> RunRe
                 figure_errors["laws"] = f"{type(err).__name__}: {first_line(err)}"
                 figures = [f for f in figures if f != "laws"]
         # one at a time: a failing figure does not stop the others (the cases are read once)
-        _, failed = draw_figures(rundir.stage, out_dir=rundir.stage / "renders", figures=figures)
+        _, failed = draw_figures(rundir.stage, out_dir=rundir.stage / "renders", figures=figures,
+                                 pool=drawing.pool if drawing is not None else None)
         figure_errors.update(failed)
     rundir.commit(missing=sorted(figure_errors))
     return RunReport("resumed" if status == "resume" else "new", rundir.out, summary,
