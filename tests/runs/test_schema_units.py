@@ -164,7 +164,7 @@ def test_a_width_the_family_does_not_use_is_in_0_2():
         "m.yaml:3: fluctuations.width: must be a number (got 'x')"
 
 
-@pytest.mark.parametrize("path, allowed", [
+CHOICES = [
     ("model", "narrow, deterministic, fluctuating"),
     ("geometry", "disk, linear"),
     ("accuracy", "draft, standard, paper"),
@@ -175,7 +175,10 @@ def test_a_width_the_family_does_not_use_is_in_0_2():
     ("sampling.peak", "smoothed, raw"),
     ("numerics.precision", "f64, f32"),
     ("numerics.arch", "cpu, cuda, auto"),
-])
+]
+
+
+@pytest.mark.parametrize("path, allowed", CHOICES, ids=[c[0] for c in CHOICES])
 def test_each_choice_names_what_is_allowed(path, allowed):
     assert refused(set_key(path, "other")) == f"m.yaml:3: {path}: must be one of {allowed} (got 'other')"
 
