@@ -35,8 +35,8 @@ from ..results import FIGURES, read_summary
 from ..texts import first_line
 from .common import load_cases
 from .jobs import DrawingPool, collect, default_workers, plan, run_jobs
-from .maps import (draw_fig2, draw_fig5b, draw_animation, draw_cases, select_animation, select_cases,
-                   select_fig2, select_fig5b)
+from .animation import draw_animation, select_animation
+from .maps import draw_cases, draw_fig2, draw_fig5b, select_cases, select_fig2, select_fig5b
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
 from .linear import draw_law, select_law
 

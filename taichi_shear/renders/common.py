@@ -213,20 +213,27 @@ class FigureSlot:
     glyphs, which are most of the cost of a figure after the first.
     """
 
-    def __init__(self, figsize):
+    def __init__(self, figsize, layout="constrained"):
         self.figsize = tuple(figsize)
+        self.layout = layout
         self._fig = None
 
     @property
     def fig(self):
         if self._fig is None:
-            self._fig = pyplot().figure(figsize=self.figsize, layout="constrained")
+            self._fig = pyplot().figure(figsize=self.figsize, layout=self.layout)
         return self._fig
 
     def subplots(self, *args, **kwargs):
         """The figure cleared, with fresh axes as `Figure.subplots` gives them."""
         self.fig.clear()
         return self.fig.subplots(*args, **kwargs)
+
+    def axes_at(self, *boxes):
+        """The figure cleared, with fresh axes at these [left, bottom, width, height] boxes
+        (figure fractions), for a figure without a layout engine."""
+        self.fig.clear()
+        return [self.fig.add_axes(box) for box in boxes]
 
     def save(self, path: Path) -> Path:
         # Fixed metadata keeps the bytes of a redraw identical (no software/date stamp).
@@ -242,11 +249,12 @@ class FigureSlot:
 _SLOTS: dict = {}
 
 
-def figure_slot(figsize) -> FigureSlot:
-    """This process's FigureSlot of that size (one per size, kept until close_figure_slots)."""
-    key = tuple(figsize)
+def figure_slot(figsize, layout="constrained") -> FigureSlot:
+    """This process's FigureSlot of that size and layout engine (one of each, kept until
+    close_figure_slots)."""
+    key = (tuple(figsize), layout)
     if key not in _SLOTS:
-        _SLOTS[key] = FigureSlot(key)
+        _SLOTS[key] = FigureSlot(*key)
     return _SLOTS[key]
 
 

@@ -56,16 +56,16 @@ def plan(selected, draws, parts: int = 1) -> list:
         draws: {figure name: draw function}.
         parts: how many parts the animation's frames are drawn in (the workers).
     """
-    from . import maps
+    from . import animation
 
     jobs = []
     for name, sel in selected:
         if name == "cases":
             jobs += [Job(name, draws[name], [case], key=(name, case[0])) for case in sel]
-        elif name == "animation" and draws[name] is maps.draw_animation and parts > 1:
-            n = maps.frame_bands(sel).size
+        elif name == "animation" and draws[name] is animation.draw_animation and parts > 1:
+            n = animation.frame_bands(sel).size
             cuts = [round(n * i / parts) for i in range(parts + 1)]
-            jobs += [Job(name, _frames_of, (sel, range(lo, hi)), merge=maps.write_gif,
+            jobs += [Job(name, _frames_of, (sel, range(lo, hi)), merge=animation.write_gif,
                          key=(name, sel[0], lo, hi))
                      for lo, hi in zip(cuts, cuts[1:]) if hi > lo]
         else:
@@ -74,7 +74,7 @@ def plan(selected, draws, parts: int = 1) -> list:
 
 
 def _frames_of(selection, out_dir):
-    from .maps import gif_frames
+    from .animation import gif_frames
 
     hit, frames = selection
     return gif_frames(hit, frames)

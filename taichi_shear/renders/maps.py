@@ -1,5 +1,5 @@
 """Figures drawn from the saved maps and profiles of cases: one panel per case ("cases"), the
-paper's Fig. 2 (occurrence maps), Fig. 5b (R_h in the bulk) and the animation."""
+paper's Fig. 2 (occurrence maps) and Fig. 5b (R_h in the bulk)."""
 from __future__ import annotations
 
 import math
@@ -17,13 +17,20 @@ FIG2_G = (0.01, 1.0, 100.0)
 #: Fig. 5b: H/R and the three lam.
 FIG5B_H = 0.55
 FIG5B_LAM = (0.25, 0.5, math.inf)
-#: Animation: at most this many frames (bands are subsampled evenly), frames per second.
-MAX_FRAMES = 48
-FPS = 10
 
 
 def select_cases(cases, summary):
     return cases
+
+
+#: The case panel (13 x 5.2 in): the map's box and the profile's, as figure fractions (left,
+#: right, bottom); their top is PANEL_TOP_IN below the figure's top, and a line lower for
+#: each line the title adds (a stack of layers).
+PANEL_SIZE = (13, 5.2)
+PANEL_MAP = (0.0432, 0.6210)
+PANEL_PROFILE = (0.7341, 0.9968)
+PANEL_BOTTOM = 0.0914
+PANEL_TOP_IN, PANEL_LINE_IN = 0.55, 0.194
 
 
 def draw_cases(cases, out_dir: Path) -> list:
@@ -37,7 +44,7 @@ def draw_cases(cases, out_dir: Path) -> list:
 
             paths.append(draw_case(stem, arr, out_dir, figure_slot((11, 6))))
         else:
-            paths.append(draw_case_panel(stem, arr, out_dir, figure_slot((13, 5.2))))
+            paths.append(draw_case_panel(stem, arr, out_dir, figure_slot(PANEL_SIZE, None)))
     return paths
 
 
@@ -45,15 +52,22 @@ def draw_case_panel(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
     """A disk case: the mirrored occurrence map and the profile R_h(h) with the continuum
     narrow band, as case_STEM.png.
 
+    The panel's layout is fixed (PANEL_*: what constrained layout gives a one-line title),
+    so a panel is drawn once, not laid out first: a third of the time.
+
     Args:
-        slot: a FigureSlot of size (13, 5.2) to draw on (one of its own if None).
+        slot: a FigureSlot of size PANEL_SIZE without a layout engine to draw on (one of its
+            own if None).
     """
     own = slot is None
-    slot = FigureSlot((13, 5.2)) if own else slot
+    slot = FigureSlot(PANEL_SIZE, None) if own else slot
     try:
         meta = arr["meta"]
         fig = slot.fig
-        ax0, ax1 = slot.subplots(1, 2, gridspec_kw={"width_ratios": [2.2, 1]})
+        title = f"case {stem}: {case_label(meta)}"
+        top = 1.0 - (PANEL_TOP_IN + PANEL_LINE_IN * title.count("\n")) / PANEL_SIZE[1]
+        ax0, ax1 = slot.axes_at(*[(lo, PANEL_BOTTOM, hi - lo, top - PANEL_BOTTOM)
+                                  for lo, hi in (PANEL_MAP, PANEL_PROFILE)])
         occ = arr.get("occurrence")
         im = draw_occurrence(ax0, arr, occ_norm(1.0 if occ is None else float(occ.max())))
         if im is not None:
@@ -74,7 +88,7 @@ def draw_case_panel(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
         ax1.set_title(r"shear-zone centre $R_h(h)$")
         ax1.grid(alpha=0.3)
         ax1.legend(loc="best", fontsize=9)
-        fig.suptitle(f"case {stem}: {case_label(meta)}")
+        fig.suptitle(title, y=0.992, va="top")
         return slot.save(out_dir / f"case_{stem}.png")
     finally:
         if own:
@@ -176,124 +190,3 @@ def draw_fig5b(picked, out_dir: Path) -> list:
     ax.set_title(f"Fig. 5b: shear-zone centre in the bulk, H/R = {FIG5B_H:g}\n"
                  "solid: fluctuating band ± stderr, dashed: continuum narrow band")
     return [save_png(fig, out_dir / "fig5b.png")]
-
-
-def select_animation(cases, summary):
-    hit = next(((s, a) for s, a in cases if "bands_sample" in a), None)
-    if hit is None:
-        raise ValueError("animation needs a case saved with bands_sample "
-                         "(result.extra['bands_sample']); none of the run's cases has one")
-    return hit
-
-
-def frame_bands(hit) -> np.ndarray:
-    """The kept bands the animation shows, one per frame (at most MAX_FRAMES, evenly)."""
-    K = hit[1]["bands_sample"].shape[0]
-    return np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int))
-
-
-def animation_frames(hit, whole: bool = False, frames=None):
-    """The animation's frames: each kept band of replica 0 over the occurrence map accumulated
-    so far.
-
-    The first frame is a whole draw, which lays the figure out; the layout of the next draw
-    is kept (constrained layout keeps moving the panel on later draws, by less than a
-    millionth of the figure: a frame drawn whole differs from these by at most 1 of 255 in
-    a few antialiased pixels of the band), the axes, colour bar, labels and legend are drawn
-    once as the background, and each later frame restores that background and draws only
-    what changes (the map, the band, the frame and legend over them, the title) in the
-    order a whole draw would.
-
-    A range of the frames (`frames`) is drawn as the whole animation would draw them (each
-    after its own first frame is laid out as the first frame is), so the animation may be
-    drawn in parts, in several processes, and put together.
-
-    Args:
-        hit: (stem, arrays) of the case, as select_animation gives it.
-        whole: draw every frame as a whole figure, laid out afresh (the plain way, many
-            times slower: what the frames drawn here are checked against).
-        frames: the frame numbers to draw, a range (default: all, range(len(frame_bands))).
-    Returns:
-        (n_frames, height, width, 3) uint8 RGB.
-    """
-    stem, arr = hit
-    sample = arr["bands_sample"]
-    R_over_d = int(arr["meta"]["R_over_d"])
-    n_r, n_h = arr["r_over_R"].size, arr["h_over_R"].size
-    K = sample.shape[0]
-    frames_at = frame_bands(hit)
-    wanted = range(frames_at.size) if frames is None else frames
-    counts = np.zeros((n_r, n_h))
-    ext = extent(arr)
-    # Size the frame to the section (aspect="equal") plus room for the title and labels.
-    fig, ax = pyplot().subplots(figsize=(10, 8.2 * (ext[3] - ext[2]) / (ext[1] - ext[0]) + 1.8),
-                                layout="constrained")
-    norm = occ_norm(1.0)
-    im = ax.imshow(mirror(counts), origin="lower", extent=ext, aspect="equal",
-                   cmap=OCC_CMAP, norm=norm, interpolation="nearest")
-    fig.colorbar(im, cax=ax.inset_axes([1.015, 0.0, 0.02, 1.0]),
-                 label=OCC_LABEL + "\n(bands so far)")
-    right, = ax.plot([], [], color="cyan", lw=2.0, label="instantaneous band")
-    left, = ax.plot([], [], color="cyan", lw=2.0)
-    ax.set_xlabel("r/R")
-    ax.set_ylabel("h/R")
-    legend = ax.legend(loc="upper right", fontsize=9)
-    title = ax.set_title("")
-    label = case_label(arr["meta"])
-    # What changes from frame to frame, in the order of a whole draw (by zorder: map, band,
-    # frame, title, legend); the rest is the background.
-    changing = [im, right, left, *ax.spines.values(), title, legend]
-    out, background = [], None
-    last = frames_at[wanted[-1]] if len(wanted) else -1
-    for k in range(last + 1):
-        path = sample[k]
-        path = path[path[:, 0] >= 0]
-        counts[path[:, 0], path[:, 1]] += 1      # a path visits each node at most once
-        i = int(np.searchsorted(frames_at, k))
-        if i >= frames_at.size or frames_at[i] != k or i not in wanted:
-            continue
-        im.set_data(mirror(counts / (k + 1)))
-        r, h = path[:, 0] / R_over_d, path[:, 1] / R_over_d
-        right.set_data(r, h)
-        left.set_data(-r, h)
-        title.set_text(f"case {stem}: {label}\nband {k + 1} of {K} (replica 0)")
-        if whole or i == 0:
-            fig.canvas.draw()
-        else:
-            if background is None:
-                if not out:
-                    fig.canvas.draw()               # the first frame's layout, as frame 0's
-                fig.canvas.draw()                   # the next one, kept
-                fig.set_layout_engine("none")
-                for artist in changing:
-                    artist.set_animated(True)
-                fig.canvas.draw()
-                background = fig.canvas.copy_from_bbox(fig.bbox)
-            fig.canvas.restore_region(background)
-            for artist in changing:
-                ax.draw_artist(artist)
-        out.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    pyplot().close(fig)
-    return np.stack(out) if out else np.zeros((0, 0, 0, 3), np.uint8)
-
-
-def gif_frames(hit, frames=None) -> list:
-    """animation_frames as the GIF holds them: each reduced to its own palette of 256 colours
-    (what the GIF writer does to an RGB frame; done here, the parts of an animation are
-    reduced where they are drawn)."""
-    from PIL import Image
-
-    return [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE)
-            for f in animation_frames(hit, frames=frames)]
-
-
-def write_gif(images, out_dir: Path) -> list:
-    """animation.gif of gif_frames' images, FPS frames a second, looping."""
-    out = out_dir / "animation.gif"
-    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(1000 / FPS), loop=0)
-    return [out]
-
-
-def draw_animation(hit, out_dir: Path) -> list:
-    return write_gif(gif_frames(hit), out_dir)

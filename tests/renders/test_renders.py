@@ -402,7 +402,7 @@ def test_animation_frames_are_the_whole_figure_drawn_per_band(runs):
     for antialiasing of the band's edge (at most 1 of 255, in a few pixels); the frames
     follow the bands (the map accumulates, the title counts)."""
     from taichi_shear.renders.common import load_cases
-    from taichi_shear.renders.maps import animation_frames, select_animation
+    from taichi_shear.renders.animation import animation_frames, select_animation
 
     hit = select_animation(load_cases(runs[0]), None)
     fast, whole = animation_frames(hit), animation_frames(hit, whole=True)

@@ -167,3 +167,82 @@ def test_interrupted_run_keeps_finished_cases_and_writes_no_results(tmp_path, mo
     assert "interrupted" in err and "resume" in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in out.iterdir()) == [".partial"]
     assert (out / ".partial" / "entries" / "000.json").exists()
+
+
+def test_figures_drawn_while_the_run_computes_are_those_render_draws(tmp_path, monkeypatch):
+    """A run draws each case's panel and the animation in its DrawingPool as soon as the case
+    is kept, the rest at the end: the files are those `render` draws from the finished run
+    in this process, one after the other, byte for byte (the GIF too)."""
+    from taichi_shear.renders import jobs, render_run
+
+    submitted = []
+    real_submit = jobs.DrawingPool.submit
+
+    def submit(self, job, out_dir):
+        submitted.append(job.key)
+        return real_submit(self, job, out_dir)
+
+    monkeypatch.setattr(jobs.DrawingPool, "submit", submit)
+    monkeypatch.setattr(jobs, "default_workers", lambda: 2)      # a pool on any machine
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(model="fluctuating", renders="[cases, animation]",
+                                extra="animation: {case: 0, bands: 12}"))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    # drawn early: both panels and the animation's two parts, each once
+    assert sorted(k[:2] for k in submitted) == [("animation", "000"), ("animation", "000"),
+                                                ("cases", "000"), ("cases", "001")]
+    redrawn = render_run(out, out_dir=tmp_path / "redrawn", workers=1)
+    assert sorted(p.name for p in redrawn) == ["animation.gif", "case_000.png", "case_001.png"]
+    for p in redrawn:
+        assert (out / "renders" / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def _children(pid: int) -> list:
+    from pathlib import Path
+
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux")
+                    or len(__import__("os").sched_getaffinity(0)) < 2,
+                    reason="drawing workers: Linux with two cores or more")
+def test_a_killed_run_leaves_no_drawing_process(tmp_path):
+    """SIGKILL of a run whose figures are being drawn: its drawing workers die with it (the
+    parent-death signal), and no process of it is left running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(model="fluctuating", renders="[cases, animation]",
+                                extra="animation: {case: 0, bands: 12}")
+                    .replace("bands: 30", "bands: 3000"))
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear", "run", str(path), "--out",
+                             str(tmp_path / "out"), "--quiet"], stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, "the run started no drawing workers"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.monotonic() + 10
+    alive = workers
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.1)
+        alive = [w for w in alive if os.path.exists(f"/proc/{w}")
+                 and open(f"/proc/{w}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert alive == [], f"drawing workers {alive} outlived the run"
