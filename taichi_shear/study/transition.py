@@ -271,11 +271,12 @@ class _Sampler:
         if rc.fraction > 0.5:     # a moderate or high fraction is not a tail
             return 0
         # the fewest bands that give min_open_bands at the fraction seen, or bound it below
-        # floor at that fraction, whichever comes first (with none open yet: the bound, ~3.7/n
-        # at 95 %)
+        # floor at that fraction, whichever comes first (with none open yet: the count that
+        # bounds 0 of it below floor, ln(alpha/2) / ln(1 - floor), ~3.7/floor at 95 %)
         p = rc.fraction
-        want = s.min_open_bands / p if k > 0 else 3.7 / s.floor
-        m = n
+        want = (s.min_open_bands / p if k > 0
+                else math.log((1 - s.confidence) / 2) / math.log1p(-s.floor))
+        m = n if k > 0 else want
         while k > 0 and m < want:
             m *= 1.25
             if clopper_pearson(int(round(p * m)), int(m), s.confidence)[1] < s.floor:

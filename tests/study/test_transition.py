@@ -276,3 +276,157 @@ def test_finder_defaults_are_the_schemas_and_bad_settings_are_named():
     case = _Case(H_over_R=0.5, lam=1.0, R_over_d=20, replicas=2, bands=10, burn_in=1)
     want = hashlib.sha256(_json.dumps(case.to_json(), sort_keys=True).encode()).hexdigest()[:24]
     assert row_key(case) == want
+
+
+def _hi_steps(r0, top):
+    """The rows the bracket visits going up from r0: r0, r0 + 1, r0 + 3, r0 + 7, ..."""
+    out, hi, step = [r0], r0, 1
+    while hi < top:
+        hi, step = min(top, hi + step), 2 * step
+        out.append(hi)
+    return out
+
+
+def test_the_bracket_stops_at_the_first_tail_row_it_meets():
+    """Going up, the bracket doubles its step from the start row and stops at the first tail
+    row; nothing above it is looked at (the rows up to H/R = 10 are all tail)."""
+    s = FinderSettings()
+    for start, p in ((30, p_true), (20, lambda row: 1.0 if row < 40 else 0.0)):
+        t = find_transition(BASE, 1.0, runner=Runner(p=p), start_row=start)
+        rows = {r["row"]: r for r in t["rows"]}
+        tail = {n for n, r in rows.items() if r["fraction_open"] < s.floor}
+        first = next(h for h in _hi_steps(start, 10 * BASE.R_over_d) if h in tail)
+        assert max(rows) == first, (start, sorted(rows))
+        # every row between the first tail row and the last plateau row, and no row between
+        # two tail rows without a plateau/decay row between them
+        assert all(n in tail for n in rows if n > min(tail))
+
+
+def test_a_tail_row_with_open_bands_gets_the_bands_its_fraction_asks_for_in_one_pass():
+    """The sizing rule of a tail row's next pass: at the fraction seen, the fewest bands that
+    give min_open_bands open, or bound the fraction below floor, plus a 10 % margin (at most
+    60 % over: the search steps by 25 %, and the count expected at the fraction seen is
+    rounded), and never less than one pass of the base case's bands."""
+    from scipy import stats
+
+    s = FinderSettings()
+
+    def fewest(p):
+        m = np.arange(1, int(s.min_open_bands / p) + 2)
+        kk = np.round(p * m)
+        upper = np.where(kk >= m, 1.0, stats.beta.ppf(0.5 + s.confidence / 2, kk + 1,
+                                                      np.maximum(m - kk, 1)))
+        return int(m[(p * m >= s.min_open_bands) | (upper < s.floor)][0])
+
+    for base, first_open in ((BASE.with_(bands=100), 1), (BASE.with_(bands=100), 2),
+                             (BASE.with_(bands=100), 6), (BASE, 1), (BASE, 2)):
+        seen = {}
+
+        def scripted(case):
+            # row 40 and below all open; above, `first_open` open bands in the first pass
+            # and none after
+            row = round(case.H_over_R * case.R_over_d)
+            seen.setdefault(row, []).append(case.replicas * case.bands)
+            n = len(seen[row])
+            if row <= 40:
+                k = [case.bands] * case.replicas
+            else:
+                k = [first_open if (n == 1 and i == 0) else 0 for i in range(case.replicas)]
+            return {"k": k, "n": [case.bands] * case.replicas, "nodes_settled": 0,
+                    "seconds": 0.0}
+
+        t = find_transition(base, 1.0, runner=scripted, start_row=40)
+        r41 = {r["row"]: r for r in t["rows"]}[41]
+        first = base.replicas * base.bands
+        assert r41["passes"] >= 2 and r41["n_open"] == first_open, r41
+        assert seen[41][0] == first and r41["n_bands"] == sum(seen[41])
+        two = seen[41][0] + seen[41][1]            # the bands after the second pass
+        want = fewest(first_open / first)
+        assert 1.1 * want <= two <= max(1.6 * want, 2 * first) + base.replicas, (
+            first_open, first, two, want)
+
+
+def test_a_tail_row_without_an_open_band_is_bounded_in_one_more_pass():
+    """None open of n: the next pass brings the row to the count that bounds 0 of N below
+    floor (N > ln(alpha/2) / ln(1 - floor), the "rule of three"), plus the 10 % margin, in one
+    pass, whatever the confidence (and never less than one pass of the base case's bands)."""
+    step = lambda row: 1.0 if row < 40 else 0.0                          # noqa: E731
+    small = BASE.with_(replicas=4, bands=60, burn_in=20)
+    for base, s in ((small, FinderSettings()), (small, FinderSettings(confidence=0.99)),
+                    (BASE, FinderSettings(confidence=0.99))):
+        t = find_transition(base, 1.0, s, runner=Runner(p=step), start_row=38)
+        N = math.log((1 - s.confidence) / 2) / math.log1p(-s.floor)
+        first = base.replicas * base.bands
+        closed = [r for r in t["rows"] if r["n_open"] == 0]
+        assert closed
+        for r in closed:
+            assert r["passes"] == 2, r
+            assert clopper_pearson(0, r["n_bands"], s.confidence)[1] < s.floor
+            assert r["n_bands"] <= max(1.1 * N, 2 * first) + base.replicas, (r, N)
+
+
+def test_a_step_sampled_with_few_bands_has_an_honest_interval():
+    """A stochastic model whose rows jump from all open to none open: H* is between the two
+    rows, but with 4 bands a row an all-open row cannot exclude a fraction below 1/2 (its
+    binomial lower bound is 0.025 ** (1/4) = 0.40), so the interval reaches down to the lowest
+    row measured; above, the tail rows are bounded, so it ends at the first closed row."""
+    step = Runner(p=lambda row: 1.0 if row < 40 else 0.0)
+    base = BASE.with_(replicas=2, bands=2, burn_in=0)
+    t = find_transition(base, 1.0, runner=step, start_row=20)
+    assert t["H_star"]["how"] == "between_rows"
+    assert t["H_star"]["value"] == pytest.approx(0.395)
+    assert t["rows"][0]["binomial_interval"][0] == pytest.approx(0.025 ** 0.25)
+    assert t["H_star"]["interval"] == [pytest.approx(t["rows"][0]["H_over_R"]),
+                                       pytest.approx(0.40)]
+    assert t["rows"][0]["H_over_R"] < 0.39
+
+
+def test_the_report_names_its_levels_and_its_settings_are_what_the_rows_depend_on():
+    """The decay section says which levels its two heights are of; the settings of a set of
+    transitions hold the base case without what each row case replaces (H, lam, g, P,
+    accumulate, target_stderr, table), so two bases that differ only there give the same
+    settings (and the same rows)."""
+    s = FinderSettings(plateau=0.98, floor=2e-3)
+    t = find_transition(BASE, 1.0, s, runner=Runner(), start_row=45)
+    assert t["decay"]["plateau"] == 0.98 and t["decay"]["floor"] == 2e-3
+    assert set(t["decay"]) == {"H_plateau", "H_floor", "plateau", "floor"}
+    a = find_transitions(BASE, [1.0], s, runner=Runner(), start_row=45)
+    other = BASE.with_(H_over_R=0.7, lam=3.0, target_stderr={"W_H": 0.01})
+    b = find_transitions(other, [1.0], s, runner=Runner(), start_row=45)
+    assert a == b
+    kept = set(a["settings"]["base_case"])
+    assert kept == set(BASE.to_json()) - {"H_over_R", "g", "P", "lam", "accumulate",
+                                          "target_stderr", "table"}
+    assert a["settings"]["base_case"]["R_over_d"] == 100 and a["settings"]["floor"] == 2e-3
+
+
+def test_the_row_cache_on_disk(tmp_path):
+    """What the row cache keeps: one file per row case, named by its key, holding the case and
+    its counts; a row kept from elsewhere (put_key, a worker's) is the same file as one kept
+    here; unreadable files are computed again (get: None) and left out of `all`."""
+    from taichi_shear.study.transition import MemoryRowCache, row_key
+
+    counts = {"k": [3, 4], "n": [10, 10], "nodes_settled": 5, "seconds": 0.5}
+    case = row_case(BASE, 1.0, 47)
+    other = row_case(BASE, 1.0, 48)
+    here, there = RowCache(tmp_path / "here"), RowCache(tmp_path / "there")
+    assert here.get(case) is None and here.all() == {}          # no folder yet
+    here.put(case, counts)
+    there.put_key(row_key(case), case.to_json(), counts)
+    (name,) = [p.name for p in (tmp_path / "here").iterdir()]
+    assert name == f"{row_key(case)}.json"
+    assert (tmp_path / "there" / name).read_text() == (tmp_path / "here" / name).read_text()
+    assert json.loads((tmp_path / "here" / name).read_text()) == {"case": case.to_json(),
+                                                                "counts": counts}
+    assert here.get(case) == counts and there.get(case) == counts and here.get(other) is None
+    assert there.all() == {row_key(case): counts}
+    # a damaged file, or one without counts: computed again, and not replayed on a worker
+    there.put(other, counts)
+    (tmp_path / "there" / f"{row_key(other)}.json").write_text("{not json")
+    (tmp_path / "there" / "0123.json").write_text('{"case": {}}')
+    assert there.get(other) is None and there.all() == {row_key(case): counts}
+    # a worker's cache replays what it was given and collects what it computes
+    mem = MemoryRowCache(there.all())
+    assert mem.get(case) == counts and mem.get(other) is None
+    mem.put(other, counts)
+    assert mem.new == {row_key(other): (other.to_json(), counts)}
