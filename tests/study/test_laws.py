@@ -6,6 +6,7 @@ there is any, comes from a seeded numpy Generator, so each test is deterministic
 import json
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -783,3 +784,355 @@ def test_logistic_contracts():
     assert len(grid) == 241
     assert grid[0] == pytest.approx(-math.log(100.0) - 4.0) and \
         grid[-1] == pytest.approx(-math.log(0.01) + 4.0)
+
+
+# ------------------------------------------------------------------ width: the parts
+
+def _width_cases(values, hs=(0.1, 0.2, 0.4), beta=BETA, se=SE_W):
+    """Exact width cases W = A(lam) H^beta from {lam: A} (every case open)."""
+    return [{"H_over_R": float(h), "lam": lam, "fraction_open": 1.0,
+             "W_H_over_R": {"value": a * h ** beta, "stderr": se}}
+            for lam, a in values.items() for h in hs]
+
+
+def test_width_starts_from_every_local_minimum_of_the_c_grid():
+    """Prefactors that rise (lam 0.1 -> 1) and fall (lam 10 -> 100): a logistic fits either
+    step, so the grid of c has two local minima and the fit starts from both (a rise, b_W > 0,
+    and a fall, b_W < 0), each with the common beta of the exact data."""
+    from taichi_shear.study.laws.summary import collect_points
+    from taichi_shear.study.laws.width import _starts
+
+    cases = _width_cases(dict(zip([0.01, 0.1, 1.0, 10.0, 100.0, 1000.0], [1, 1, 2, 2, 1, 1])))
+    pts = collect_points(cases, "W_H_over_R", open_only=False, min_open_fraction=0.0,
+                         floor=STDERR_FLOOR)
+    starts = _starts(pts, np.log(pts.H), np.log(pts.y), pts.y / pts.sig)
+    assert len(starts) == 2
+    rise = next(s for s in starts if s[1] > 0)
+    fall = next(s for s in starts if s[1] < 0)
+    assert math.log(0.01) < -rise[2] < math.log(1.0)        # the step at lam = 1/e^c
+    assert math.log(10.0) < -fall[2] < math.log(1000.0)
+    for s in starts:
+        assert s[3] == pytest.approx(BETA, rel=1e-9)
+
+
+def test_width_residuals_and_per_lam_lines_are_those_of_the_fitted_law():
+    """rms_residual is the RMS of W - f_W(lam) H^beta at the fitted parameters (0 for exact
+    data); each lam's free log-log line is the weighted least-squares line of ln W on ln H
+    (weights W / sigma), its interval beta +- t(dof) se with se scaled by max(1, reduced chi2)."""
+    from scipy import stats
+
+    exact = fit_width(make_cases(hs=np.linspace(0.1, 0.6, 11)))
+    assert exact.rms_residual < 1e-10
+    cases = make_cases(np.random.default_rng(7), hs=np.linspace(0.1, 0.6, 11))
+    res = fit_width(cases)
+    p = res.params
+    W = np.array([c["W_H_over_R"]["value"] for c in cases])
+    H = np.array([c["H_over_R"] for c in cases])
+    f = np.array([logistic_f(c["lam"], p["a_W"], p["b_W"], p["c_W"]) for c in cases])
+    assert res.rms_residual == pytest.approx(float(np.sqrt(np.mean((W - f * H ** p["beta"]) ** 2))),
+                                             rel=1e-9)
+    assert res.rms_residual > 0.5 * SE_W
+    for lam in LAMS:
+        mine = [c for c in cases if c["lam"] == lam]
+        h = np.log([c["H_over_R"] for c in mine])
+        w = np.array([c["W_H_over_R"]["value"] for c in mine])
+        coef, cov = np.polyfit(h, np.log(w), 1, w=w / SE_W, cov="unscaled")
+        dof = len(mine) - 2
+        red = float(np.sum(((np.polyval(coef, h) - np.log(w)) * w / SE_W) ** 2) / dof)
+        se = math.sqrt(cov[0, 0] * max(1.0, red))
+        q = stats.t.ppf(0.975, dof)
+        per = res.extra["beta_per_lambda"][lam]
+        assert per["beta"] == pytest.approx(coef[0], rel=1e-9)
+        assert per["stderr"] == pytest.approx(se, rel=1e-9)
+        assert per["reduced_chi2"] == pytest.approx(red, rel=1e-9)
+        assert per["interval"] == [pytest.approx(coef[0] - q * se, rel=1e-9),
+                                   pytest.approx(coef[0] + q * se, rel=1e-9)]
+        assert per["n_points"] == len(mine)
+        assert res.extra["f_W_per_lambda"][lam] == pytest.approx(
+            logistic_f(lam, p["a_W"], p["b_W"], p["c_W"]), rel=1e-12)
+
+
+def test_width_a_lam_with_one_point_has_f_w_but_no_line_of_its_own():
+    truth = (AW, BW, CW)
+    values = {lam: logistic_f(lam, *truth) for lam in (0.01, 1.0, 100.0, "inf")}
+    cases = _width_cases(values, hs=(0.1, 0.2, 0.3, 0.4))
+    cases += _width_cases({10.0: logistic_f(10.0, *truth)}, hs=(0.25,))
+    res = fit_width(cases)
+    assert res.extra["f_W_per_lambda"][10.0] == pytest.approx(logistic_f(10.0, *truth), rel=1e-6)
+    assert 10.0 not in res.extra["beta_per_lambda"]
+    assert set(res.extra["beta_per_lambda"]) == {0.01, 1.0, 100.0, "inf"}
+    assert res.params["beta"] == pytest.approx(BETA, rel=1e-6)
+
+
+def test_width_refusals_name_what_is_missing():
+    cases = make_cases()
+    one_h = [c for c in cases if c["H_over_R"] == HS[2]]
+    with pytest.raises(FitError, match=rf"^width fit: all points at one H/R = "
+                                       rf"{re.escape(repr(HS[2]))}; beta is not identifiable$"):
+        fit_width(one_h)
+    with pytest.raises(FitError, match=r"^width fit: usable cases only at lam = 0\.1, 1\.0; b and c "
+                                       r"of f_W\(lam\) are not identifiable \(need >= 3 distinct "
+                                       r"lam, at least one finite and > 0\)$"):
+        fit_width(make_cases(lams=[0.1, 1.0]))
+    # no lam dependence at all (b_W = 0): c_W is free, and the refusal says why
+    flat = make_cases(hs=np.linspace(0.1, 0.6, 11), width=(0.2, 0.0, 0.5, BETA))
+    with pytest.raises(FitError, match=r"^width fit: the data do not constrain .*c_W.* "
+                                       r"\(rank-deficient Jacobian\); f_W\(lam\) is nearly flat "
+                                       r"over the data's lam = 0\.01, 0\.1, 1\.0, 10\.0, 100\.0, "
+                                       r"inf \(c_W = [^)]+\), so a_W, b_W, c_W cannot be "
+                                       r"separated$"):
+        fit_width(flat)
+
+
+# ------------------------------------------------------------------ counts: the parts
+
+def test_grid_counts_and_where_a_branch_starts():
+    """A grid case's count is k = round(fraction_open N) of N = bands_used x replicas (bands
+    where bands_used is null; one band and one replica are a count too); the branch of a lam
+    starts at its last plateau row (k/N >= 0.99), at its first row when it has none, and a
+    lam that never leaves the plateau has no branch."""
+    from taichi_shear.study.laws.counts import LamCounts, _grid_counts, branch_start
+
+    assert _grid_counts({"fraction_open": 0.7, "bands_used": 1, "replicas": 1}, 0) == (1.0, 1)
+    assert _grid_counts({"fraction_open": 0.5, "bands_used": None, "bands": 3, "replicas": 2},
+                        0) == (3.0, 6)
+    assert _grid_counts({"fraction_open": None, "replicas": 2}, 0) is None
+    for case, msg in (({"fraction_open": 0.5, "bands_used": 0, "replicas": 2},
+                       "case 4: bands_used and replicas must be > 0 to count bands"),
+                      ({"fraction_open": 0.5, "bands_used": 10},
+                       "case 4: replicas must be a finite number (got None)"),
+                      ({"fraction_open": 1.5, "bands_used": 10, "replicas": 1},
+                       "case 4: fraction_open must be in [0, 1] (got 1.5)")):
+        with pytest.raises(FitError, match="^" + re.escape(msg) + "$"):
+            _grid_counts(case, 4)
+
+    def lam(q):
+        q = np.array(q, float)
+        return LamCounts(1.0, 1.0, "grid", np.arange(q.size) * 0.1 + 0.1, q * 100, np.full(q.size, 100.0))
+
+    assert branch_start(lam([0.9, 0.5, 0.1])) == 0
+    assert branch_start(lam([1.0, 0.995, 0.99, 0.5, 0.1])) == 2
+    assert branch_start(lam([0.5, 1.0, 0.2])) == 1          # the last plateau row
+    assert branch_start(lam([1.0, 1.0, 0.99])) is None
+
+
+def test_shape_starts_read_alpha_and_sigma_off_exact_counts():
+    """From exact counts and H_c at its true value, the first start is the law itself: alpha
+    the slope of ln(-ln(k/N)) against ln H~, sigma the median of H~ / (-ln(k/N))^(1/alpha);
+    a row at the plateau edge (k/N = 0.99) or with no open band says nothing of the decay and
+    does not enter; the second set of starts has H_c half a row step lower."""
+    from taichi_shear.study.laws.counts import CountsModel, shape_starts
+
+    f, alpha, sigma, hc = 1.3, 2.8, 0.3, 0.2
+    H = np.round(np.arange(0.22, 0.8, 0.02), 10)
+    p = np.exp(-(f * (H - hc) / sigma) ** alpha)
+    N = np.full(H.size, 1e6)
+    k = N * p
+    H = np.concatenate([[0.205], H, [0.9]])       # an edge row off the law, and one at k = 0
+    k = np.concatenate([[0.99e6], k, [0.0]])
+    N = np.concatenate([[1e6], N, [1e6]])
+    mod = CountsModel(H, k, N, np.full(H.size, f), np.zeros(H.size, int), 1)
+    starts = shape_starts(mod, np.array([hc]), np.array([0.02]))
+    assert starts[0][0] == pytest.approx(alpha, rel=1e-9)
+    assert starts[0][1] == pytest.approx(sigma, rel=1e-9)
+    assert starts[0][2] == hc
+    # then the fixed alphas, each with its own sigma from the same rows
+    fixed = [s for s in starts[:4]]
+    assert [s[0] for s in fixed[1:]] == [1.5, 2.8, 5.0]
+    for s in fixed[1:]:
+        dec = (H > hc) & (k > 0) & (k / N < 0.99)
+        want = np.median(f * (H[dec] - hc) / (-np.log(k[dec] / N[dec])) ** (1 / s[0]))
+        assert s[1] == pytest.approx(want, rel=1e-12)
+    assert len(starts) == 8 and all(s[2] == pytest.approx(hc - 0.01) for s in starts[4:])
+
+
+# ------------------------------------------------------------------ result: JSON out
+
+def test_jsonable_writes_plain_json_and_names_what_it_refuses():
+    from taichi_shear.study.laws.result import json_key, jsonable
+
+    assert json_key(1.0) == "1.0" and json_key("inf") == "inf" and json_key(0) == "0"
+    value = {1.0: [np.float64(0.5), np.int64(3), np.bool_(True), None, "x", (1, 2.5)],
+             "inf": np.array([1.0, 2.0]), "flag": False}
+    out = jsonable(value, "fit")
+    assert out == {"1.0": [0.5, 3, True, None, "x", [1, 2.5]], "inf": [1.0, 2.0],
+                   "flag": False}
+    assert [type(v) for v in out["1.0"][:3]] == [float, int, bool]
+    assert json.loads(json.dumps(out, allow_nan=False)) == out
+    for bad, where in (({"params": {"a": math.nan}}, "fit.params.a"),
+                       ({"v": [1.0, np.float64(math.inf)]}, "fit.v[1]")):
+        with pytest.raises(FitError, match="^" + re.escape(f"non-finite number at {where}: "
+                                                            "refusing to write it") + "$"):
+            jsonable(bad, "fit")
+    with pytest.raises(FitError, match=r"^cannot serialise object at fit\.extra$"):
+        jsonable({"extra": object()}, "fit")
+
+
+def test_fit_result_json_holds_every_field_and_repr_leaves_out_the_matrix():
+    res = FitResult(law="width", params={"beta": 0.5}, intervals={"beta": [0.4, 0.6]},
+                    confidence=0.9, reduced_chi2=1.5, rms_residual=0.01, collapse_rms=0.02,
+                    n_points=7, dof=3, stderr={"beta": 0.05}, param_names=("beta",),
+                    covariance=np.array([[0.0025]]), method="by hand",
+                    extra={1.0: {"n": np.int64(2)}})
+    assert res.to_json() == {
+        "law": "width", "params": {"beta": 0.5}, "intervals": {"beta": [0.4, 0.6]},
+        "confidence": 0.9, "stderr": {"beta": 0.05}, "reduced_chi2": 1.5,
+        "rms_residual": 0.01, "collapse_rms": 0.02, "n_points": 7, "dof": 3,
+        "param_names": ["beta"], "covariance": [[0.0025]], "method": "by hand",
+        "extra": {"1.0": {"n": 2}}}
+    assert "covariance" not in repr(res) and "by hand" in repr(res)
+    # a result built by hand (the paper's values): no dof, no covariance, nothing else
+    assert PAPER_F.dof == 0 and PAPER_F.covariance is None and PAPER_F.method == ""
+    assert PAPER_F.to_json()["covariance"] is None and PAPER_F.to_json()["dof"] == 0
+    with pytest.raises(FitError, match=r"^non-finite number at width\.rms_residual: "):
+        FitResult(law="width", params={}, intervals={}, confidence=0.95, reduced_chi2=1.0,
+                  rms_residual=math.nan, collapse_rms=0.0, n_points=0).to_json()
+
+
+# ------------------------------------------------------------------ summary: reading the input
+
+def test_collect_points_floors_the_stderr_and_keys_each_lam_as_given():
+    from taichi_shear.study.laws.summary import STDERR_FLOOR as floor
+    from taichi_shear.study.laws.summary import as_case_list, collect_points
+
+    assert floor == 1e-3          # the documented floor: 1e-3 R, far below any d/R of a run
+    cases = [{"H_over_R": 0.2, "lam": 1, "fraction_open": 1.0, "W": {"value": 0.1, "stderr": 0.02}},
+             {"H_over_R": 0.3, "lam": 1.0, "fraction_open": None, "W": {"value": 0.2}},
+             {"H_over_R": 0.4, "lam": math.inf, "fraction_open": 0.2, "W": 0.3},
+             {"H_over_R": 0.5, "lam": "Infinity", "W": {"value": 0.4, "stderr": 0.0}},
+             {"H_over_R": 0.6, "lam": 0.5, "W": None},
+             {"H_over_R": 0.7, "lam": 0.5, "W": {"value": None, "stderr": 1.0}}]
+    pts = collect_points(cases, "W", open_only=False, min_open_fraction=0.5, floor=0.005)
+    assert pts.H.tolist() == [0.2, 0.3, 0.4, 0.5]
+    assert pts.sig.tolist() == [0.02, 0.005, 0.005, 0.005]     # a missing stderr is 0: floored
+    assert pts.keys == [1, 1, "inf", "inf"]                   # the first spelling of a lam
+    assert [k for k, _ in pts.groups()] == [1, "inf"]
+    np.testing.assert_array_equal(pts.fo, [1.0, np.nan, 0.2, np.nan])
+    opened = collect_points(cases, "W", open_only=True, min_open_fraction=0.5, floor=0.5)
+    assert opened.H.tolist() == [0.2, 0.3, 0.5] and opened.sig.tolist() == [0.5, 0.5, 0.5]
+    # the fits' default floor is that one
+    noisy = make_cases(np.random.default_rng(3), hs=np.linspace(0.1, 0.6, 11))
+    for case in noisy:
+        case["W_H_over_R"]["stderr"] = 0.0
+    assert fit_width(noisy).params == fit_width(noisy, floor=1e-3).params
+    assert as_case_list({"cases": cases}) == cases and as_case_list(tuple(cases)) == cases
+
+
+@pytest.mark.parametrize("cases, msg", [
+    ({"runs": []}, "expected a list of cases or a summary dict with a 'cases' list"),
+    ("x", "cases must be a list of dicts (got str)"),
+    ([{"H_over_R": 0.2, "lam": 1.0}, 3], "case 1 is a int, not a dict"),
+    ([{"H_over_R": 0.2}], "case 0: no 'lam'"),
+    ([{"H_over_R": 0.0, "lam": 1.0}], "case 0: H_over_R must be > 0 (got 0.0)"),
+    ([{"H_over_R": "0.2", "lam": 1.0}], "case 0: H_over_R must be a finite number (got '0.2')"),
+    ([{"H_over_R": 0.2, "lam": 1.0, "W": {"value": 0.1, "stderr": "x"}}],
+     "case 0: W.stderr must be a finite number (got 'x')"),
+    ([{"H_over_R": 0.2, "lam": 1.0, "W": {"value": 0.1, "stderr": -0.1}}],
+     "case 0: W.stderr must be >= 0 (got -0.1)"),
+    ([{"H_over_R": 0.2, "lam": 1.0, "W": {"value": math.inf}}],
+     "case 0: W.value must be a finite number (got inf)"),
+    ([{"H_over_R": 0.2, "lam": 1.0, "W": True}], "case 0: W must be a finite number (got True)"),
+])
+def test_collect_points_refusals_name_the_case_and_the_field(cases, msg):
+    from taichi_shear.study.laws.summary import collect_points
+
+    with pytest.raises(FitError, match="^" + re.escape(msg) + "$"):
+        collect_points(cases, "W", open_only=False, min_open_fraction=0.5, floor=1e-3)
+
+
+def test_collect_points_refuses_a_floor_that_is_not_a_positive_number():
+    from taichi_shear.study.laws.summary import collect_points
+
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(FitError, match="^" + re.escape(
+                f"stderr floor must be a finite number > 0 (got {bad!r})") + "$"):
+            collect_points([], "W", open_only=False, min_open_fraction=0.5, floor=bad)
+
+
+def test_read_transitions_reads_rows_and_h_star_and_names_what_is_wrong():
+    from taichi_shear.study.laws.summary import read_transitions
+
+    tr = {"lams": [{"lam": "inf", "H_star": {"value": 0.4, "interval": [0.3, 0.5]},
+                    "rows": [{"H_over_R": 0.4, "n_open": 3, "n_bands": 10}]},
+                   {"lam": 1.0, "H_star": {"value": None}, "rows": None},
+                   {"lam": 2.0}]}
+    want = {math.inf: {"lam": "inf", "H_star": 0.4, "rows": [(0.4, 3.0, 10.0)]},
+            1.0: {"lam": 1.0, "H_star": None, "rows": []},
+            2.0: {"lam": 2.0, "H_star": None, "rows": []}}
+    assert read_transitions(tr) == want
+    assert read_transitions({"cases": [], "transitions": tr}) == want    # from the summary
+    assert read_transitions({"cases": []}) == {} and read_transitions(None) == {}
+    where = "transitions.lams[0]"
+    for entry, msg in (
+            ([1], f"{where}: must be a dict with a 'lam'"),
+            ([{"lam": 1.0, "H_star": 0.4}], f"{where}.H_star must be null or a dict with a 'value'"),
+            ([{"lam": 1.0, "H_star": {"value": "x"}}],
+             f"{where}.H_star.value must be a finite number (got 'x')"),
+            ([{"lam": 1.0, "rows": [3]}], f"{where}.rows[0]: not a dict"),
+            ([{"lam": 1.0, "rows": [{"n_open": 1, "n_bands": 2}]}],
+             f"{where}.rows[0].H_over_R must be a finite number (got None)"),
+            ([{"lam": 1.0, "rows": [{"H_over_R": 0.1, "n_bands": 2}]}],
+             f"{where}.rows[0].n_open must be a finite number (got None)"),
+            ([{"lam": 1.0, "rows": [{"H_over_R": 0.1, "n_open": 1}]}],
+             f"{where}.rows[0].n_bands must be a finite number (got None)"),
+            ([{"lam": 1.0, "rows": [{"H_over_R": 0.1, "n_open": 3, "n_bands": 2}]}],
+             f"{where}.rows[0]: needs H_over_R > 0 and 0 <= n_open <= n_bands, n_bands > 0"),
+            ([{"lam": 1.0}, {"lam": 1}], "transitions.lams[1]: lam = 1 appears twice")):
+        with pytest.raises(FitError, match="^" + re.escape(msg) + "$"):
+            read_transitions({"lams": entry})
+    with pytest.raises(FitError, match=r"^transitions must be a dict with a 'lams' list$"):
+        read_transitions({"lams": {}})
+
+
+# ------------------------------------------------------------------ axial: what it reports
+
+def test_axial_reports_the_lams_it_leaves_out_and_where_the_shape_comes_from():
+    tr = transitions()
+    tr["lams"].append({"lam": 1000.0, "H_star": None, "rows": [
+        {"H_over_R": 0.1 + 0.01 * j, "n_open": 16000, "n_bands": 16000} for j in range(5)]})
+    res = fit_axial(stub_cases(LAMS + [1000.0]), PAPER_F, transitions=tr)
+    per = res.extra["per_lambda"]
+    assert per[1000.0] == {"source": "transitions", "n_rows": 5, "n_fitted": 0, "n_decaying": 0,
+                           "decades": None, "shape": False}
+    assert res.extra["n_decaying"] == sum(per[lam]["n_decaying"] for lam in LAMS)
+    assert res.extra["shape_from"] == ("the lam with >= 6 decaying rows over >= 2 decades; H_c "
+                                       "of the others with alpha, sigma held")
+    assert res.extra["all_lam"] is None            # every decaying lam fixed the shape
+    loose = fit_axial(stub_cases(), PAPER_F, transitions=transitions(), min_decaying_rows=1000)
+    assert loose.extra["shape_from"] == ("every decaying lam (none has >= 1000 decaying rows "
+                                         "over >= 2 decades)")
+    assert loose.params["alpha"] == pytest.approx(ALPHA, rel=1e-6)
+    # one lam cut short (the first few decaying rows only): its H_c is fitted with alpha and
+    # sigma held; the joint fit of every lam, for comparison, fits the exact counts exactly,
+    # so its dispersion is the floor, 1
+    tr = transitions()
+    tr["lams"][0]["rows"] = [r for r in tr["lams"][0]["rows"] if r["fraction_open"] > 0.7]
+    held = fit_axial(stub_cases(), PAPER_F, transitions=tr)
+    assert not held.extra["per_lambda"][0.01]["shape"]
+    assert held.extra["per_lambda"][0.01]["n_decaying"] < 6
+    assert held.params["H_c"][0.01] == pytest.approx(hc_of(0.01), abs=1e-6)
+    assert held.extra["all_lam"]["phi"] == 1.0
+    assert held.extra["all_lam"]["alpha"]["value"] == pytest.approx(ALPHA, rel=1e-6)
+
+
+def test_the_unit_deviance_function_is_exact_near_zero_and_at_minus_one():
+    """_h(t) = (1 + t) ln(1 + t) - t: its series below |t| = 1e-3 agrees with the closed form
+    (which is still accurate to ~1e-9 there), it is continuous across the switch, and
+    h(-1) = 1 exactly (no open band: no 0 * -inf)."""
+    from taichi_shear.study.laws.counts import _h
+
+    t = np.array([-9.99e-4, -5e-4, -1e-4, 1e-4, 5e-4, 9.99e-4, 1e-3, 0.3, 5.0])
+    np.testing.assert_allclose(_h(t), (1 + t) * np.log1p(t) - t, rtol=1e-8)
+    assert _h(np.array([0.0, -1.0])).tolist() == [0.0, 1.0]
+    lo, hi = _h(np.array([np.nextafter(1e-3, 0.0), 1e-3]))
+    assert lo == pytest.approx(hi, rel=1e-9)
+
+
+def test_axial_a_decay_steeper_than_the_bound_on_alpha_is_refused_with_the_bound():
+    """Exact counts from alpha = 80: beyond the stretched exponent's upper bound, 50 (a step
+    function already), where the fit stops and refuses instead of giving a number."""
+    rows = [{"H_over_R": H, "n_open": 1e6 * p_axial(1.0, H, alpha=80.0, sigma=0.05),
+             "n_bands": 1e6} for H in 0.228 + 0.0003 * np.arange(60)]
+    with pytest.raises(FitError, match=r"^axial fit: alpha or sigma ran to its bound \(alpha = "
+                                       r"50, sigma = [0-9.]+\); the data do not fix the law$"):
+        fit_axial(stub_cases([1.0]), PAPER_F, transitions={"lams": [{"lam": 1.0, "rows": rows}]})
