@@ -141,7 +141,16 @@ class _Frame:
         self.count_box = (int(np.floor(x0)) - 1, int(np.ceil(x1)) + 1,
                           int(np.floor(y0)) - 1, int(np.ceil(y1)) + 1)
         self.background = canvas.copy_from_bbox(self.fig.bbox)
-        self.height = reads[0].shape[0]
+        self.height, width = reads[0].shape[:2]
+        # what a frame after the first changes, as (x0, y0, x1, y1) pixel columns and rows:
+        # the axes (map, band, frame, legend; their frame's line and a pixel more) and the
+        # counter line
+        ax = self.ax.get_window_extent(canvas.get_renderer())
+        xa, xb, ya, yb = self.count_box
+        x0, x1 = min(int(np.floor(ax.x0)), xa) - 2, max(int(np.ceil(ax.x1)), xb) + 2
+        y0, y1 = min(int(np.floor(ax.y0)), ya) - 2, max(int(np.ceil(ax.y1)), yb) + 2
+        self.changes = (max(x0, 0), max(self.height - y1, 0), min(x1, width),
+                        min(self.height - y0, self.height))
 
     def paint(self, k: int) -> np.ndarray:
         """The frame at band k on the frozen background."""
@@ -165,7 +174,7 @@ class _Frame:
         pyplot().close(self.fig)
 
 
-def animation_frames(hit, whole: bool = False, frames=None):
+def animation_frames(hit, whole: bool = False, frames=None, changes: list | None = None):
     """The animation's frames: each kept band of replica 0 over the occurrence map accumulated
     so far.
 
@@ -184,6 +193,9 @@ def animation_frames(hit, whole: bool = False, frames=None):
         whole: draw every frame as a whole figure, laid out afresh (the plain way, many
             times slower: what the painted frames are checked against).
         frames: the frame numbers to draw, a range (default: all, range(len(frame_bands))).
+        changes: if a list, the box (x0, y0, x1, y1) of the pixels in which each frame may
+            differ from the one before is appended to it (rows from the top; None: anywhere,
+            the first two frames).
     Returns:
         (n_frames, height, width, 3) uint8 RGB.
     """
@@ -200,32 +212,58 @@ def animation_frames(hit, whole: bool = False, frames=None):
                 continue
             if whole or i == 0:
                 out.append(fig.whole(k))
+                if changes is not None:
+                    changes.append(None)
                 continue
             if not hasattr(fig, "background"):
                 if not out:
                     fig.whole(k)               # the first frame's layout, as frame 0's
                 fig.freeze(k)
             out.append(fig.paint(k))
+            if changes is not None:      # the first painted frame differs from the whole one
+                changes.append(fig.changes if i >= 2 else None)    # everywhere, a little
     finally:
         fig.close()
     return np.stack(out) if out else np.zeros((0, 0, 0, 3), np.uint8)
 
 
 def gif_frames(hit, frames=None) -> list:
-    """animation_frames as the GIF holds them: each reduced to its own palette of 256 colours
-    (what the GIF writer does to an RGB frame; done here, the parts of an animation are
-    reduced where they are drawn)."""
-    from PIL import Image
+    """animation_frames as the GIF holds them, encoded (bytes, one item a frame; write_gif
+    puts them together): the first frame whole, each later one only the box of what a frame
+    can change, each with its own palette of 256 colours. Done where the frames are drawn,
+    so the parts of an animation are reduced and encoded in the processes that draw them."""
+    from PIL import GifImagePlugin, Image
 
-    return [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE)
-            for f in animation_frames(hit, frames=frames)]
+    boxes = []
+    rgb = animation_frames(hit, frames=frames, changes=boxes)
+    out = []
+    for frame, box in zip(rgb, boxes):
+        x0, y0, x1, y1 = box or (0, 0, frame.shape[1], frame.shape[0])
+        part = Image.fromarray(np.ascontiguousarray(frame[y0:y1, x0:x1]))
+        part = part.convert("P", palette=Image.Palette.ADAPTIVE)
+        # disposal 1: the next frame is drawn over this one (only its box is stored)
+        out.append(b"".join(GifImagePlugin.getdata(
+            part, offset=(x0, y0), duration=int(1000 / FPS), disposal=1,
+            include_color_table=True)))
+    return out
 
 
-def write_gif(images, out_dir: Path) -> list:
-    """animation.gif of gif_frames' images, FPS frames a second, looping."""
+def write_gif(frames, out_dir: Path) -> list:
+    """animation.gif of gif_frames' frames (all of them, in order): FPS frames a second,
+    looping, the canvas the size of the first frame (which is whole)."""
+    import struct
+
+    first = frames[0]
+    # the first frame's image descriptor: "," left top width height (little-endian)
+    at = first.index(b",", first.index(b"!\xf9") + 8)
+    width, height = struct.unpack("<HH", first[at + 5:at + 9])
     out = out_dir / "animation.gif"
-    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(1000 / FPS), loop=0)
+    with open(out, "wb") as fp:
+        fp.write(b"GIF89a" + struct.pack("<HHBBB", width, height, 0, 0, 0))
+        fp.write(b"!\xff\x0bNETSCAPE2.0\x03\x01" + struct.pack("<H", 0) + b"\x00")  # loop
+        for frame in frames:
+            fp.write(frame)
+        fp.write(b";")
     return [out]
 
 

@@ -421,6 +421,33 @@ def test_animation_frames_are_the_whole_figure_drawn_per_band(runs):
     assert np.array_equal(np.concatenate(parts), fast)
 
 
+def test_the_gif_holds_every_frame_as_drawn(runs, tmp_path):
+    """The GIF, decoded (each frame after the second stored as the box of what changed, over
+    the one before), is the drawn frames but for each frame's palette of 256 colours: on the
+    quickstart's animation the mean difference is 0.05 of 255 and 98 % of the pixels are
+    exact (the former whole-frame palettes gave 0.09 and 97.7 %); bounded here at 0.3 and
+    95 %. It loops, ten frames a second."""
+    from PIL import Image, ImageSequence
+
+    from taichi_shear.renders.animation import (animation_frames, draw_animation,
+                                                frame_bands, select_animation)
+    from taichi_shear.renders.common import load_cases
+
+    hit = select_animation(load_cases(runs[0]), None)
+    drawn = animation_frames(hit)
+    (path,) = draw_animation(hit, tmp_path)
+    gif = Image.open(path)
+    assert gif.info.get("loop") == 0 and gif.info.get("duration") == 100
+    decoded = np.stack([np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)])
+    assert decoded.shape == drawn.shape and len(decoded) == frame_bands(hit).size
+    err = np.abs(decoded.astype(int) - drawn.astype(int)).max(axis=-1)
+    assert err.mean() < 0.3 and (err == 0).mean() > 0.95
+    for k in range(len(drawn)):          # every frame is its own band's, not a neighbour's
+        assert np.abs(decoded[k].astype(int) - drawn[k]).mean() \
+            < min(np.abs(decoded[k].astype(int) - drawn[j]).mean()
+                  for j in (k - 1, k + 1) if 0 <= j < len(drawn))
+
+
 def test_figures_drawn_in_worker_processes_are_those_drawn_here(runs, tmp_path):
     """The same files (byte for byte), listed in the same order, whether the figures are
     drawn here one after the other or spread over worker processes."""
