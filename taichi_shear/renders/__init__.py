@@ -151,13 +151,14 @@ def _draw_all(selected, out_dir: Path, workers, pool=None) -> dict:
     return collect(jobs, run_jobs(jobs, out_dir, workers, pool), out_dir)
 
 
-def start_pool(figures, cases_meta, workers=None):
+def start_pool(figures, cases_meta, workers=None, close_fds=()):
     """A DrawingPool (jobs.py) for a run that will draw `figures`, or None where there is
     nothing to draw early or no second process to draw in.
 
     Args:
         cases_meta: the cases' controls (Case.to_json() of each: what their saved meta
             holds), for the narrow bands that the case panels and fig5b draw.
+        close_fds: descriptors the workers close (the run directory's lock).
     """
     workers = default_workers() if workers is None else max(1, int(workers))
     if workers <= 1 or not figures:
@@ -165,7 +166,7 @@ def start_pool(figures, cases_meta, workers=None):
     from .common import narrow_key
 
     keys = [narrow_key(m) for m in cases_meta] if {"cases", "fig5b"} & set(figures) else []
-    return DrawingPool(workers, keys)
+    return DrawingPool(workers, keys, close_fds)
 
 
 def submit_case(pool, figures, stem: str, arrays: dict, banded: set, out_dir: Path):

@@ -230,9 +230,12 @@ class FigureSlot:
         return self.fig.subplots(*args, **kwargs)
 
     def axes_at(self, *boxes):
-        """The figure cleared, with fresh axes at these [left, bottom, width, height] boxes
-        (figure fractions), for a figure without a layout engine."""
-        self.fig.clear()
+        """Fresh axes at these [left, bottom, width, height] boxes (figure fractions), for a
+        figure without a layout engine and nothing on it but axes and its title (the old
+        axes are taken off, not cleared first: clearing them would cost as much as making
+        the new ones)."""
+        for ax in list(self.fig.axes):
+            self.fig.delaxes(ax)
         return [self.fig.add_axes(box) for box in boxes]
 
     def save(self, path: Path) -> Path:

@@ -193,10 +193,11 @@ class DrawingPool:
     half written is drawn again by the next run, which draws all of its figures.
     """
 
-    def __init__(self, workers: int, narrow_keys=()):
+    def __init__(self, workers: int, narrow_keys=(), close_fds=()):
         self.workers = workers
         self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                                         initializer=_worker_start, initargs=(os.getpid(),))
+                                         initializer=_worker_start,
+                                         initargs=(os.getpid(), tuple(close_fds)))
         # the first submit forks every worker (now, before any thread of the run starts);
         # first in the queue: the narrow bands the figures will draw
         self._pool.submit(int)
@@ -237,8 +238,11 @@ class DrawingPool:
     def close(self, kill: bool = False):
         """Wait for the workers to finish (kill: stop them now, leaving what they drew)."""
         if kill:
-            for proc in list(getattr(self._pool, "_processes", {}).values()):
+            procs = list(getattr(self._pool, "_processes", {}).values())
+            for proc in procs:
                 proc.terminate()
+            for proc in procs:
+                proc.join(5)
             self._pool.shutdown(wait=False, cancel_futures=True)
         else:
             self._pool.shutdown(wait=True)
@@ -252,12 +256,16 @@ def _wait(future):
                                   "out of memory)")
 
 
-def _worker_start(parent: int):
-    """A drawing worker: Ctrl-C is the run's to handle; it dies with the run; matplotlib and
-    scipy imported once, before the first job."""
+def _worker_start(parent: int, close_fds=()):
+    """A drawing worker: Ctrl-C is the run's to handle; it dies with the run; it holds none of
+    the run's locks (`close_fds`); matplotlib and scipy imported once, before the first job."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for fd in close_fds:
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
     try:
         import ctypes
 

@@ -1,0 +1,66 @@
+"""The DrawingPool a run draws its figures in while it computes (renders/jobs.py)."""
+import fcntl
+import os
+import sys
+
+import pytest
+
+from taichi_shear.renders.jobs import DrawingPool, Job
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the pool forks its workers (Linux)")
+
+
+def _pid(selection, out_dir):
+    return [os.getpid(), os.nice(0)]
+
+
+def _raise(selection, out_dir):
+    raise ValueError("this figure cannot be drawn")
+
+
+def _relock(path) -> bool:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.parametrize("close", [True, False])
+def test_the_workers_hold_no_lock_of_the_run(tmp_path, close):
+    """Workers forked while the run holds its directory's lock close their copy of it
+    (close_fds): once the run lets go, the directory can be locked again at once, while
+    the workers live on. Without it, the workers would hold the lock."""
+    fd = os.open(tmp_path, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    pool = DrawingPool(2, close_fds=[fd] if close else [])
+    try:
+        (pids, err), = pool.run([Job("x", _pid, None)], tmp_path)
+        assert err is None and pids[0] != os.getpid()
+        os.close(fd)
+        assert _relock(tmp_path) is close
+    finally:
+        pool.close(kill=True)
+    assert _relock(tmp_path)                   # the workers gone: free in any case
+
+
+def test_jobs_run_at_low_priority_and_a_failing_one_is_returned(tmp_path):
+    """The workers draw at nice 19 (the engine's threads keep their cores); a job that
+    raises comes back as its exception, and the others are drawn; a job given early is
+    not drawn again by run (by key)."""
+    pool = DrawingPool(2)
+    try:
+        early = Job("cases", _pid, None, key=("cases", "000"))
+        pool.submit(early, tmp_path)
+        out = pool.run([Job("cases", _pid, None, key=("cases", "000")),
+                        Job("fig2", _raise, None), Job("fig3", _pid, None)], tmp_path)
+    finally:
+        pool.close()
+    (a, ea), (b, eb), (c, ec) = out
+    assert ea is None and ec is None and a[1] == 19 and c[1] == 19
+    assert b is None and isinstance(eb, ValueError) and "cannot be drawn" in str(eb)
+    assert a[0] != os.getpid()
