@@ -10,7 +10,9 @@ kernels cached (the start-up runs below warm the cache first):
 
 * the quickstart as shipped (renders: cases, animation) and scenarios/fig2.yaml with
   `--set preset=fast` (renders: fig2, cases); wall = the command's wall time, compute = the
-  sum of the cases' `seconds` in summary.json, ratio = wall / compute;
+  sum of the cases' `seconds` in summary.json, ratio = wall / compute; and after each, the
+  same run with `--set renders=[]`: what the figures add to the wall time (the figures are
+  drawn while the cases compute, so they may also lengthen the compute, which this shows);
 * start-up: the same scenario with one band per replica and no figures, so nearly all of it
   is what comes before the first band (imports, validation, ti.init, kernels from the offline
   cache, the engine's set-up), warm (the user's cache) and, for this checkout, cold (a fresh
@@ -174,7 +176,13 @@ def main(argv=None):
             for name, sargs in SCENARIOS.items():
                 for label, tree in trees.items():
                     out = work / f"run_{label}_{name}_{r}"
-                    runs[label][name].append(_run(tree, sargs, out))
+                    row = _run(tree, sargs, out)
+                    # the same run drawing nothing: what the figures add to the wall time
+                    bare = _run(tree, [*sargs, "--set", "renders=[]"],
+                                work / f"bare_{label}_{name}_{r}")
+                    row.update(bare_wall_s=bare["wall_s"], bare_compute_s=bare["compute_s"],
+                               figures_add_s=round(row["wall_s"] - bare["wall_s"], 3))
+                    runs[label][name].append(row)
                     last[label, name] = out
         rec["runs"] = runs
         rec["median_ratio"] = {label: {name: round(statistics.median(x["ratio"] for x in rows), 3)
@@ -206,13 +214,16 @@ def main(argv=None):
 def _print(rec):
     print(f"{rec['date']}  commit {rec['commit']}{' (dirty)' if rec['dirty'] else ''}  "
           f"{rec['cores']} cores  load {rec['load_before']} -> {rec['load_after']}")
-    print("\n| code | scenario | wall s | compute s | wall/compute | target |")
-    print("|---|---|---|---|---|---|")
+    print("\n| code | scenario | wall s | compute s | wall/compute | target | "
+          "wall without figures s (its compute s) | the figures add s |")
+    print("|---|---|---|---|---|---|---|---|")
     for label, by in rec["runs"].items():
         for name, rows in by.items():
             for row in rows:
+                bare = (f"{row['bare_wall_s']:.2f} ({row['bare_compute_s']:.2f}) | "
+                        f"{row['figures_add_s']:.2f}" if "bare_wall_s" in row else "— | —")
                 print(f"| {label} | {name} | {row['wall_s']:.2f} | {row['compute_s']:.2f} | "
-                      f"{row['ratio']:.2f} | {TARGETS[name]:g} |")
+                      f"{row['ratio']:.2f} | {TARGETS[name]:g} | {bare} |")
     print("\nmedian wall/compute:", json.dumps(rec["median_ratio"]))
     print("\n| code | scenario | start-up warm s | start-up cold s |")
     print("|---|---|---|---|")

@@ -14,6 +14,8 @@ from .common import (OCC_CMAP, OCC_LABEL, FigureSlot, case_label, draw_interface
 #: The paper's Fig. 2 grid (P~ = 1).
 FIG2_H = (0.48, 0.55, 0.77, 0.88, 1.10)
 FIG2_G = (0.01, 1.0, 100.0)
+#: Fig. 2's panels: each this wide (inches), rows this far apart (inches, on average).
+FIG2_PANEL_IN, FIG2_ROW_GAP_IN = 3.6, 0.3
 #: Fig. 5b: H/R and the three lam.
 FIG5B_H = 0.55
 FIG5B_LAM = (0.25, 0.5, math.inf)
@@ -131,18 +133,28 @@ def select_fig2(cases, summary):
 
 
 def draw_fig2(grid, out_dir: Path) -> list:
+    """The grid of occurrence maps on a fixed layout (inches: each panel FIG2_PANEL_IN wide
+    and as tall as its map, aspect "equal"), drawn once rather than laid out first."""
     vmax = max(float(a["occurrence"].max()) for _, a in grid.values())
     norm = occ_norm(vmax)
     rows = FIG2_H[::-1]             # the paper: H grows from the bottom row to the top row
     r_max = max(float(a["r_over_R"][-1]) for _, a in grid.values())
     h_tops = [float(grid[H, FIG2_G[0]][1]["h_over_R"][-1]) for H in rows]
     dh = 1.0 / float(grid[rows[0], FIG2_G[0]][1]["meta"]["R_over_d"])
-    # aspect="equal": size the figure so the panels fill it (panel ~3.6 in wide for 2 r_max).
-    scale = 3.6 / (2 * r_max + dh)
-    height = scale * sum(h + dh for h in h_tops) + 0.3 * len(rows) + 1.2
-    fig, axes = pyplot().subplots(len(rows), len(FIG2_G), figsize=(13, height),
-                                  layout="constrained", sharex=True,
-                                  gridspec_kw={"height_ratios": [h + dh for h in h_tops]})
+    # aspect="equal": the figure is sized so that the panels fill it
+    scale = FIG2_PANEL_IN / (2 * r_max + dh)
+    maps_in = scale * sum(h + dh for h in h_tops)
+    n = len(rows)
+    width, height = 13.0, maps_in + FIG2_ROW_GAP_IN * n + 1.2
+    left, top, bottom, col_gap = 1.12, 0.72, 0.48, 0.1
+    row_gap = FIG2_ROW_GAP_IN * n / max(n - 1, 1)
+    right = left + len(FIG2_G) * FIG2_PANEL_IN + (len(FIG2_G) - 1) * col_gap
+    fig = pyplot().figure(figsize=(width, height))
+    gs = fig.add_gridspec(n, len(FIG2_G), left=left / width, right=right / width,
+                          bottom=bottom / height, top=1.0 - top / height,
+                          height_ratios=[h + dh for h in h_tops],
+                          hspace=row_gap / (maps_in / n), wspace=col_gap / FIG2_PANEL_IN)
+    axes = gs.subplots(sharex=True, squeeze=False)
     im = None
     for i, H in enumerate(rows):
         for k, g in enumerate(FIG2_G):
@@ -157,9 +169,12 @@ def draw_fig2(grid, out_dir: Path) -> list:
                 ax.tick_params(labelleft=False)
             if i == len(rows) - 1:
                 ax.set_xlabel("r/R")
-    fig.colorbar(im, ax=axes, label=OCC_LABEL, shrink=0.6, aspect=30)
+    bar_h = 0.6 * (1.0 - (top + bottom) / height)
+    cax = fig.add_axes([(right + 0.15) / width, 0.5 - bar_h / 2 + (bottom - top) / (2 * height),
+                        0.16 / width, bar_h])
+    fig.colorbar(im, cax=cax, label=OCC_LABEL)
     fig.suptitle(r"Fig. 2: occurrence probability of the shear band, $\tilde P$ = 1",
-                 fontsize=14)
+                 fontsize=14, y=1.0 - 0.08 / height, va="top")
     return [save_png(fig, out_dir / "fig2.png")]
 
 
