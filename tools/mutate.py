@@ -39,13 +39,20 @@ ROOT = Path(__file__).resolve().parents[1]
 # expression leaving out their tests of minutes (whole runs, which a focused test replaces).
 LAWS = (["tests/study/test_laws.py"], None)
 FOCUSED = {
-    "runs/manifest.py": (["tests/runs/test_rundir.py", "tests/runs/test_resume.py"], None),
-    "runs/yamlcheck.py": (["tests/runs/test_duplicate_keys.py", "tests/runs/test_scenario.py",
-                           "tests/runs/test_input_checks.py", "tests/runs/test_fuzz.py"],
+    # the run directory's and resume tests (test_rundir.py, test_resume.py) take minutes a run:
+    # the manifest's own unit tests and the continuum-model runs of test_confine.py instead
+    "runs/manifest.py": (["tests/runs/test_manifest_units.py", "tests/runs/test_confine.py"],
+                         "test_manifest_units or outside_reason or hostile"),
+    "runs/yamlcheck.py": (["tests/runs/test_yamlcheck_units.py", "tests/runs/test_duplicate_keys.py",
+                           "tests/runs/test_scenario.py", "tests/runs/test_input_checks.py",
+                           "tests/runs/test_fuzz.py"],
                           "not narrow and not command_line and not target_on_an_observable "
                           "and not shipped_scenarios and not runs_the and not scenario_runs"),
-    "runs/schema.py": (["tests/runs/test_scenario.py", "tests/runs/test_scenario_layers.py",
-                        "tests/runs/test_input_checks.py", "tests/runs/test_fuzz.py"],
+    "runs/schema.py": (["tests/runs/test_schema_units.py", "tests/runs/test_scenario.py",
+                        "tests/runs/test_scenario_layers.py", "tests/runs/test_input_checks.py",
+                        "tests/runs/test_fuzz.py",
+                        "tests/docs/test_docs.py::test_every_schema_key_has_a_meaning",
+                        "tests/docs/test_docs.py::test_the_reference_reflects_a_changed_schema"],
                        "not narrow and not command_line and not target_on_an_observable "
                        "and not shipped_scenarios and not runs_the and not scenario_runs"),
     "study/laws/least_squares.py": LAWS,
