@@ -188,6 +188,7 @@ class DrawingPool:
     was submitted). The jobs are pickled to the workers (a worker was forked before the
     cases existed); what they write is what `run_jobs` writes.
 
+    The narrow bands are solved at the run's priority, the figures at nice 19 (_run_given).
     The workers ignore Ctrl-C (the run stops them, `close(kill=True)`) and die with the run
     (Linux: the parent-death signal), so a kill leaves no worker behind; a figure they left
     half written is drawn again by the next run, which draws all of its figures.
@@ -274,10 +275,6 @@ def _worker_start(parent: int, close_fds=()):
         pass
     if os.getppid() != parent:                            # the run ended before prctl
         os._exit(0)
-    # Drawing takes only what the engine leaves: the engine's threads meet at the end of
-    # every kernel, so a drawing process preempting one of them would stall them all.
-    with contextlib.suppress(OSError):
-        os.nice(19)
     from .common import pyplot
 
     pyplot()
@@ -292,6 +289,14 @@ def _narrow_of(key):
 
 def _run_given(job: Job, out_dir: Path, narrow: dict):
     from .common import NARROW
+
+    # Drawing takes only what the engine leaves (nice 19 from the first figure on): the
+    # engine's threads meet at the end of every kernel, so a drawing process preempting one
+    # of them stalls them all. The narrow bands before it are solved at the run's own
+    # priority, mostly while Taichi starts: the figures wait for them at the end otherwise
+    # (fig2 fast, under load: 15.6-16.0 s wall against 17.4-18.2 s with them at nice 19 too).
+    with contextlib.suppress(OSError):
+        os.nice(19 - os.nice(0))
 
     NARROW.update(narrow)
     return job.run(out_dir)
