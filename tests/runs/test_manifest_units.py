@@ -155,12 +155,16 @@ def test_install_moves_a_users_file_aside_and_says_so(tmp_path):
     dst = put(run / "fig2.png", b"mine")
     put(run / "fig2.png.user-1", b"taken")
     os.symlink(tmp_path / "nowhere", run / "fig2.png.user-2")              # a dangling link
+    put(run / "fig2.png.user-3", b"taken too")
     notice = install(put(tmp_path / "n", b"new"), run, "fig2.png", {"fig2.png": record(b"old")})
     assert notice == (f"{dst}: not written by taichi-shear (or changed since); kept as "
-                      "fig2.png.user-3")
+                      "fig2.png.user-4")
     assert (run / "fig2.png").read_bytes() == b"new"
-    assert (run / "fig2.png.user-3").read_bytes() == b"mine"
+    assert (run / "fig2.png.user-4").read_bytes() == b"mine"
     assert (run / "fig2.png.user-1").read_bytes() == b"taken"
+    assert (run / "fig2.png.user-3").read_bytes() == b"taken too"
+    assert sorted(p.name for p in run.iterdir()) == [
+        "fig2.png", "fig2.png.user-1", "fig2.png.user-2", "fig2.png.user-3", "fig2.png.user-4"]
 
 
 def test_install_moves_aside_a_folder_or_a_link_in_the_way(tmp_path):
@@ -237,12 +241,13 @@ def test_legacy_files_vouch_for_the_tools_names_only_where_a_run_is(tmp_path):
 def test_legacy_files_are_the_names_the_tool_writes_as_they_are_now(tmp_path):
     run = tmp_path / "run"
     names = {"summary.json": b"{}", "scenario.yaml": b"name: a\n", "fits.json": b"f",
+             "provenance.json": b"p",
              "cases/000.npz": b"0", "cases/001.npz": b"1", "cases/1000.npz": b"k",
              "renders/case_000.png": b"c", "renders/fig2.png": b"2", "renders/fig4f_collapse.png": b"4",
              "renders/animation.gif": b"a"}
     others = {"notes.txt": b"n", "cases/002.npz": b"2", "cases/0001.npz": b"p", "cases/01.npz": b"s",
               "cases/000.npz.bak": b"b", "renders/fig9.png": b"9", "renders/case_00.png": b"c",
-              "renders/fig2.png.user-1": b"u", "renders/sub/fig2.png": b"d", "provenance.json/x": b"x"}
+              "renders/fig2.png.user-1": b"u", "renders/sub/fig2.png": b"d", "cases/005.npz/x": b"x"}
     for rel, data in {**names, **others}.items():
         put(run / rel, data)
     os.symlink(run / "cases/000.npz", run / "cases/003.npz")
