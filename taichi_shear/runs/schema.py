@@ -139,7 +139,8 @@ SCHEMA = {
                      doc="index of the case animated (its cases/NNN.npz)"),
         "bands": dict(num(1, 10000, integer=True), default=60,
                       doc="bands of replica 0 kept for the animation"),
-    }, "default": None},
+    # nullable: a run directory's scenario.yaml (the resolved scenario) writes `animation: null`
+    }, "default": None, "nullable": True},
     # refine the open -> closed transition of each lam to one lattice row (study/transition.py);
     # the run's summary.json then holds the curves under "transitions"
     "transitions": {"kind": "section", "default": None, "nullable": True,
