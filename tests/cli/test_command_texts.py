@@ -197,3 +197,33 @@ def test_bench_breakdown_measures_both_sizes_and_prints_each(capsys, monkeypatch
                                                                          (400, 30, 10)]
     assert main(["bench", "engine", "--breakdown"]) == 0
     assert capsys.readouterr().out == "\n".join(map(bench.format_breakdown, outs)) + "\n"
+
+
+def test_validate_without_a_memory_reading_gives_the_need_alone(tmp_path, capsys, monkeypatch):
+    import taichi_shear.runs.preflight as preflight
+    from taichi_shear.model.engine.sizes import memory_estimate
+    from taichi_shear.runs.scenario import load_scenario
+
+    path = write(tmp_path, THRESHOLD.format(Rd=20, extra=""))
+    monkeypatch.setattr(preflight, "available_memory", lambda: None)
+    assert main(["validate", str(path)]) == 0
+    case = load_scenario(path).cases()[0]
+    need = 2 * memory_estimate(case.lattice(), case.replicas, case.bands, case.precision,
+                               want_occurrence="occurrence" in case.accumulate,
+                               want_omega="omega" in case.accumulate)["bytes"]
+    line = capsys.readouterr().out.strip()
+    assert f", largest case 0 needs ~{preflight.size_text(need)}; estimated cost " in line
+    assert "available" not in line
+
+
+def test_the_version_of_a_source_tree_never_installed_is_the_packages(monkeypatch):
+    import importlib.metadata
+
+    import taichi_shear
+    from taichi_shear.cli.parser import _version
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    assert _version() == taichi_shear.__version__

@@ -92,3 +92,15 @@ def test_a_scheduler_that_does_not_answer_is_one_line_and_nothing_is_written(
     assert line.endswith("); start one with `dask scheduler` and workers with "
                          "`dask worker ADDRESS --nthreads 1`")
     assert not out.exists()
+
+
+def test_a_scheduler_without_workers_is_one_line(monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setattr(clients, "CONNECT_S", 1.0)
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as lc:
+        address = lc.scheduler_address
+        with pytest.raises(clients.ClusterError) as err:
+            with clients.open_client(scheduler=address):
+                pass
+    assert str(err.value) == (f"the Dask scheduler at {address} has no worker after 1 s; start "
+                              f"some with `dask worker {address} --nthreads 1`")

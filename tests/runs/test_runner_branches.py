@@ -139,3 +139,51 @@ def test_outside_the_main_thread_no_handler_is_installed():
     t.start()
     t.join()
     assert errors == [] and seen == [before]
+
+
+NARROW = """\
+name: narrowstop
+model: narrow
+cases:
+  - {H_over_R: 0.3, lam: inf}
+  - {H_over_R: 0.5, lam: 1}
+renders: []
+"""
+
+
+def test_a_stop_asked_during_a_narrow_case_ends_the_run_after_it(tmp_path, capsys,
+                                                                 monkeypatch):
+    """The narrow model has no checkpoint to stop in: a SIGTERM during a case lets it finish
+    and be kept, and the run stops before the next one; the rerun computes only that one."""
+    import json
+    import os
+
+    import taichi_shear.runs.compute as compute
+    from taichi_shear.cli import main
+    from helpers import one_line, write
+
+    path = write(tmp_path, NARROW)
+    assert main(["run", str(path), "--out", str(tmp_path / "clean"), "--quiet"]) == 0
+    real = compute.narrow_summary
+    calls = []
+
+    def summary(case):
+        calls.append(case.H_over_R)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)          # as `kill PID` during the first case
+        return real(case)
+
+    monkeypatch.setattr(compute, "narrow_summary", summary)
+    out = tmp_path / "run"
+    capsys.readouterr()
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 130
+    assert one_line(capsys.readouterr().err) == (
+        f"taichi-shear: interrupted; 1 of 2 cases are kept in {out / '.partial'}; run the same "
+        "command again to resume")
+    assert calls == [0.3]
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert calls == [0.3, 0.5]                             # only the case not kept
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (tmp_path / "clean", out))
+    for entry in a["cases"] + b["cases"]:
+        entry.pop("seconds")
+    assert a == b
