@@ -63,6 +63,31 @@ def test_nesting_to_the_depth_limit_is_read_one_level_more_is_refused():
     assert refusal(bounded_compose, block(65), error=YamlTooBig) == deep
 
 
+@pytest.mark.parametrize("text", ["[" * 65 + "]" * 65, "a: " + "[[], " * 64 + "]" * 64,
+                                  "a: " + "{b: " * 65 + "1" + "}" * 65])
+def test_deep_brackets_are_refused_before_the_parser_reads_them(monkeypatch, text):
+    """The parser's scanner looks 1024 characters ahead at every open bracket: a deep run of
+    brackets is counted (outside quotes and comments) before it is parsed."""
+    def parse(*args, **kwargs):
+        raise AssertionError("parsed")
+
+    monkeypatch.setattr(yaml, "parse", parse)
+    assert refusal(bounded_compose, text, error=YamlTooBig) == \
+        "nested more than 64 levels deep (the limit is 64)"
+
+
+def test_a_closed_level_is_one_level_less():
+    """After a closed mapping, the depth is one less: a list whose second item nests 64 block
+    mappings is 65 levels deep, and one of 63 is 64."""
+    def item(depth):
+        return "- " + "".join(f"{'  ' * (i + 1)}k:\n" for i in range(depth - 1))[2:] + \
+            f"{'  ' * depth}k: 1\n"
+
+    assert len(construct(bounded_compose("- {a: 1}\n" + item(63)))) == 2
+    assert refusal(bounded_compose, "- {a: 1}\n" + item(64), error=YamlTooBig) == \
+        "nested more than 64 levels deep (the limit is 64)"
+
+
 def test_depth_counts_open_levels_not_siblings():
     # 100 sibling mappings (block and flow) in one list: two levels deep, not a hundred
     siblings = "".join(f"- k{i}: {i}\n" for i in range(100))
