@@ -179,6 +179,11 @@ def test_bench_prints_each_measurement_with_its_slice_spread(capsys, monkeypatch
         "  time per band ~ N^0.78 from R/d 100 to 400 (scipy N^1.02)",
         "16 neighbours: 2000 vs 80 bands/s, ratio 25.0x (slices 24.0-26.5x)"]
     assert _spread({"slice_ratios": None}) == "" and _spread({}) == ""
+    no_scaling = {k: v for k, v in BENCH.items() if k != "scaling"}
+    monkeypatch.setattr(bench, "bench_engine", lambda **kw: no_scaling)
+    assert main(["bench", "engine"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 5 and not any("R/d" in ln or "N^" in ln for ln in lines)
 
 
 def test_bench_breakdown_measures_both_sizes_and_prints_each(capsys, monkeypatch):
@@ -227,3 +232,16 @@ def test_the_version_of_a_source_tree_never_installed_is_the_packages(monkeypatc
 
     monkeypatch.setattr(importlib.metadata, "version", not_installed)
     assert _version() == taichi_shear.__version__
+
+
+def test_fit_of_a_run_that_fits_every_law_prints_them_and_exits_0(tmp_path, capsys):
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(FITS.parent, run_dir)          # a calibration run: summary.json, scenario
+    (run_dir / "fits.json").unlink()
+    assert main(["fit", str(run_dir)]) == 0
+    fits = json.loads((run_dir / "fits.json").read_text())
+    assert all("error" not in fits[law] for law in ("position", "width", "axial"))
+    assert capsys.readouterr().out == describe_fits(fits) + "\n"
+    assert "fits.json" in json.loads((run_dir / "manifest.json").read_text())["files"]

@@ -95,7 +95,9 @@ def test_a_damaged_complete_list_is_not_read_as_paths(tmp_path, text):
     assert (tmp_path / "victim.txt").read_text() == "outside"
 
 
-def test_a_damaged_complete_list_is_finished_again_from_the_kept_cases(tmp_path, capsys):
+@pytest.mark.parametrize("complete", ['{"files": ["summary.json"]}', "not json"])
+def test_a_damaged_complete_list_is_finished_again_from_the_kept_cases(tmp_path, capsys,
+                                                                       complete):
     """A run killed while it moved its results in, whose COMPLETE list was damaged since: the
     rerun says so in one line, finishes from the kept cases and gives the results of a clean
     run."""
@@ -108,7 +110,7 @@ def test_a_damaged_complete_list_is_finished_again_from_the_kept_cases(tmp_path,
     rundir = RunDir(out, load_scenario(path))
     assert rundir.open() == "new"
     rundir.close()
-    (out / ".partial" / "COMPLETE").write_text('{"files": ["summary.json"]}')
+    (out / ".partial" / "COMPLETE").write_text(complete)
     capsys.readouterr()
     assert run(path, out) == 0
     err = capsys.readouterr().err

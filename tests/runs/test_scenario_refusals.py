@@ -27,6 +27,7 @@ renders: []
     (["sampling.bands={a: 1, a: 2}"], "--set sampling.bands: duplicate key 'a' (first given at "
                                       "line 1)"),
     (["cases=[]"], "--set cases: no cases: give a list under 'cases' or a 'grid'"),
+    (["sampling.bands=[1, 2"], "--set sampling.bands: value '[1, 2' is not valid YAML"),
 ])
 def test_a_bad_set_is_refused_in_one_line(tmp_path, capsys, sets, message):
     path = write(tmp_path, LATTICE)
