@@ -1,8 +1,9 @@
 """YAML checked key by key, with line numbers: what a scenario file is read with.
 
-A document is composed twice, once for its values (duplicate keys refused: plain YAML keeps the
-last) and once for the line of every key, so that a refusal can say "FILE:LINE: KEY: what is
-allowed (got VALUE)". A spec is a dict {"kind", "default", "nullable", ...} per key; `check`
+A document is composed once, within bounds (`bounded_compose`: size, depth, values); its
+values are built from that tree (`construct`: duplicate keys refused, plain YAML keeps the
+last) and so is the line of every key (`key_lines`), so that a refusal can say "FILE:LINE:
+KEY: what is allowed (got VALUE)". A spec is a dict {"kind", "default", "nullable", ...} per key; `check`
 knows the generic kinds and takes the others (a schema's own) from `extra`. Nothing here
 knows the scenario schema (schema.py).
 """
