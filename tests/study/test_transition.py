@@ -409,24 +409,38 @@ def test_the_row_cache_on_disk(tmp_path):
     counts = {"k": [3, 4], "n": [10, 10], "nodes_settled": 5, "seconds": 0.5}
     case = row_case(BASE, 1.0, 47)
     other = row_case(BASE, 1.0, 48)
-    here, there = RowCache(tmp_path / "here"), RowCache(tmp_path / "there")
+    there_dir = tmp_path / "run" / ".partial" / "rows"      # its parents made as needed
+    here, there = RowCache(tmp_path / "here"), RowCache(there_dir)
     assert here.get(case) is None and here.all() == {}          # no folder yet
     here.put(case, counts)
     there.put_key(row_key(case), case.to_json(), counts)
     (name,) = [p.name for p in (tmp_path / "here").iterdir()]
     assert name == f"{row_key(case)}.json"
-    assert (tmp_path / "there" / name).read_text() == (tmp_path / "here" / name).read_text()
+    assert (there_dir / name).read_text() == (tmp_path / "here" / name).read_text()
     assert json.loads((tmp_path / "here" / name).read_text()) == {"case": case.to_json(),
                                                                 "counts": counts}
     assert here.get(case) == counts and there.get(case) == counts and here.get(other) is None
     assert there.all() == {row_key(case): counts}
     # a damaged file, or one without counts: computed again, and not replayed on a worker
     there.put(other, counts)
-    (tmp_path / "there" / f"{row_key(other)}.json").write_text("{not json")
-    (tmp_path / "there" / "0123.json").write_text('{"case": {}}')
+    (there_dir / f"{row_key(other)}.json").write_text("{not json")
+    (there_dir / "0123.json").write_text('{"case": {}}')
     assert there.get(other) is None and there.all() == {row_key(case): counts}
     # a worker's cache replays what it was given and collects what it computes
     mem = MemoryRowCache(there.all())
     assert mem.get(case) == counts and mem.get(other) is None
     mem.put(other, counts)
     assert mem.new == {row_key(other): (other.to_json(), counts)}
+
+
+def test_row_counts_pool_replicas_and_their_jackknife_error():
+    """A row's fraction pools every replica of every pass; its stderr is the replica
+    jackknife: sqrt((B - 1) / B * sum (f_-i - mean f_-)^2) over the leave-one-out fractions."""
+    from taichi_shear.study.transition import RowCounts
+
+    rc = RowCounts(row=3, H_over_R=0.03, k=[1, 2, 6], n=[10, 10, 20])
+    assert rc.n_open == 9 and rc.n_bands == 40 and rc.fraction == 9 / 40
+    loo = np.array([8 / 30, 7 / 30, 3 / 20])
+    assert rc.stderr() == pytest.approx(math.sqrt(2 / 3 * np.sum((loo - loo.mean()) ** 2)),
+                                        rel=1e-12)
+    assert RowCounts(row=3, H_over_R=0.03, k=[1], n=[10]).stderr() is None
