@@ -96,3 +96,9 @@ def test_a_run_directorys_scenario_yaml_is_a_scenario_that_reruns_the_same(tmp_p
         entry.pop("seconds")
     assert a == b
     assert load_scenario(resolved).settings == load_scenario(path).settings
+
+
+def test_a_recursive_alias_is_refused_in_one_line(tmp_path, capsys):
+    path = write(tmp_path, "name: loop\ncases: &a [*a]\nrenders: []\n")
+    assert refused(["validate", str(path)], capsys).endswith(
+        "an alias of a node inside itself (a recursive structure)")
