@@ -208,19 +208,20 @@ class DrawingPool:
 
     def submit(self, job: Job, out_dir: Path):
         """Draw `job` now; `run` takes its result by its key."""
-        self._early[job.key] = self._pool.submit(_run_given, job, out_dir, self._narrow_known())
+        self._early[job.key] = (job, out_dir,
+                                self._pool.submit(_run_given, job, out_dir, self._narrow_known()))
 
     def has_room(self) -> bool:
         """Whether more early jobs may wait: a few per worker (each holds its case's arrays
         until it is drawn; the others are drawn at the end, as `run` finds them missing)."""
-        return sum(not f.done() for f in self._early.values()) < 4 * self.workers
+        return sum(not f.done() for _, _, f in self._early.values()) < 4 * self.workers
 
     def forget(self, stems):
         """The early figures of these cases are stale (the case was computed again): waited
         for, so that no two workers write one file, and drawn again by `run`."""
         stems = set(stems)
         for key in [k for k in self._early if len(k) > 1 and k[1] in stems]:
-            _wait(self._early.pop(key))
+            _wait(*self._early.pop(key))
 
     def run(self, jobs, out_dir: Path) -> list:
         """run_jobs' result for `jobs`, drawn in the pool."""
@@ -230,7 +231,7 @@ class DrawingPool:
                 self.submit(jobs[i], out_dir)
         for job in jobs:
             futures.append(self._early.pop(job.key))
-        return [_wait(f) for f in futures]
+        return [_wait(*f) for f in futures]
 
     def _narrow_known(self) -> dict:
         return {key: f.result() for key, f in self._narrow.items()
@@ -249,12 +250,17 @@ class DrawingPool:
             self._pool.shutdown(wait=True)
 
 
-def _wait(future):
+def _wait(job: Job, out_dir: Path, future):
+    """What the job drew, (paths, None) or (None, its exception); a job that could not be
+    sent to a worker (its draw function cannot be pickled: one defined in a function, as a
+    test's stand-in is) is drawn here."""
     try:
         return future.result()
     except BrokenProcessPool:
         return None, RuntimeError("the process drawing it ended without a result (killed, or "
                                   "out of memory)")
+    except Exception:               # noqa: BLE001 - not the job's error: Job.run returns those
+        return job.run(out_dir)
 
 
 def _worker_start(parent: int, close_fds=()):
