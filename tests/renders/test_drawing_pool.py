@@ -15,6 +15,13 @@ def _pid(selection, out_dir):
     return [os.getpid(), os.nice(0)]
 
 
+def _slow_pid(selection, out_dir):
+    import time
+
+    time.sleep(0.2)            # long enough that the other worker takes the next job
+    return [os.getpid()]
+
+
 def _raise(selection, out_dir):
     raise ValueError("this figure cannot be drawn")
 
@@ -39,8 +46,15 @@ def test_the_workers_hold_no_lock_of_the_run(tmp_path, close):
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     pool = DrawingPool(2, close_fds=[fd] if close else [])
     try:
-        (pids, err), = pool.run([Job("x", _pid, None)], tmp_path)
-        assert err is None and pids[0] != os.getpid()
+        # both workers started (each closes the descriptor before its first job)
+        seen = set()
+        for attempt in range(20):
+            done = pool.run([Job("x", _slow_pid, None, key=("x", attempt, i)) for i in range(4)],
+                            tmp_path)
+            seen |= {pids[0] for pids, err in done if err is None}
+            if len(seen) == 2:
+                break
+        assert len(seen) == 2 and os.getpid() not in seen
         os.close(fd)
         assert _relock(tmp_path) is close
     finally:
