@@ -738,7 +738,8 @@ def test_position_refusals_name_what_is_missing():
     # every lam on the upper plateau of the logistic: c is not fixed by the data
     with pytest.raises(FitError, match=r"the data do not constrain c \(rank-deficient Jacobian\); "
                                        r"f\(lam\) is nearly flat over the data's lam = 10000000\.0, "
-                                       r".*, inf \(c = .*\), so a, b, c cannot be separated"):
+                                       r".*, inf \(c = [-+.e0-9]+\), so a, b, c cannot be "
+                                       r"separated$"):
         fit_position(make_cases(lams=[1e7, 1e8, 1e9, "inf"]))
 
 
