@@ -76,10 +76,11 @@ def test_results_whose_scenario_is_lost_cannot_be_told_and_are_refused(tmp_path,
     (out / "scenario.yaml").unlink()
     capsys.readouterr()
     assert run(a, out) == 2
-    line = one_line(capsys.readouterr().err)
-    assert line.startswith(f"{out}: holds the results of a run whose scenario.yaml is missing "
-                           "or unreadable (")
-    assert "), so it cannot be told whether they are this scenario's" in line
+    assert one_line(capsys.readouterr().err) == (
+        f"{out}: holds the results of a run whose scenario.yaml is missing or unreadable "
+        "(summary.json, provenance.json), so it cannot be told whether they are this "
+        "scenario's; pass --overwrite to replace them once this run has completed (they stay "
+        "until then), or choose another --out")
     assert json.loads((out / "summary.json").read_text())["scenario"] == "second"
 
 
@@ -97,3 +98,17 @@ def test_this_scenarios_damaged_results_name_the_file_and_count_the_others(tmp_p
                          "are kept)")
     assert line.startswith(f"{out / 'provenance.json'}") or \
         line.startswith(f"{out / 'summary.json'}")
+
+
+def test_this_scenarios_results_without_their_summary_name_it(tmp_path, capsys):
+    """The provenance says these are this scenario's results: the missing summary.json is
+    named as damaged, not called another run's."""
+    a = _scenario(tmp_path)
+    out = tmp_path / "run"
+    assert run(a, out) == 0
+    (out / "summary.json").unlink()
+    capsys.readouterr()
+    assert run(a, out) == 2
+    assert one_line(capsys.readouterr().err) == (
+        f"{out / 'summary.json'}: missing or changed since the run wrote it; --overwrite "
+        "recomputes the run (files taichi-shear did not write are kept)")
