@@ -43,6 +43,10 @@ FOCUSED = {
     # the manifest's own unit tests and the continuum-model runs of test_confine.py instead
     "runs/manifest.py": (["tests/runs/test_manifest_units.py", "tests/runs/test_confine.py"],
                          "test_manifest_units or outside_reason or hostile"),
+    # the run directory: its unit tests on the narrow model and the branch tests (test_rundir.py
+    # and test_resume.py take minutes a clean run)
+    "runs/rundir.py": (["tests/runs/test_rundir_units.py", "tests/runs/test_rundir_branches.py",
+                        "tests/runs/test_confine.py"], None),
     "runs/yamlcheck.py": (["tests/runs/test_yamlcheck_units.py", "tests/runs/test_duplicate_keys.py",
                            "tests/runs/test_scenario.py", "tests/runs/test_input_checks.py",
                            "tests/runs/test_fuzz.py"],
