@@ -122,14 +122,12 @@ class _Frame:
         # as flat pixel numbers of the RGBA buffer seen as one uint32 a pixel
         self.map_pixels = np.flatnonzero(on)
         self.map_cell = cell.astype(np.intp)
-        self.changing = [self.im, self.right, self.left, *self.ax.spines.values(), self.title,
-                         self.legend]
-        for artist in self.changing:
+        # what paint draws is left out of the background
+        for artist in (self.im, self.right, self.left, *self.ax.spines.values(), self.legend):
             artist.set_animated(True)
-        # the title as background without its counter line, which is drawn per frame by a
-        # text of its own at the same place (the last line of a title sits on its anchor)
+        # the title is background: its counter line is cleared and drawn per frame by a text
+        # of its own at the same place (the last line of a title sits on its anchor)
         self.title.set_text(f"{self.label}\n{self.counter(k)}")
-        self.title.set_animated(False)
         canvas.draw()
         self.count_text = self.ax.text(0, 0, self.counter(self.K - 1),
                                        transform=self.title.get_transform())

@@ -179,18 +179,28 @@ def run_scenario(scenario: Scenario, out_dir, show_progress: bool = True,
 
 def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=None,
          worker_threads=None) -> RunReport:
-    from tqdm import tqdm
-
     cases = scenario.cases()
-    model = scenario.model
-    threads = scenario.numerics.threads
-    anim = scenario.animation
     kept = [k for k in range(len(cases)) if rundir.done(k)]
     if status == "resume":
         notice(f"resuming {rundir.out}: {len(kept)} of {len(cases)} cases done"
-               + _checkpoint_text(rundir, cases, anim, checkpoint_seconds))
+               + _checkpoint_text(rundir, cases, scenario.animation, checkpoint_seconds))
 
-    drawing = _Drawing(scenario, rundir, client)   # before the bar's thread and Taichi's
+    drawing = _Drawing(scenario, rundir, client, cases)   # before the bar's thread, Taichi's
+    try:
+        return _compute(scenario, rundir, status, cases, kept, drawing, show_progress,
+                        checkpoint_seconds, client, worker_threads)
+    finally:                       # the workers stopped, whatever ended the run
+        drawing.close(kill=True)
+
+
+def _compute(scenario, rundir, status, cases, kept, drawing, show_progress, checkpoint_seconds,
+             client, worker_threads) -> RunReport:
+    """_run's cases, each given to `drawing` as it is kept, then the results (_finish)."""
+    from tqdm import tqdm
+
+    model = scenario.model
+    threads = scenario.numerics.threads
+    anim = scenario.animation
     bar = tqdm(total=sum(weight(c, model) for c in cases), unit="band", disable=not show_progress,
                file=sys.stderr, dynamic_ncols=True, desc=scenario.name)
     bar.update(sum(weight(cases[k], model) for k in kept))
@@ -226,19 +236,13 @@ def _run(scenario, rundir, status, show_progress, checkpoint_seconds, client=Non
                 transitions = _refine_transitions(scenario, rundir, stop, threads, show_progress,
                                                   client, worker_threads)
     except KeyboardInterrupt:
-        drawing.close(kill=True)
         raise _interrupted(rundir) from None
-    except BaseException:
-        drawing.close(kill=True)
-        raise
     finally:
         bar.close()        # before any message: the bar's line is not left half drawn
     try:
         return _finish(scenario, rundir, status, kept, computed, transitions, drawing)
     except KeyboardInterrupt:      # every case is kept: the next run only draws and moves in
         raise _interrupted(rundir) from None
-    finally:
-        drawing.close(kill=True)
 
 
 class _Drawing:
@@ -246,7 +250,7 @@ class _Drawing:
     figures of each case as it is kept, the rest at the end; nothing without figures, on a
     cluster (the cases arrive from it) or with one core."""
 
-    def __init__(self, scenario, rundir, client):
+    def __init__(self, scenario, rundir, client, cases):
         self.figures = figures_for(scenario.settings)
         self.rundir = rundir
         self.pool = None
@@ -254,7 +258,7 @@ class _Drawing:
         if self.figures and client is None and scenario.model != "narrow":
             from ..renders import start_pool
 
-            self.pool = start_pool(self.figures, [c.to_json() for c in scenario.cases()],
+            self.pool = start_pool(self.figures, [c.to_json() for c in cases],
                                    close_fds=[rundir.lock_fd])
 
     def kept(self, k: int):
