@@ -34,7 +34,8 @@ from pathlib import Path
 from ..results import FIGURES, read_summary
 from ..texts import first_line
 from .common import load_cases
-from .jobs import DrawingPool, collect, default_workers, plan, run_jobs
+from . import jobs
+from .jobs import DrawingPool, collect, plan, run_jobs
 from .animation import draw_animation, select_animation
 from .maps import draw_cases, draw_fig2, draw_fig5b, select_cases, select_fig2, select_fig5b
 from .phase import draw_fig3, draw_fig4, select_fig3, select_fig4
@@ -146,27 +147,26 @@ def render_run(run_dir, out_dir=None, figures=None, workers=None) -> list:
 def _draw_all(selected, out_dir: Path, workers, pool=None) -> dict:
     """{figure: (paths, None) or ([], exception)} of the selected figures (jobs.py)."""
     workers = pool.workers if pool is not None else (
-        default_workers() if workers is None else max(1, int(workers)))
-    jobs = plan(selected, _draws(), parts=workers)
-    return collect(jobs, run_jobs(jobs, out_dir, workers, pool), out_dir)
+        jobs.default_workers() if workers is None else max(1, int(workers)))
+    planned = plan(selected, _draws(), parts=workers)
+    return collect(planned, run_jobs(planned, out_dir, workers, pool), out_dir)
 
 
-def start_pool(figures, cases_meta, workers=None, close_fds=()):
+def start_pool(figures, cases_meta, workers=None):
     """A DrawingPool (jobs.py) for a run that will draw `figures`, or None where there is
     nothing to draw early or no second process to draw in.
 
     Args:
         cases_meta: the cases' controls (Case.to_json() of each: what their saved meta
             holds), for the narrow bands that the case panels and fig5b draw.
-        close_fds: descriptors the workers close (the run directory's lock).
     """
-    workers = default_workers() if workers is None else max(1, int(workers))
+    workers = jobs.default_workers() if workers is None else max(1, int(workers))
     if workers <= 1 or not figures:
         return None
     from .common import narrow_key
 
     keys = [narrow_key(m) for m in cases_meta] if {"cases", "fig5b"} & set(figures) else []
-    return DrawingPool(workers, keys, close_fds)
+    return DrawingPool(workers, keys)
 
 
 def submit_case(pool, figures, stem: str, arrays: dict, banded: set, out_dir: Path):

@@ -180,36 +180,59 @@ def _prepare(jobs):
 class DrawingPool:
     """Worker processes that draw a run's figures while its cases are computed.
 
-    Started before the compute (before Taichi starts its threads: the workers are forked
-    then), each worker imports matplotlib and scipy and the pool solves the narrow band of
-    every case that will be drawn with one, on the cores the start-up and the engine leave
-    idle; a figure of one case (its panel, the animation) is given to the pool as soon as
-    its case is kept (`submit`), and the rest at the end (`run`, which reuses, by key, what
-    was submitted). The jobs are pickled to the workers (a worker was forked before the
-    cases existed); what they write is what `run_jobs` writes.
+    The workers are forked from multiprocessing's fork server, a fresh interpreter that the
+    pool starts (in a thread of its own, so the run goes on meanwhile) and that imports, once,
+    what every worker needs (`preload`: matplotlib, scipy's solvers, the figures' modules):
+    two workers cost one import, not two, and none of them is forked from the run, so none
+    holds the run directory's lock or a copy of Taichi. The pool then solves the narrow band
+    of every case that will be drawn with one, on the cores the start-up and the engine leave
+    idle; a figure of one case (its panel, the animation) is given to the pool as soon as its
+    case is kept (`submit`), and the rest at the end (`run`, which reuses, by key, what was
+    submitted). The jobs are pickled to the workers; what they write is what `run_jobs`
+    writes.
 
     The narrow bands are solved at the run's priority, the figures at nice 19 (_run_given).
-    The workers ignore Ctrl-C (the run stops them, `close(kill=True)`) and die with the run
-    (Linux: the parent-death signal), so a kill leaves no worker behind; a figure they left
-    half written is drawn again by the next run, which draws all of its figures.
+    The workers ignore Ctrl-C (the run stops them, `close(kill=True)`) and end when the run
+    does, however it ends: each watches a pipe whose only writing end is the run's, which
+    the system closes when the run dies (the fork server, whose children they are, lives
+    as long as they do). So a kill leaves no worker behind; a figure they left half written
+    is drawn again by the next run, which draws all of its figures.
     """
 
-    def __init__(self, workers: int, narrow_keys=(), close_fds=()):
+    def __init__(self, workers: int, narrow_keys=()):
+        import threading
+
         self.workers = workers
-        self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                                         initializer=_worker_start,
-                                         initargs=(os.getpid(), tuple(close_fds)))
-        # the first submit forks every worker (now, before any thread of the run starts);
+        self._pool = None
+        self._narrow: dict = {}
+        self._early: dict = {}
+        # Starting the fork server waits for its imports (about a second): not on the run's
+        # thread, which starts Taichi meanwhile.
+        self._started = threading.Thread(target=self._start, args=(tuple(narrow_keys),),
+                                         name="drawing-pool", daemon=True)
+        self._started.start()
+
+    def _start(self, narrow_keys):
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload([f"{__package__}.preload"])
+        run_alive, self._alive = ctx.Pipe(duplex=False)    # the workers read, the run holds
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                         initializer=_worker_start, initargs=(run_alive,))
         # first in the queue: the narrow bands the figures will draw
-        self._pool.submit(int)
         self._narrow = {key: self._pool.submit(_narrow_of, key)
                         for key in dict.fromkeys(narrow_keys)}
-        self._early: dict = {}
+
+    def _ready(self):
+        self._started.join()
+        if self._pool is None:           # the fork server could not be started
+            raise RuntimeError("the drawing workers could not be started")
+        return self._pool
 
     def submit(self, job: Job, out_dir: Path):
         """Draw `job` now; `run` takes its result by its key."""
+        pool = self._ready()
         self._early[job.key] = (job, out_dir,
-                                self._pool.submit(_run_given, job, out_dir, self._narrow_known()))
+                                pool.submit(_run_given, job, out_dir, self._narrow_known()))
 
     def has_room(self) -> bool:
         """Whether more early jobs may wait: a few per worker (each holds its case's arrays
@@ -239,6 +262,9 @@ class DrawingPool:
 
     def close(self, kill: bool = False):
         """Wait for the workers to finish (kill: stop them now, leaving what they drew)."""
+        self._started.join()
+        if self._pool is None:
+            return
         if kill:
             procs = list(getattr(self._pool, "_processes", {}).values())
             for proc in procs:
@@ -248,6 +274,7 @@ class DrawingPool:
             self._pool.shutdown(wait=False, cancel_futures=True)
         else:
             self._pool.shutdown(wait=True)
+        self._alive.close()
 
 
 def _wait(job: Job, out_dir: Path, future):
@@ -263,28 +290,20 @@ def _wait(job: Job, out_dir: Path, future):
         return job.run(out_dir)
 
 
-def _worker_start(parent: int, close_fds=()):
-    """A drawing worker: Ctrl-C is the run's to handle; it dies with the run; it holds none of
-    the run's locks (`close_fds`); matplotlib and scipy imported once, before the first job."""
+def _worker_start(run_alive):
+    """A drawing worker: Ctrl-C is the run's to handle; it ends as soon as the run has ended
+    (`run_alive` reaches its end: the run's end of the pipe is closed)."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for fd in close_fds:
-        if fd is not None:
-            with contextlib.suppress(OSError):
-                os.close(fd)
-    try:
-        import ctypes
 
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)      # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:                            # the run ended before prctl
+    def watch():
+        with contextlib.suppress(EOFError, OSError):
+            run_alive.recv()          # the run sends nothing: this returns at its end
         os._exit(0)
-    from .common import pyplot
 
-    pyplot()
-    import taichi_shear.model.narrow.band  # noqa: F401 - scipy, for the narrow bands
+    threading.Thread(target=watch, name="run-alive", daemon=True).start()
 
 
 def _narrow_of(key):

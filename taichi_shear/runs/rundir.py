@@ -133,12 +133,6 @@ class RunDir:
         self._new_stage()
         return "new"
 
-    @property
-    def lock_fd(self):
-        """The descriptor holding the directory's lock (None when not open): a process forked
-        from this one closes it, so that the lock ends with this process."""
-        return self._fd
-
     def close(self):
         if self._fd is not None:
             os.close(self._fd)       # releases the flock

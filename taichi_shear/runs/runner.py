@@ -258,8 +258,7 @@ class _Drawing:
         if self.figures and client is None and scenario.model != "narrow":
             from ..renders import start_pool
 
-            self.pool = start_pool(self.figures, [c.to_json() for c in cases],
-                                   close_fds=[rundir.lock_fd])
+            self.pool = start_pool(self.figures, [c.to_json() for c in cases])
 
     def kept(self, k: int):
         if self.pool is None:

@@ -37,16 +37,15 @@ def _relock(path) -> bool:
         os.close(fd)
 
 
-@pytest.mark.parametrize("close", [True, False])
-def test_the_workers_hold_no_lock_of_the_run(tmp_path, close):
-    """Workers forked while the run holds its directory's lock close their copy of it
-    (close_fds): once the run lets go, the directory can be locked again at once, while
-    the workers live on. Without it, the workers would hold the lock."""
+def test_the_workers_hold_no_lock_of_the_run(tmp_path):
+    """Workers started while the run holds its directory's lock hold no copy of it (they are
+    forked from the fork server, a fresh interpreter, not from the run): once the run lets
+    go, the directory can be locked again at once, while the workers live on."""
     fd = os.open(tmp_path, os.O_RDONLY)
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    pool = DrawingPool(2, close_fds=[fd] if close else [])
+    pool = DrawingPool(2)
     try:
-        # both workers started (each closes the descriptor before its first job)
+        # both workers started
         seen = set()
         for attempt in range(20):
             done = pool.run([Job("x", _slow_pid, None, key=("x", attempt, i)) for i in range(4)],
@@ -56,10 +55,10 @@ def test_the_workers_hold_no_lock_of_the_run(tmp_path, close):
                 break
         assert len(seen) == 2 and os.getpid() not in seen
         os.close(fd)
-        assert _relock(tmp_path) is close
+        assert _relock(tmp_path)
+        assert all(os.path.exists(f"/proc/{pid}") for pid in seen)    # while they live
     finally:
         pool.close(kill=True)
-    assert _relock(tmp_path)                   # the workers gone: free in any case
 
 
 def test_jobs_run_at_low_priority_and_a_failing_one_is_returned(tmp_path):

@@ -12,6 +12,7 @@ import re
 import pytest
 
 import taichi_shear.results as results
+from taichi_shear.renders import jobs
 from taichi_shear.cli import main
 from taichi_shear.runs.manifest import read_missing
 from helpers import assert_same_results, one_line, write
@@ -121,6 +122,8 @@ def test_a_figure_that_failed_is_drawn_by_the_rerun(tmp_path, capsys, monkeypatc
         return real(self, fname, *args, **kw)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    # drawn in this process, where the stand-in savefig is (drawing workers start afresh)
+    monkeypatch.setattr(jobs, "default_workers", lambda: 1)
     assert run(path, out) == 3
     assert "cases" in capsys.readouterr().err
     assert read_missing(out) == ["cases"]

@@ -198,18 +198,23 @@ def test_figures_drawn_while_the_run_computes_are_those_render_draws(tmp_path, m
         assert (out / "renders" / p.name).read_bytes() == p.read_bytes(), p.name
 
 
-def _children(pid: int) -> list:
+def _descendants(pid: int) -> list:
+    """Every live process below pid (children, theirs, ...)."""
     from pathlib import Path
 
-    kids = []
+    parent = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if int(fields[1]) == pid:
-            kids.append(int(stat.parent.name))
-    return kids
+        parent[int(stat.parent.name)] = int(fields[1])
+    below, grew = {pid}, True
+    while grew:
+        more = {p for p, pp in parent.items() if pp in below} - below
+        below |= more
+        grew = bool(more)
+    return sorted(below - {pid})
 
 
 @pytest.mark.skipif(not __import__("sys").platform.startswith("linux")
@@ -217,7 +222,8 @@ def _children(pid: int) -> list:
                     reason="drawing workers: Linux with two cores or more")
 def test_a_killed_run_leaves_no_drawing_process(tmp_path):
     """SIGKILL of a run whose figures are being drawn: its drawing workers die with it (the
-    parent-death signal), and no process of it is left running."""
+    fork server they come from ends with the run, and they with it: the parent-death
+    signal), and no process of it is left running."""
     import os
     import signal
     import subprocess
@@ -232,10 +238,11 @@ def test_a_killed_run_leaves_no_drawing_process(tmp_path):
                              str(tmp_path / "out"), "--quiet"], stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:
+        # the fork server and its two workers (and multiprocessing's resource tracker)
+        while len(_descendants(proc.pid)) < 4 and time.monotonic() < deadline:
             time.sleep(0.1)
-        workers = _children(proc.pid)
-        assert len(workers) >= 2, "the run started no drawing workers"
+        workers = _descendants(proc.pid)
+        assert len(workers) >= 4, f"the run started no drawing workers ({workers})"
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
