@@ -213,38 +213,40 @@ class DrawingPool:
         self._started.start()
 
     def _start(self, narrow_keys):
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([f"{__package__}.preload"])
-        run_alive, self._alive = ctx.Pipe(duplex=False)    # the workers read, the run holds
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                         initializer=_worker_start, initargs=(run_alive,))
-        # first in the queue: the narrow bands the figures will draw
-        self._narrow = {key: self._pool.submit(_narrow_of, key)
-                        for key in dict.fromkeys(narrow_keys)}
-
-    def _ready(self):
-        self._started.join()
-        if self._pool is None:           # the fork server could not be started
-            raise RuntimeError("the drawing workers could not be started")
-        return self._pool
+        try:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload([f"{__package__}.preload"])
+            run_alive, self._alive = ctx.Pipe(duplex=False)    # the workers read, the run holds
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                             initializer=_worker_start, initargs=(run_alive,))
+            # first in the queue: the narrow bands the figures will draw
+            self._narrow = {key: self._pool.submit(_narrow_of, key)
+                            for key in dict.fromkeys(narrow_keys)}
+        except Exception:           # noqa: BLE001 - no workers: the figures are drawn here
+            self._pool = None
 
     def submit(self, job: Job, out_dir: Path):
-        """Draw `job` now; `run` takes its result by its key."""
-        pool = self._ready()
-        self._early[job.key] = (job, out_dir,
-                                pool.submit(_run_given, job, out_dir, self._narrow_known()))
+        """Draw `job` now; `run` takes its result by its key. (Without workers, when the fork
+        server could not be started, it is drawn by `run`, in this process.)"""
+        self._started.join()
+        future = None if self._pool is None else \
+            self._pool.submit(_run_given, job, out_dir, self._narrow_known())
+        self._early[job.key] = (job, out_dir, future)
 
     def has_room(self) -> bool:
         """Whether more early jobs may wait: a few per worker (each holds its case's arrays
         until it is drawn; the others are drawn at the end, as `run` finds them missing)."""
-        return sum(not f.done() for _, _, f in self._early.values()) < 4 * self.workers
+        return sum(f is not None and not f.done()
+                   for _, _, f in self._early.values()) < 4 * self.workers
 
     def forget(self, stems):
         """The early figures of these cases are stale (the case was computed again): waited
         for, so that no two workers write one file, and drawn again by `run`."""
         stems = set(stems)
         for key in [k for k in self._early if len(k) > 1 and k[1] in stems]:
-            _wait(*self._early.pop(key))
+            job, out_dir, future = self._early.pop(key)
+            if future is not None:
+                _wait(job, out_dir, future)
 
     def run(self, jobs, out_dir: Path) -> list:
         """run_jobs' result for `jobs`, drawn in the pool."""
@@ -280,7 +282,9 @@ class DrawingPool:
 def _wait(job: Job, out_dir: Path, future):
     """What the job drew, (paths, None) or (None, its exception); a job that could not be
     sent to a worker (its draw function cannot be pickled: one defined in a function, as a
-    test's stand-in is) is drawn here."""
+    test's stand-in is), or that has no worker to go to (future None), is drawn here."""
+    if future is None:
+        return job.run(out_dir)
     try:
         return future.result()
     except BrokenProcessPool:

@@ -77,3 +77,31 @@ def test_jobs_run_at_low_priority_and_a_failing_one_is_returned(tmp_path):
     assert ea is None and ec is None and a[1] == 19 and c[1] == 19
     assert b is None and isinstance(eb, ValueError) and "cannot be drawn" in str(eb)
     assert a[0] != os.getpid()
+
+
+def test_without_a_fork_server_the_jobs_are_drawn_here(tmp_path, monkeypatch, capsys):
+    """Where the fork server cannot be started, nothing breaks and nothing is printed: the
+    jobs given early and at the end are drawn by `run`, in this process, and a failing one
+    still comes back as its exception."""
+    import threading
+
+    from taichi_shear.renders import jobs
+
+    raised = []
+    monkeypatch.setattr(threading, "excepthook", raised.append)   # a thread's uncaught error
+
+    def no_server(method):
+        raise OSError("no fork server here")
+    monkeypatch.setattr(jobs.multiprocessing, "get_context", no_server)
+    pool = DrawingPool(2, narrow_keys=[(0.5, 1.0, ())])
+    try:
+        pool.submit(Job("cases", _pid, None, key=("cases", "000")), tmp_path)
+        assert pool.has_room()
+        out = pool.run([Job("cases", _pid, None, key=("cases", "000")),
+                        Job("fig2", _raise, None)], tmp_path)
+    finally:
+        pool.close(kill=True)
+    assert capsys.readouterr().err == "" and raised == []
+    (a, ea), (b, eb) = out
+    assert ea is None and a[0] == os.getpid()
+    assert b is None and isinstance(eb, ValueError)
