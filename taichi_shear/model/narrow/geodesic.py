@@ -205,7 +205,23 @@ def geodesic_rhs(weight):
 
 
 def _rhs(H: float, lam: float):
-    return geodesic_rhs(lambda h: p_dlogp(h, H, lam))
+    """geodesic_rhs with w = p (p_dlogp's arithmetic, the same floats), written out: the
+    shots spend most of their time here, and Python floats are cheaper than numpy's."""
+    if lam <= 1.0:
+        slope, top = lam, LID_OVERBURDEN
+    else:
+        slope, top = 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    cos, sin = math.cos, math.sin
+
+    def f(_s, y):
+        r, h, t, _e = y.tolist()
+        depth = H - h
+        if depth < 0.0:
+            depth = 0.0
+        p = slope * depth + top
+        c, s = cos(t), sin(t)
+        return [c, s, -2.0 * s / r + (-slope / max(p, 1e-12)) * c, r * r * p]
+    return f
 
 
 def _event(fun, direction):
