@@ -346,3 +346,17 @@ def test_cli_bad_arguments(argv, word, capsys):
     assert cap.out == ""
     lines = cap.err.strip().splitlines()
     assert len(lines) == 1 and word in lines[0]
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.25, 1.0, 4.0, 100.0, math.inf])
+def test_the_written_out_ode_is_the_general_one_with_one_layer(lam):
+    """geodesic._rhs (the one-layer ODE, written out for speed) gives the same floats as
+    geodesic_rhs with w = p from p_dlogp, above and below the top surface and on it."""
+    from taichi_shear.model.narrow.geodesic import _rhs, geodesic_rhs, p_dlogp
+
+    H = 0.7
+    general = geodesic_rhs(lambda h: p_dlogp(h, H, lam))
+    rng = np.random.default_rng(5)
+    for h in [0.0, 0.3, H, H + 1e-9, *rng.uniform(0.0, H, 20)]:
+        y = np.array([rng.uniform(0.05, 1.2), h, rng.uniform(-3.2, 3.2), rng.uniform(0, 1)])
+        assert _rhs(H, lam)(0.0, y) == general(0.0, y)
