@@ -95,25 +95,23 @@ class _Frame:
         canvas.draw()
         self.fig.set_layout_engine("none")
         # The map's pixels: which cell each shows, read off the figure with the map's image
-        # replaced by cell numbers coded as colours, drawn twice (the code and its
-        # complement: a pixel is the map's where the two add up to white).
+        # replaced by cell numbers coded as colours, drawn twice on a cleared canvas (the
+        # code and its complement: a pixel is the map's where the two add up to white; the
+        # image alone, as a whole draw draws it, since nothing else drawn there is kept).
         shape = self.counts.shape
         n_r, n_h = 2 * shape[0] - 1, shape[1]
         code = np.arange(1, n_r * n_h + 1, dtype=np.uint32).reshape(n_h, n_r)
         rgba = np.stack([(code >> s) & 255 for s in (0, 8, 16)] + [np.full_like(code, 255)], -1)
         norm, cmap = self.im.norm, self.im.cmap
-        over = [self.right, self.left, self.legend, *self.ax.spines.values()]
-        for artist in over:                  # what is drawn over the map hides none of it
-            artist.set_visible(False)
+        renderer = canvas.get_renderer()
         reads = []
         for img in (rgba, 255 - rgba):
             img = img.astype(np.uint8)
             img[..., 3] = 255
             self.im.set_data(img)
-            canvas.draw()
+            renderer.clear()
+            self.ax.draw_artist(self.im)
             reads.append(np.asarray(canvas.buffer_rgba())[..., :3].astype(np.uint32))
-        for artist in over:
-            artist.set_visible(True)
         self.im.set_data(np.zeros((n_h, n_r)))
         self.im.set_norm(norm)
         self.im.set_cmap(cmap)
