@@ -22,7 +22,6 @@ import functools
 import math
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 from scipy.optimize import brentq
 
 from .geodesic import (N_PROFILE, NarrowBand, closed_candidates, open_candidates,
@@ -251,5 +250,8 @@ def band_radius_at(band: NarrowBand, h_over_R):
     if np.any(np.isnan(h_arr)) or np.any(h_arr < 0.0) or np.any(h_arr > h_end * (1 + 1e-12)):
         raise ValueError(f"h_over_R must lie in [0, {h_end}] for this band (got {h_over_R})")
     keep = np.concatenate([[True], np.diff(h) > 0])
+    # scipy.interpolate (a second's import on a busy machine): only where a radius is asked
+    from scipy.interpolate import PchipInterpolator
+
     out = PchipInterpolator(h[keep], r[keep])(np.clip(h_arr, 0.0, h_end))
     return float(out) if np.ndim(out) == 0 else out
