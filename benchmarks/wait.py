@@ -4,6 +4,7 @@ the drawing of each figure kind measured on their own.
     python benchmarks/wait.py                       # the quickstart and fig2 fast, 2 repeats
     python benchmarks/wait.py --baseline 5ce0dec    # and the package at that commit, interleaved
     python benchmarks/wait.py --all-figures         # also fig5b, laws and linear_law
+    python benchmarks/wait.py --show                # the tables of the latest record
 
 Runs, each a fresh `python -m taichi_shear run ... --quiet` into a new folder, Taichi's
 kernels cached (the start-up runs below warm the cache first):
@@ -11,8 +12,9 @@ kernels cached (the start-up runs below warm the cache first):
 * the quickstart as shipped (renders: cases, animation) and scenarios/fig2.yaml with
   `--set preset=fast` (renders: fig2, cases); wall = the command's wall time, compute = the
   sum of the cases' `seconds` in summary.json, ratio = wall / compute; and after each, the
-  same run with `--set renders=[]`: what the figures add to the wall time (the figures are
-  drawn while the cases compute, so they may also lengthen the compute, which this shows);
+  same run with `--set renders=[]`: what the figures add to the wall time, and the wall
+  time against that run's compute (the figures are drawn while the cases compute, so they
+  also lengthen the compute a run records, which this shows);
 * start-up: the same scenario with one band per replica and no figures, so nearly all of it
   is what comes before the first band (imports, validation, ti.init, kernels from the offline
   cache, the engine's set-up), warm (the user's cache) and, for this checkout, cold (a fresh
@@ -143,7 +145,12 @@ def main(argv=None):
                     help="also run fig5b, laws (fast presets) and linear, to draw their kinds")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache start-up")
     ap.add_argument("--no-record", action="store_true", help=f"do not append to {RECORD.name}")
+    ap.add_argument("--show", action="store_true",
+                    help=f"print the tables of the latest record in {RECORD.name}; run nothing")
     args = ap.parse_args(argv)
+    if args.show:
+        _print(json.loads(RECORD.read_text())[-1])
+        return
 
     work = Path(tempfile.mkdtemp(prefix="wait_"))
     trees = {"current": ROOT}
@@ -214,17 +221,26 @@ def main(argv=None):
 def _print(rec):
     print(f"{rec['date']}  commit {rec['commit']}{' (dirty)' if rec['dirty'] else ''}  "
           f"{rec['cores']} cores  load {rec['load_before']} -> {rec['load_after']}")
+    # wall / bare compute: against the compute of the same run drawing nothing (drawing
+    # alongside the engine on shared cores lengthens the compute a run records)
     print("\n| code | scenario | wall s | compute s | wall/compute | target | "
-          "wall without figures s (its compute s) | the figures add s |")
-    print("|---|---|---|---|---|---|---|---|")
+          "wall without figures s (its compute s) | the figures add s | wall / that compute |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for label, by in rec["runs"].items():
         for name, rows in by.items():
             for row in rows:
                 bare = (f"{row['bare_wall_s']:.2f} ({row['bare_compute_s']:.2f}) | "
-                        f"{row['figures_add_s']:.2f}" if "bare_wall_s" in row else "— | —")
+                        f"{row['figures_add_s']:.2f} | "
+                        f"{row['wall_s'] / row['bare_compute_s']:.2f}"
+                        if "bare_wall_s" in row else "— | — | —")
                 print(f"| {label} | {name} | {row['wall_s']:.2f} | {row['compute_s']:.2f} | "
                       f"{row['ratio']:.2f} | {TARGETS[name]:g} | {bare} |")
     print("\nmedian wall/compute:", json.dumps(rec["median_ratio"]))
+    strict = {label: {name: round(statistics.median(r["wall_s"] / r["bare_compute_s"]
+                                                    for r in rows), 3)
+                      for name, rows in by.items() if rows and "bare_compute_s" in rows[0]}
+              for label, by in rec["runs"].items()}
+    print("median wall / compute without figures:", json.dumps(strict))
     print("\n| code | scenario | start-up warm s | start-up cold s |")
     print("|---|---|---|---|")
     for label, by in rec["startup"].items():
