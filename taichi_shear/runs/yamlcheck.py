@@ -58,6 +58,15 @@ class UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+# YAML 1.2 reads 1e-3, 2.5e6 and 1.5E3 as numbers; PyYAML follows YAML 1.1, which wants a dot
+# and a signed exponent (1.0e-3, 1.5e+3) and reads the others as strings. A scenario reads
+# them as numbers, as its writers mean them.
+UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
 #: Limits no real scenario meets (the largest shipped is 3 KB, 4 levels deep, 200 nodes), so
 #: that a small file cannot keep the tool busy: a 1 KB file of nested aliases expands to 10^9
 #: nodes, and 10^5 nested brackets overflow the parser's stack.
@@ -95,7 +104,7 @@ def bounded_compose(text: str):
                                  f"{MAX_DEPTH})")
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
             depth -= 1
-    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    node = yaml.compose(text, Loader=UniqueKeyLoader)
     if node is not None and _expanded_size(node) > MAX_NODES:
         raise YamlTooBig(f"more than {MAX_NODES} values once its aliases are expanded (the "
                          f"limit is {MAX_NODES}; write the values out, or use fewer aliases)")
@@ -230,6 +239,8 @@ class Ctx:
 
 def check_num(ctx, path, v, spec):
     integer = spec["kind"] == "int"
+    if integer and isinstance(v, float) and math.isfinite(v) and v.is_integer():
+        v = int(v)              # 1e3 or 1000.0: a whole number written as a float
     if isinstance(v, str) and spec.get("allow_inf") and v.strip().lower() in ("inf", ".inf"):
         v = math.inf
     if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):

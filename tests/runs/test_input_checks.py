@@ -109,6 +109,18 @@ def test_a_bad_set_value_is_blamed_on_the_set_not_the_file(tmp_path, capsys):
 
 
 # --- 9. unreadable inputs ---------------------------------------------------------------
+def test_numbers_written_with_an_exponent_are_the_numbers_they_say(tmp_path):
+    """g: 1e-2 in the file and --set sampling.bands=1e3 give the scenario that 0.01 and 1000
+    give: the same cases and the same resolved scenario (so the same run directory)."""
+    plain = load_scenario(write(tmp_path, SCEN.replace("g: 1, P: 0", "g: 0.01, P: 1"),
+                                "plain.yaml"), ["sampling.bands=1000"])
+    exp = load_scenario(write(tmp_path, SCEN.replace("g: 1, P: 0", "g: 1e-2, P: 1"),
+                              "exp.yaml"), ["sampling.bands=1e3"])
+    assert [c.to_json() for c in exp.cases()] == [c.to_json() for c in plain.cases()]
+    assert exp.cases()[0].bands == 1000 and type(exp.cases()[0].bands) is int
+    assert exp.resolved_yaml() == plain.resolved_yaml()
+
+
 def test_a_binary_scenario_file_is_refused_in_one_line(tmp_path, capsys):
     path = tmp_path / "b.yaml"
     path.write_bytes(b"name: x\n\x89PNG\r\n\x1a\n\xff\xfe")

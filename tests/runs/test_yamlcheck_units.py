@@ -177,6 +177,18 @@ def test_yaml_load_checks_the_limits_first():
 
 
 # --- key_lines, dotted ------------------------------------------------------------------------
+@pytest.mark.parametrize("text, value", [
+    ("1e-3", 0.001), ("2.5e6", 2.5e6), ("1.5E3", 1500.0), ("-2e+4", -20000.0), (".5e1", 5.0),
+    ("1.0e-3", 0.001), ("1.5", 1.5), ("12", 12), ("1e", "1e"), ("e5", "e5"),
+    ("1e-3x", "1e-3x"), ("'1e-3'", "1e-3"), ("2001-12-14", __import__("datetime").date(2001, 12, 14)),
+])
+def test_numbers_with_an_exponent_are_numbers_as_yaml_1_2_reads_them(text, value):
+    """1e-3, 2.5e6, 1.5E3 are numbers (YAML 1.2; PyYAML's YAML 1.1 reads them as strings);
+    what YAML 1.1 read before is read the same, and a quoted one stays a string."""
+    got = yaml_load(f"k: {text}")["k"]
+    assert got == value and type(got) is type(value)
+
+
 def test_key_lines_are_one_based_for_keys_and_items():
     text = "name: a\nsampling:\n  bands: 5\n  seed: 2\ncases:\n  - {H_over_R: 0.5, g: 1}\n  - x\n"
     assert key_lines(bounded_compose(text)) == {
@@ -253,6 +265,8 @@ CTX = Ctx("s.yaml", {("k",): 4})
     (" .INF ", num(0, allow_inf=True), math.inf),
     (math.inf, num(0, allow_inf=True), math.inf),
     (0, num(0, allow_inf=True), 0.0),
+    (1e3, num(1, 5000, integer=True), 1000),         # a whole number written as a float
+    (4.0, num(1, 5, integer=True), 4),
 ])
 def test_check_num_accepts_and_normalises(v, spec, out):
     got = check_num(CTX, ["k"], v, spec)
@@ -261,6 +275,8 @@ def test_check_num_accepts_and_normalises(v, spec, out):
 
 @pytest.mark.parametrize("v, spec, message", [
     (2.5, num(1, 5, integer=True), "must be an integer in [1, 5] (got 2.5)"),
+    (6.0, num(1, 5, integer=True), "must be in [1, 5] (got 6)"),
+    (math.inf, num(1, integer=True), "must be an integer >= 1 (got inf)"),
     (True, num(0, 5, integer=True), "must be an integer in [0, 5] (got True)"),
     (False, num(), "must be a number (got False)"),
     ("3", num(0), "must be a number >= 0 (got '3')"),
