@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .machine import available_memory, size_text
+
 #: The figures a run can draw (renders/), by the names a scenario's `renders:` lists them.
 FIGURES = ("cases", "fig2", "fig3", "fig4", "fig5b", "animation", "laws", "linear_law")
 
 __all__ = ["FIGURES", "save_case", "load_case", "write_json", "read_json", "read_summary", "case_arrays",
-           "atomic_write", "save_npz", "case_file", "NPZ_DAMAGE"]
+           "atomic_write", "save_npz", "case_file", "check_npz", "NPZ_DAMAGE"]
 
 
 def _est_arrays(estimates):
@@ -128,12 +130,47 @@ def save_case(path: Path, result, meta: dict):
 NPZ_DAMAGE = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
 
 
+def check_npz(path: Path):
+    """Refuse an .npz before anything in it is decompressed, where reading it would not end
+    well: a member whose .npy header does not account for exactly the bytes it holds (np.load
+    would make the array the header says, of any size), or members that take more memory
+    than there is (a small file can hold a thousandfold of zeros: one handed over with a run
+    directory must not fill the memory). Only the zip's directory and each header are read.
+
+    Raises:
+        ValueError (and what a damaged zip raises, NPZ_DAMAGE): saying which member and why.
+    """
+    with zipfile.ZipFile(path) as zf:
+        members = zf.infolist()
+        total = sum(m.file_size for m in members)
+        free = available_memory()
+        if free is not None and total > free:
+            raise ValueError(f"its arrays take {size_text(total)}, more than the "
+                             f"{size_text(free)} of memory available")
+        for m in members:
+            with zf.open(m) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"{m.filename}: .npy format {version[0]}.{version[1]}, "
+                                     "not one this package writes")
+                data = math.prod(shape) * dtype.itemsize
+                if f.tell() + data != m.file_size:
+                    raise ValueError(f"{m.filename}: its header says {data} bytes of data, it "
+                                     f"holds {m.file_size - f.tell()}")
+
+
 def load_case(path: Path) -> dict:
-    """Arrays of a saved case plus 'meta' (a dict), every member read whole.
+    """Arrays of a saved case plus 'meta' (a dict), every member read whole (check_npz
+    first).
 
     Raises:
         NPZ_DAMAGE: any of these exceptions, for a missing, truncated or damaged file.
     """
+    check_npz(path)
     with np.load(path, allow_pickle=False) as z:
         out = {k: z[k] for k in z.files}
     out["meta"] = json.loads(str(out["meta"]))

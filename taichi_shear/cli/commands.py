@@ -46,7 +46,7 @@ def _load(args):
 
 
 def _size(n):
-    from ..runs.preflight import size_text as size
+    from ..machine import size_text as size
 
     return size(n)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results import NPZ_DAMAGE, save_npz, write_json
+from ..results import NPZ_DAMAGE, check_npz, save_npz, write_json
 from ..texts import notice
 
 __all__ = ["CaseCheckpoint", "CHECKPOINT_SECONDS"]
@@ -52,6 +52,7 @@ class CaseCheckpoint:
         None (none saved, or another case's). Raises what a damaged file raises."""
         if not self.path.exists():
             return None
+        check_npz(self.path)
         with np.load(self.path, allow_pickle=False) as z:
             if str(z["key"]) != self.key:
                 return None

@@ -15,8 +15,7 @@ Every refusal is a one-line ScenarioError naming the file, the line and the key.
 """
 from __future__ import annotations
 
-import os
-
+from ..machine import available_memory, size_text
 from ..model.physics import format_lam
 from .scenario import Scenario, case_path, fail_at, figures_for
 from ..texts import first_line
@@ -120,44 +119,6 @@ def check_arch(scenario: Scenario) -> str:
                     "cuda requested, but Taichi finds no CUDA device or driver on this machine; "
                     "use arch: cpu (or auto: CUDA where present, else the CPU)")
     return arch
-
-
-def available_memory() -> int | None:
-    """Bytes of memory this process can still use: MemAvailable, lowered to the cgroup limit
-    (containers) where one is set; None where neither can be read."""
-    values = []
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    values.append(int(line.split()[1]) * 1024)
-    except (OSError, ValueError, IndexError):
-        try:
-            values.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-        except (OSError, ValueError, AttributeError):
-            pass
-    for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                          "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
-        try:
-            with open(limit) as f:
-                text = f.read().strip()
-            if text == "max":
-                continue
-            with open(usage) as f:
-                used = int(f.read().strip())
-            values.append(max(0, int(text) - used))
-        except (OSError, ValueError):
-            continue
-    return min(values) if values else None
-
-
-def size_text(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
-            return f"{n:.3g} {unit}" if unit != "B" else f"{int(n)} B"
-        n /= 1024
-    raise AssertionError
 
 
 def check_memory(scenario: Scenario, available: int | None = None) -> dict:

@@ -1,11 +1,11 @@
-"""available_memory's readings on the machines it meets, each given as the files it reads (a
-kernel without /proc/meminfo, cgroup v2 without a limit, cgroup v1, a container over its
+"""machine.available_memory's readings on the machines it meets, each given as the files it
+reads (a kernel without /proc/meminfo, cgroup v2 without a limit, cgroup v1, a container over its
 limit, nothing readable): the bytes it returns, or None."""
 import io
 
 import pytest
 
-import taichi_shear.runs.preflight as preflight
+import taichi_shear.machine as mem
 
 V2 = ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current")
 V1 = ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")
@@ -27,9 +27,9 @@ def machine(monkeypatch):
                 raise value
             return value
 
-        monkeypatch.setattr(preflight, "open", fake_open, raising=False)
-        monkeypatch.setattr(preflight.os, "sysconf", fake_sysconf)
-        return preflight.available_memory()
+        monkeypatch.setattr(mem, "open", fake_open, raising=False)
+        monkeypatch.setattr(mem.os, "sysconf", fake_sysconf)
+        return mem.available_memory()
     return set_up
 
 
