@@ -204,6 +204,7 @@ class DrawingPool:
 
         self.workers = workers
         self._pool = None
+        self._pipe = ()
         self._narrow: dict = {}
         self._early: dict = {}
         # Starting the fork server waits for its imports (about a second): not on the run's
@@ -216,9 +217,12 @@ class DrawingPool:
         try:
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload([f"{__package__}.preload"])
-            run_alive, self._alive = ctx.Pipe(duplex=False)    # the workers read, the run holds
+            # the workers read (each a copy of the reading end, given as it starts), the run
+            # holds the writing end
+            self._pipe = ctx.Pipe(duplex=False)
             self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                             initializer=_worker_start, initargs=(run_alive,))
+                                             initializer=_worker_start,
+                                             initargs=(self._pipe[0],))
             # first in the queue: the narrow bands the figures will draw
             self._narrow = {key: self._pool.submit(_narrow_of, key)
                             for key in dict.fromkeys(narrow_keys)}
@@ -265,18 +269,17 @@ class DrawingPool:
     def close(self, kill: bool = False):
         """Wait for the workers to finish (kill: stop them now, leaving what they drew)."""
         self._started.join()
-        if self._pool is None:
-            return
-        if kill:
+        if self._pool is not None and kill:
             procs = list(getattr(self._pool, "_processes", {}).values())
             for proc in procs:
                 proc.terminate()
             for proc in procs:
                 proc.join(5)
             self._pool.shutdown(wait=False, cancel_futures=True)
-        else:
+        elif self._pool is not None:
             self._pool.shutdown(wait=True)
-        self._alive.close()
+        for end in self._pipe:
+            end.close()
 
 
 def _wait(job: Job, out_dir: Path, future):
