@@ -8,7 +8,7 @@ import pytest
 from taichi_shear.renders.jobs import DrawingPool, Job
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="the pool forks its workers (Linux)")
+                                reason="the pool's workers are forked (Linux)")
 
 
 def _pid(selection, out_dir):

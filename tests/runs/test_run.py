@@ -221,9 +221,9 @@ def _descendants(pid: int) -> list:
                     or len(__import__("os").sched_getaffinity(0)) < 2,
                     reason="drawing workers: Linux with two cores or more")
 def test_a_killed_run_leaves_no_drawing_process(tmp_path):
-    """SIGKILL of a run whose figures are being drawn: its drawing workers die with it (the
-    fork server they come from ends with the run, and they with it: the parent-death
-    signal), and no process of it is left running."""
+    """SIGKILL of a run whose figures are being drawn: its drawing workers end with it (each
+    watches a pipe only the run writes to), the fork server they come from with them, and
+    no process of it is left running."""
     import os
     import signal
     import subprocess
