@@ -76,7 +76,10 @@ def draw_case_panel(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
             # An inset in axes coordinates follows the box left after aspect="equal", so the
             # bar is as tall as the map (a plain colorbar would span the whole panel height).
             fig.colorbar(im, cax=ax0.inset_axes([1.015, 0.0, 0.025, 1.0]), label=OCC_LABEL)
-        ax0.set_title("occurrence probability P(r, h), mirrored section")
+        # y=1.0: where matplotlib puts a title over axes whose ticks and labels are all
+        # below (so these never move it), given, so that drawing does not measure the axes
+        # again to find it (a fifth of a panel's drawing)
+        ax0.set_title("occurrence probability P(r, h), mirrored section", y=1.0)
         draw_interfaces(ax0, meta, label=False)
         drew = draw_profile(ax1, arr, meta)
         draw_interfaces(ax1, meta)
@@ -87,7 +90,7 @@ def draw_case_panel(stem: str, arr: dict, out_dir: Path, slot=None) -> Path:
         ax1.set_ylim(0.0, float(arr["h_over_R"][-1]) * 1.02)
         ax1.set_xlabel(r"$R_h/R$")
         ax1.set_ylabel("h/R")
-        ax1.set_title(r"shear-zone centre $R_h(h)$")
+        ax1.set_title(r"shear-zone centre $R_h(h)$", y=1.0)
         ax1.grid(alpha=0.3)
         ax1.legend(loc="best", fontsize=9)
         fig.suptitle(title, y=0.992, va="top")
@@ -162,7 +165,7 @@ def draw_fig2(grid, out_dir: Path) -> list:
             im = draw_occurrence(ax, grid[H, g][1], norm, labels=False)
             ax.set_xlim(-r_max, r_max)
             if i == 0:
-                ax.set_title(rf"$\tilde g$ = {g:g}", fontsize=13)
+                ax.set_title(rf"$\tilde g$ = {g:g}", fontsize=13, y=1.0)    # as the panel's
             if k == 0:
                 ax.set_ylabel(f"H/R = {H:g}\n\nh/R", fontsize=11)
             else:
