@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .physics import pressure_at_depth
+from .physics import pressure_at_depth, pressure_line
 
 __all__ = ["Layer", "LayersError", "LAYER_KEYS", "normalize_layers", "lower_thickness",
            "check_height", "Stack", "layers_to_json"]
@@ -171,7 +171,7 @@ class Stack:
         above = self.rho * span
         self.D_top = np.array([float(np.sum(above[k + 1:])) for k in range(n)])
         # p = a D + b (physics.pressure_at_depth): its slope in D, for the band's p'/p
-        self.a = lam if lam <= 1.0 else 1.0
+        self.a = pressure_line(lam)[0]
 
     def layer_of(self, h_over_R):
         """Index of the layer holding each height (an interface belongs to the layer above)."""

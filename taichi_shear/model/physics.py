@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-__all__ = ["LID_OVERBURDEN", "lam_from", "pressure", "pressure_at_depth", "format_lam"]
+__all__ = ["LID_OVERBURDEN", "lam_from", "pressure", "pressure_at_depth", "pressure_line",
+           "format_lam"]
 
 #: Overburden of the reference pressure P0, in units of R (a 0.1 R pile at Earth gravity).
 LID_OVERBURDEN = 0.1
@@ -59,11 +60,16 @@ def pressure_at_depth(depth, lam: float):
     Layers of other densities (model/layers.py) put the density-weighted depth
     int_h^H rho(h')/rho_ref dh' here: p = P_ext + int_h^H rho g dh' in the same scaling.
     """
+    a, b = pressure_line(lam)
+    return a * depth + b
+
+
+def pressure_line(lam: float) -> tuple[float, float]:
+    """(a, b) of `pressure_at_depth`'s p = a depth + b: (lam, 0.1) for lam <= 1, (1, 0.1/lam)
+    above, (1, 0) for a free surface (lam = inf)."""
     if lam <= 1.0:
-        return lam * depth + LID_OVERBURDEN
-    if math.isinf(lam):
-        return depth
-    return depth + LID_OVERBURDEN / lam
+        return lam, LID_OVERBURDEN
+    return 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
 
 
 def format_lam(lam: float):

@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 from .geodesic import (N_PROFILE, NarrowBand, closed_candidates, open_candidates,
                               profile_from, shoot_closed, shoot_open, uniform_height,
                               uniform_open_height)
-from ..physics import LID_OVERBURDEN, pressure
+from ..physics import pressure, pressure_line
 
 __all__ = [
     "NarrowBand",
@@ -71,10 +71,7 @@ def _thin_open(H, lam):
     H^2 for uniform p and H^2/2 for a free surface; E is that integral along x (relative error
     O(H^4)).
     """
-    if lam <= 1.0:
-        a, b = lam, LID_OVERBURDEN
-    else:
-        a, b = 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    a, b = pressure_line(lam)
     z = np.linspace(H, 0.0, N_PROFILE)              # depth, from the split (h = 0) up
     if b == 0.0:
         x_prime = z

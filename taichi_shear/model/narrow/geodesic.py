@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 from scipy.special import gamma, hyp2f1
 
-from ..physics import LID_OVERBURDEN, format_lam
+from ..physics import format_lam, pressure_line
 
 __all__ = [
     "NarrowBand",
@@ -181,12 +181,8 @@ def p_dlogp(h: float, H: float, lam: float):
     depth = H - h
     if depth < 0.0:
         depth = 0.0
-    if lam <= 1.0:
-        slope = lam
-        p = slope * depth + LID_OVERBURDEN
-    else:
-        slope = 1.0
-        p = depth + (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    slope, top = pressure_line(lam)
+    p = slope * depth + top
     # Above the free surface (trial steps only) keep the log-derivative finite: the step is then
     # rejected by the error control or cut by the h = H event, never used.
     return p, -slope / max(p, 1e-12)
@@ -207,10 +203,7 @@ def geodesic_rhs(weight):
 def _rhs(H: float, lam: float):
     """geodesic_rhs with w = p (p_dlogp's arithmetic, the same floats), written out: the
     shots spend most of their time here, and Python floats are cheaper than numpy's."""
-    if lam <= 1.0:
-        slope, top = lam, LID_OVERBURDEN
-    else:
-        slope, top = 1.0, (0.0 if math.isinf(lam) else LID_OVERBURDEN / lam)
+    slope, top = pressure_line(lam)
     cos, sin = math.cos, math.sin
 
     def f(_s, y):
